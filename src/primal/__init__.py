@@ -1,0 +1,1 @@
+"""PRIMAL: an autoregressive diffusion motor system for 3D avatars."""
