@@ -1,0 +1,16 @@
+# Data preparation and windows (SPEC §1-2).
+amass_root: ""                 # empty: the embedded synthetic dataset; else an AMASS-layout root
+raw_dir: data/raw/synthetic    # where `synthesize` writes the embedded dataset
+store_dir: data/prepared       # the prepared store (train/ and test/)
+report_dir: reports/data
+fps: 30.0
+min_frames: 17                 # sequences shorter than one 16-frame window are rejected
+on_error: skip                 # skip: record rejected files in the report | raise: stop at the first
+train_subsets: [ACCAD, BMLmovi, BMLrub, CMU, DFaust, Eyes_Japan_Dataset, HDM05, PosePrior, SOMA, MoSh, SSM]
+test_subsets: [HumanEva, SFU]
+horizon: 15                    # states per segment N; windows load N + 1 frames
+shape_noise: 1.0               # sigma of N(0, sigma^2) noise on betas per window (0: ground truth)
+vel_unit: m/frame              # m/frame (released models) | m/s
+synthetic:
+  sequences_per_subset: 4
+  seconds: 20.0

@@ -1,0 +1,2 @@
+# Evaluation (filled in by the evaluation stages).
+{}

@@ -1,0 +1,23 @@
+# Pretraining (SPEC §4). Profiles set the sizes; hardware keys go straight to Lightning's Trainer.
+lr: 1.0e-4
+adam_betas: [0.9, 0.999]
+weight_decay: 0.01
+batch_size: 256
+max_steps: 1000000
+steps_per_epoch: 5000        # a checkpoint is written at each epoch end (exact resume point)
+ema_decay: 0.999
+ema_start_frac: 0.05
+loss: {fk: 1.0, fkv: 1.0}
+gradient_clip_val: null
+num_workers: 0
+accelerator: auto            # cpu | gpu | auto
+devices: 1                   # e.g. 4 with strategy=ddp
+strategy: auto
+num_nodes: 1                 # > 1 under SLURM: Lightning reads the SLURM environment
+precision: 32-true
+log_every_n_steps: 10
+resume: true                 # continue from checkpoints/<variant>/last.ckpt when it exists
+variant: ${model.kind}_${data.horizon}f
+ckpt_dir: checkpoints/${train.variant}
+out_dir: models/${train.variant}
+report_dir: reports/pretrain/${train.variant}

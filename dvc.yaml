@@ -1,0 +1,73 @@
+# The DAG that regenerates every table and figure. Each stage is a thin Hydra entry point in
+# pipelines/; the stage passes explicit overrides, so `python pipelines/<stage>.py ...` by hand
+# and `dvc repro` run the same thing. Parameters: params.yaml.
+vars:
+  - params.yaml
+
+stages:
+  synthesize:
+    cmd: python pipelines/synthesize.py profile=${profile}
+    params: [profile]
+    deps:
+      - pipelines/synthesize.py
+      - src/primal/data/synthetic.py
+      - src/primal/data/coords.py
+      - src/primal/body
+      - conf/profile/${profile}.yaml
+      - conf/data
+    outs:
+      - data/raw/synthetic
+
+  prepare:
+    cmd: python pipelines/prepare.py profile=${profile} data.amass_root="${amass_root}"
+    params: [profile, amass_root]
+    deps:
+      - data/raw/synthetic
+      - pipelines/prepare.py
+      - src/primal/data
+      - src/primal/body
+      - conf/profile/${profile}.yaml
+      - conf/data
+      - conf/body
+    outs:
+      - data/prepared
+      - reports/data/data_report.md:
+          cache: false
+    metrics:
+      - reports/data/data_report.json:
+          cache: false
+
+  pretrain:
+    foreach:
+      incontext_15f: {model: incontext, horizon: 15}
+      adaln_15f: {model: adaln, horizon: 15}
+      incontext_8f: {model: incontext, horizon: 8}
+    do:
+      cmd: >-
+        python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
+        data.horizon=${item.horizon} train.variant=${key} train.resume=true
+      params: [profile, device]
+      deps:
+        - data/prepared
+        - pipelines/pretrain.py
+        - src/primal/models
+        - src/primal/diffusion
+        - src/primal/train
+        - src/primal/body
+        - src/primal/motion
+        - conf/profile/${profile}.yaml
+        - conf/model/${item.model}.yaml
+        - conf/train
+        - conf/diffusion
+      outs:
+        - models/${key}
+      metrics:
+        - reports/pretrain/${key}/metrics.json:
+            cache: false
+      plots:
+        - reports/pretrain/${key}/loss.csv:
+            cache: false
+            x: step
+            y: loss
+        - reports/pretrain/${key}/loss.png:
+            cache: false

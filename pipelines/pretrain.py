@@ -1,0 +1,81 @@
+"""DVC stage `pretrain@<variant>`: train a denoiser on the prepared store (SPEC §4).
+
+Also the sweep entry point: `python pipelines/pretrain.py -m model=incontext,adaln data.horizon=8,15`.
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from common import ROOT, save_config, tracked
+
+import lightning as L  # noqa: E402
+from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
+from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
+
+from primal.io_utils import atomic_path, write_json  # noqa: E402
+from primal.report.curves import plot_loss_curve  # noqa: E402
+from primal.train.data_module import WindowDataModule  # noqa: E402
+from primal.train.module import MotorModule  # noqa: E402
+
+
+def module_kwargs(cfg: DictConfig) -> dict:
+    t = cfg.train
+    model = {**OmegaConf.to_container(cfg.model, resolve=True), "horizon": cfg.data.horizon,
+             "num_timesteps": cfg.diffusion.num_timesteps}
+    train = {"lr": t.lr, "adam_betas": list(t.adam_betas), "weight_decay": t.weight_decay,
+             "max_steps": t.max_steps, "ema_decay": t.ema_decay, "ema_start_frac": t.ema_start_frac,
+             "shape_noise": cfg.data.shape_noise, "loss": dict(t.loss), "seed": cfg.seed,
+             "vel_scale": 30.0 if cfg.data.vel_unit == "m/s" else 1.0,
+             "num_timesteps": cfg.diffusion.num_timesteps}
+    body = {"kind": cfg.body.kind, "model_path": cfg.body.model_path, "num_betas": cfg.body.num_betas}
+    return {"model": model, "train": train, "body": body}
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> float:
+    t = cfg.train
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    ckpt_dir, out_dir, report_dir = ROOT / t.ckpt_dir, ROOT / t.out_dir, ROOT / t.report_dir
+    last = ckpt_dir / "last.ckpt"
+    resume = str(last) if t.resume and last.exists() else None
+    with tracked(cfg, f"pretrain/{t.variant}", variant=t.variant, resumed_from=resume or "") as run:
+        loggers = [CSVLogger(str(report_dir), name="", version="log")]
+        if run.enabled:
+            loggers.append(MLFlowLogger(experiment_name=cfg.experiment, tracking_uri=cfg.tracking.uri,
+                                        run_id=run.run_id))
+        trainer = L.Trainer(
+            max_steps=t.max_steps, accelerator=t.accelerator, devices=t.devices, strategy=t.strategy,
+            num_nodes=t.num_nodes, precision=t.precision, gradient_clip_val=t.gradient_clip_val,
+            log_every_n_steps=t.log_every_n_steps, logger=loggers, use_distributed_sampler=False,
+            deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir),
+            callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.steps_per_epoch,
+                                       save_last=True, save_top_k=-1, filename="step{step}")])
+        module = MotorModule(**module_kwargs(cfg))
+        data = WindowDataModule(str(ROOT / cfg.data.store_dir), cfg.data.horizon, t.batch_size,
+                                t.steps_per_epoch, cfg.seed, t.num_workers)
+        trainer.fit(module, datamodule=data, ckpt_path=resume)
+        if trainer.global_rank != 0:
+            return 0.0
+        with atomic_path(out_dir) as tmp:
+            tmp.mkdir()
+            shutil.copy(last, tmp / "model.ckpt")
+            save_config(cfg, tmp / "config.yaml")
+        metrics = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items()
+                   if k.startswith("train/")}
+        metrics.update({"steps": trainer.global_step, "parameters": sum(p.numel() for p in module.model.parameters()),
+                        "variant": t.variant, "profile": cfg.profile_name})
+        write_json(report_dir / "metrics.json", metrics)
+        plot_loss_curve(report_dir / "log" / "metrics.csv", report_dir / "loss.csv", report_dir / "loss.png",
+                        title=f"{t.variant} ({cfg.profile_name} profile)")
+        run.set_tags({"checkpoint": str(out_dir / "model.ckpt")})
+        run.log_artifact(report_dir / "loss.png")
+        run.log_artifact(ROOT / cfg.data.report_dir / "data_report.json")
+        return metrics.get("loss", float("nan"))
+
+
+if __name__ == "__main__":
+    main()

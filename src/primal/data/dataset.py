@@ -1,0 +1,56 @@
+"""Random training windows from the prepared store, and their batched canonicalization."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from primal.body.models import BodyModel
+from primal.body.rotations import aa_to_mat
+from primal.data.store import MotionStore
+from primal.motion.layout import LAYOUT, StateLayout
+from primal.motion.windows import make_windows
+
+
+class WindowDataset(Dataset):
+    """Uniformly random windows of ``horizon + 1`` consecutive frames (world params + betas).
+
+    Item ``i`` depends only on (seed, i), so the data are deterministic under a seed whatever
+    the number of loader workers. ``length`` sets the epoch size (default: the number of windows).
+    """
+
+    def __init__(self, store: MotionStore, horizon: int = 15, seed: int = 0, length: int | None = None) -> None:
+        self.store, self.window, self.seed = store, horizon + 1, seed
+        counts = np.clip(store.lengths - self.window + 1, 0, None)
+        if counts.sum() == 0:
+            raise ValueError(f"{store.root}: no sequence has {self.window} frames")
+        self.cum = np.cumsum(counts)
+        self.length = int(length or self.cum[-1])
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, idx: int) -> dict[str, torch.Tensor]:
+        rng = np.random.default_rng((self.seed, idx))
+        k = int(rng.integers(self.cum[-1]))
+        s = int(np.searchsorted(self.cum, k, side="right"))
+        start = int(self.store.offsets[s]) + k - (int(self.cum[s - 1]) if s else 0)
+        sl = slice(start, start + self.window)
+        return {"transl": torch.from_numpy(np.array(self.store.transl[sl])),
+                "pose": torch.from_numpy(np.array(self.store.pose[sl])),
+                "betas": torch.from_numpy(np.array(self.store.betas[s]))}
+
+
+def canonical_batch(batch: dict[str, torch.Tensor], body: BodyModel, shape_noise: float = 0.0,
+                    generator: torch.Generator | None = None, layout: StateLayout = LAYOUT,
+                    vel_scale: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Collated world windows -> canonical states (B, N, 267) and the (noised) betas (B, 16).
+
+    Shape noise N(0, shape_noise^2) is added to the betas before FK, so joints match the shape.
+    """
+    betas = batch["betas"]
+    if shape_noise > 0:
+        noise = torch.randn(betas.shape, generator=generator, device="cpu").to(betas)
+        betas = betas + shape_noise * noise
+    states = make_windows(body, betas, batch["transl"], aa_to_mat(batch["pose"]), layout, vel_scale)
+    return states, betas

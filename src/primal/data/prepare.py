@@ -1,0 +1,117 @@
+"""Raw motion files -> the prepared store (train/test by subset) and a data report."""
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from primal.body.models import BodyModel
+from primal.data.errors import MotionFileError
+from primal.data.loading import iter_motion_files, load_motion
+from primal.data.store import SequenceRecord, write_split
+from primal.io_utils import atomic_path
+
+
+def subset_of(path: Path, root: Path) -> str:
+    """AMASS layout ``<root>/<Subset>/<subject>/<seq>.npz``: the first folder below the root."""
+    rel = path.relative_to(root)
+    return rel.parts[0] if len(rel.parts) > 1 else "_root"
+
+
+@torch.no_grad()
+def fk_joints(body: BodyModel, motion) -> np.ndarray:
+    """World FK joints (T, 22, 3) of a loaded motion."""
+    betas = torch.from_numpy(np.asarray(motion.betas, np.float32))
+    j = body.joints(betas, torch.from_numpy(motion.transl), torch.from_numpy(motion.root_orient),
+                    torch.from_numpy(motion.body_pose))
+    return j.numpy().astype(np.float32)
+
+
+def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, train_subsets: Iterable[str],
+                  test_subsets: Iterable[str], fps: float = 30.0, min_frames: int = 17,
+                  on_error: str = "skip", progress: bool = True) -> dict:
+    """Read every motion file under ``root``, write ``store_dir/{train,test}``, return the report.
+
+    Files of subsets in neither list are left out (and counted in the report). With
+    ``on_error='skip'`` a bad file is recorded with its reason; with ``'raise'`` it stops the stage.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: data root not found (data.amass_root or data.raw_dir)")
+    train_set, test_set = set(train_subsets), set(test_subsets)
+    files = list(iter_motion_files(root))
+    if not files:
+        raise FileNotFoundError(f"{root}: no .npz or .smpl motion files below this folder")
+    splits: dict[str, list[SequenceRecord]] = {"train": [], "test": []}
+    rejected, excluded, notes = [], Counter(), Counter()
+    for path in tqdm(files, desc="prepare", unit="file", disable=not progress):
+        subset = subset_of(path, root)
+        split = "test" if subset in test_set else "train" if subset in train_set else None
+        if split is None:
+            excluded[subset] += 1
+            continue
+        try:
+            m = load_motion(path, body, fps=fps, min_frames=min_frames)
+        except MotionFileError as e:
+            if on_error == "raise":
+                raise
+            rejected.append({"file": str(path.relative_to(root)), "reason": str(e).split(": ", 1)[-1]})
+            continue
+        for n in m.notes:
+            notes[n] += 1
+        splits[split].append(SequenceRecord(
+            name=str(path.relative_to(root).with_suffix("")), subset=subset, transl=m.transl,
+            pose=np.concatenate([m.root_orient[:, None], m.body_pose], axis=1), joints=fk_joints(body, m),
+            betas=m.betas, source_fps=m.source_fps, gender=m.gender, model_type=m.model_type))
+    with atomic_path(store_dir) as tmp:
+        tmp.mkdir()
+        for split, recs in splits.items():
+            write_split(tmp / split, recs)
+    return build_report(root, splits, rejected, excluded, notes, fps)
+
+
+def build_report(root: Path, splits: dict, rejected: list, excluded: Counter, notes: Counter, fps: float) -> dict:
+    """Accepted/rejected files, hours and frames per subset, source frame rates."""
+    per_subset: dict[str, dict] = defaultdict(lambda: {"sequences": 0, "frames": 0, "hours": 0.0, "split": ""})
+    rates: Counter = Counter()
+    for split, recs in splits.items():
+        for r in recs:
+            s = per_subset[r.subset]
+            s["sequences"] += 1
+            s["frames"] += len(r.transl)
+            s["hours"] = round(s["frames"] / fps / 3600, 4)
+            s["split"] = split
+            rates[f"{r.source_fps:g}"] += 1
+    frames = {k: sum(len(r.transl) for r in v) for k, v in splits.items()}
+    return {
+        "root": str(root), "fps": fps,
+        "accepted": sum(len(v) for v in splits.values()), "rejected_count": len(rejected),
+        "frames": frames, "hours": {k: round(v / fps / 3600, 4) for k, v in frames.items()},
+        "subsets": dict(sorted(per_subset.items())), "source_fps": dict(sorted(rates.items())),
+        "excluded_subsets": dict(excluded), "notes": dict(notes), "rejected": rejected,
+    }
+
+
+def report_markdown(report: dict) -> str:
+    """A human-readable data report."""
+    lines = [f"# Data report\n", f"Source: `{report['root']}` (resampled to {report['fps']:g} fps, Y-up)\n",
+             f"- accepted files: {report['accepted']}; rejected: {report['rejected_count']}",
+             f"- frames: train {report['frames']['train']}, test {report['frames']['test']} "
+             f"({report['hours']['train']:.3f} h / {report['hours']['test']:.3f} h)\n",
+             "| subset | split | sequences | frames | hours |", "|---|---|---|---|---|"]
+    for name, s in report["subsets"].items():
+        lines.append(f"| {name} | {s['split']} | {s['sequences']} | {s['frames']} | {s['hours']:.3f} |")
+    lines.append("\nSource frame rates (files): " + ", ".join(f"{k} fps x{v}" for k, v in report["source_fps"].items()))
+    if report["excluded_subsets"]:
+        lines.append("\nSubsets in neither split (left out): " +
+                     ", ".join(f"{k} ({v})" for k, v in report["excluded_subsets"].items()))
+    if report["notes"]:
+        lines.append("\nNotes: " + "; ".join(f"{k} ({v} files)" for k, v in report["notes"].items()))
+    if report["rejected"]:
+        lines += ["\n## Rejected files\n", "| file | reason |", "|---|---|"]
+        lines += [f"| {r['file']} | {r['reason']} |" for r in report["rejected"]]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,36 @@
+"""Loss curves from Lightning's CSV log: a tidy CSV for `dvc plots` and a PNG (offline-safe)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from primal.io_utils import atomic_path
+
+
+def plot_loss_curve(log_csv: str | Path, out_csv: str | Path, out_png: str | Path, title: str = "") -> pd.DataFrame:
+    """Read ``metrics.csv`` (step, train/* columns), write step-wise losses and a plot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    df = pd.read_csv(log_csv)
+    cols = [c for c in ("train/loss", "train/simple", "train/fk", "train/fkv") if c in df.columns]
+    curve = df.dropna(subset=cols[:1])[["step", *cols]].rename(columns=lambda c: c.replace("train/", ""))
+    curve = curve.groupby("step", as_index=False).mean()
+    with atomic_path(out_csv) as tmp:
+        curve.to_csv(tmp, index=False)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for c in curve.columns[1:]:
+        ax.plot(curve["step"], curve[c], label=c)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return curve

@@ -1,0 +1,39 @@
+"""Training losses (SPEC §4): L = L_simple + w_fk L_FK + w_fkv L_FKV."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from primal.body.models import BodyModel
+from primal.body.rotations import sixd_to_mat
+from primal.motion.layout import LAYOUT, StateLayout
+
+
+@dataclass
+class LossWeights:
+    fk: float = 1.0
+    fkv: float = 1.0
+
+
+def fk_of_states(body: BodyModel, betas: torch.Tensor, x: torch.Tensor, layout: StateLayout = LAYOUT) -> torch.Tensor:
+    """FK joints (B, N, 22, 3) of the params (transl + 6D rotations) in states x (B, N, D)."""
+    rot = sixd_to_mat(layout.get_rot6d(x))
+    return body.joints_from_rotmats(betas.unsqueeze(1), layout.get_transl(x), rot)
+
+
+def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor, body: BodyModel,
+                     weights: LossWeights = LossWeights(), layout: StateLayout = LAYOUT,
+                     vel_scale: float = 1.0) -> dict[str, torch.Tensor]:
+    """Per-term losses and their weighted sum ``loss``.
+
+    L_simple: MSE over all channels; L_FK: FK of the predicted params vs the GT joint channel
+    (all N states); L_FKV: forward differences of those FK joints (N-1) vs the first N-1 GT
+    velocities (``vel_scale`` converts m/frame differences to the velocity unit).
+    """
+    simple = F.mse_loss(x0_hat, x0)
+    joints_hat = fk_of_states(body, betas, x0_hat, layout)
+    fk = F.mse_loss(joints_hat, layout.get_joints(x0))
+    fkv = F.mse_loss((joints_hat[:, 1:] - joints_hat[:, :-1]) * vel_scale, layout.get_vels(x0)[:, :-1])
+    return {"loss": simple + weights.fk * fk + weights.fkv * fkv, "simple": simple, "fk": fk, "fkv": fkv}

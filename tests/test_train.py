@@ -1,0 +1,73 @@
+"""Training: losses, EMA, one step per variant, overfitting a fixed batch."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from primal.body.models import MannequinBody
+from primal.body.rotations import aa_to_mat
+from primal.motion.windows import make_windows
+from primal.train.ema import EMA
+from primal.train.losses import diffusion_losses
+from primal.train.module import MotorModule
+
+TINY = {"kind": "incontext", "d_model": 32, "depth": 2, "heads": 2, "ff": 64, "dropout": 0.0}
+BODY = {"kind": "mannequin", "model_path": None, "num_betas": 16}
+
+
+def fake_batch(b: int = 4, frames: int = 16, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    t = torch.linspace(0, 1, frames)
+    pose = 0.2 * torch.randn(b, 1, 22, 3, generator=g) + 0.1 * torch.sin(6 * t)[None, :, None, None]
+    transl = torch.randn(b, 1, 3, generator=g) + torch.stack([t, 0 * t + 0.9, 0.5 * t], -1)[None]
+    return {"transl": transl, "pose": pose, "betas": torch.randn(b, 16, generator=g)}
+
+
+def test_fk_losses_zero_when_prediction_is_target():
+    body = MannequinBody()
+    batch = fake_batch()
+    x0 = make_windows(body, batch["betas"], batch["transl"], aa_to_mat(batch["pose"]))
+    losses = diffusion_losses(x0, x0, batch["betas"], body)
+    for k in ("simple", "fk", "fkv"):
+        assert losses[k].item() < 1e-10, k
+
+
+def test_ema_update_rule():
+    model = torch.nn.Linear(3, 2)
+    ema = EMA(model, decay=0.9, start_step=2)
+    with torch.no_grad():
+        model.weight.fill_(1.0)
+    ema.update(model, step=0)  # before start: copies
+    assert torch.equal(ema.model.weight, model.weight)
+    with torch.no_grad():
+        model.weight.fill_(3.0)
+    ema.update(model, step=2)
+    assert torch.allclose(ema.model.weight, torch.full_like(model.weight, 0.9 * 1.0 + 0.1 * 3.0))
+
+
+@pytest.mark.parametrize("kind", ["incontext", "adaln"])
+@pytest.mark.parametrize("horizon", [8, 15])
+def test_one_training_step(kind, horizon):
+    torch.manual_seed(0)
+    module = MotorModule({**TINY, "kind": kind, "horizon": horizon}, {"max_steps": 10}, BODY)
+    opt = module.configure_optimizers()
+    loss = module.training_step(fake_batch(frames=horizon + 1), 0)
+    loss.backward()
+    opt.step()
+    assert torch.isfinite(loss)
+
+
+def test_tiny_model_overfits_fixed_batch():
+    torch.manual_seed(0)
+    module = MotorModule({**TINY, "d_model": 64, "ff": 128}, {"max_steps": 400, "lr": 2e-3, "shape_noise": 0.0}, BODY)
+    opt = module.configure_optimizers()
+    batch = fake_batch(b=2)
+    # fix the step index so the noise and timesteps stay the same: the batch is truly fixed
+    first = None
+    for _ in range(300):
+        opt.zero_grad()
+        loss = module.training_step(batch, 0)
+        loss.backward()
+        opt.step()
+        first = first if first is not None else loss.item()
+    assert loss.item() < first / 10, (first, loss.item())
