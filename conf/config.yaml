@@ -11,6 +11,7 @@ defaults:
   - tracking: mlflow
   - profile: cpu
   - _self_
+  - override hydra/launcher: joblib
 
 seed: 0
 device: cpu          # cpu | cuda | cuda:N
@@ -20,8 +21,13 @@ run_name: ${hydra:job.name}
 hydra:
   job:
     chdir: false
+  callbacks:
+    mlflow_sweep:
+      _target_: sweep_callback.MlflowSweepCallback
   run:
     dir: outputs/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: multirun/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
+  launcher:
+    n_jobs: 2          # joblib: parallel sweep jobs on this machine

@@ -43,20 +43,22 @@ def main(cfg: DictConfig) -> float:
     last = ckpt_dir / "last.ckpt"
     resume = str(last) if t.resume and last.exists() else None
     with tracked(cfg, f"pretrain/{t.variant}", variant=t.variant, resumed_from=resume or "") as run:
-        loggers = [CSVLogger(str(report_dir), name="", version="log")]
+        loggers = [CSVLogger(str(report_dir / "log"), name="")]  # one version per (resumed) run
         if run.enabled:
             loggers.append(MLFlowLogger(experiment_name=cfg.experiment, tracking_uri=cfg.tracking.uri,
                                         run_id=run.run_id))
+        accelerator = t.accelerator if t.accelerator != "auto" else (
+            "gpu" if str(cfg.device).startswith("cuda") else "cpu")
         trainer = L.Trainer(
-            max_steps=t.max_steps, accelerator=t.accelerator, devices=t.devices, strategy=t.strategy,
+            max_steps=t.max_steps, accelerator=accelerator, devices=t.devices, strategy=t.strategy,
             num_nodes=t.num_nodes, precision=t.precision, gradient_clip_val=t.gradient_clip_val,
             log_every_n_steps=t.log_every_n_steps, logger=loggers, use_distributed_sampler=False,
             deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir),
-            callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.steps_per_epoch,
-                                       save_last=True, save_top_k=-1, filename="step{step}")])
+            max_epochs=-1, callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.ckpt_every,
+                                                     save_last=True, save_top_k=-1, filename="{step}")])
         module = MotorModule(**module_kwargs(cfg))
         data = WindowDataModule(str(ROOT / cfg.data.store_dir), cfg.data.horizon, t.batch_size,
-                                t.steps_per_epoch, cfg.seed, t.num_workers)
+                                t.max_steps, cfg.seed, t.num_workers)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
         if trainer.global_rank != 0:
             return 0.0
@@ -69,7 +71,7 @@ def main(cfg: DictConfig) -> float:
         metrics.update({"steps": trainer.global_step, "parameters": sum(p.numel() for p in module.model.parameters()),
                         "variant": t.variant, "profile": cfg.profile_name})
         write_json(report_dir / "metrics.json", metrics)
-        plot_loss_curve(report_dir / "log" / "metrics.csv", report_dir / "loss.csv", report_dir / "loss.png",
+        plot_loss_curve(sorted((report_dir / "log").glob("version_*/metrics.csv")), report_dir / "loss.csv", report_dir / "loss.png",
                         title=f"{t.variant} ({cfg.profile_name} profile)")
         run.set_tags({"checkpoint": str(out_dir / "model.ckpt")})
         run.log_artifact(report_dir / "loss.png")

@@ -13,7 +13,7 @@ model:
 train:
   batch_size: 64
   max_steps: 3000
-  steps_per_epoch: 500
+  ckpt_every: 500
   log_every_n_steps: 25
 sampler:
   num_steps: 10

@@ -8,7 +8,7 @@ data:
 train:
   batch_size: 256
   max_steps: 1000000
-  steps_per_epoch: 5000
+  ckpt_every: 5000
   accelerator: gpu
   precision: 32-true
 sampler:

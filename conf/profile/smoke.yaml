@@ -13,7 +13,7 @@ model:
 train:
   batch_size: 8
   max_steps: 6
-  steps_per_epoch: 2
+  ckpt_every: 2
   log_every_n_steps: 1
 sampler:
   num_steps: 5

@@ -4,7 +4,7 @@ adam_betas: [0.9, 0.999]
 weight_decay: 0.01
 batch_size: 256
 max_steps: 1000000
-steps_per_epoch: 5000        # a checkpoint is written at each epoch end (exact resume point)
+ckpt_every: 5000             # steps between checkpoints (each an exact resume point)
 ema_decay: 0.999
 ema_start_frac: 0.05
 loss: {fk: 1.0, fkv: 1.0}

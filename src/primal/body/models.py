@@ -84,26 +84,61 @@ class SmplxBody(BodyModel):
     computes before posing; posing then follows the same rigid chain.
     """
 
+    # smplx's convention: a shapedirs basis with at least 300 components holds 300 shape directions
+    # (then expressions); a smaller one (the old 20-component files) holds 10 shape + 10 expression.
+    SHAPE_SPACE_DIM = 300
+
     def __init__(self, model_path: str | Path, num_betas: int = 16) -> None:
         super().__init__()
         path = Path(model_path)
         if not path.exists():
             raise FileNotFoundError(f"{path}: SMPL-X model file not found (set body.model_path)")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                v_template = np.asarray(data["v_template"], np.float32)
-                shapedirs = np.asarray(data["shapedirs"], np.float32)
-                j_reg = np.asarray(data["J_regressor"], np.float32)
-        except KeyError as e:
-            raise ValueError(f"{path}: not an SMPL-X model file (missing key {e})") from None
-        except (OSError, ValueError) as e:
-            raise ValueError(f"{path}: cannot read SMPL-X model file ({e})") from None
-        self.num_betas = min(num_betas, shapedirs.shape[-1])
+        v_template, shapedirs, j_reg = self._read(path)
+        k = shapedirs.shape[-1]
+        num_shape = self.SHAPE_SPACE_DIM if k >= self.SHAPE_SPACE_DIM else min(10, k)
+        if num_betas > num_shape:
+            warnings.warn(f"{path}: the model has {num_shape} shape components; using {num_shape} betas, "
+                          f"not {num_betas}", stacklevel=2)
+        self.num_betas = min(num_betas, num_shape)
         jr = torch.from_numpy(j_reg[:NUM_JOINTS])  # (22, V)
         # precompute the linear map betas -> rest joints
         self.register_buffer("joint_rest", jr @ torch.from_numpy(v_template))
         self.register_buffer("joint_dirs", torch.einsum("jv,vck->jck", jr,
                                                         torch.from_numpy(shapedirs[..., : self.num_betas])))
+
+    @staticmethod
+    def _read(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """v_template (V, 3), shapedirs (V, 3, K), J_regressor (J, V) as float32, checked."""
+        try:
+            data = np.load(path, allow_pickle=False)
+        except Exception as e:  # BadZipFile, EOFError, pickled .pkl files, ...
+            raise ValueError(f"{path}: cannot read SMPL-X model file ({type(e).__name__}: {e}); "
+                             "expected the SMPL-X .npz") from None
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError(f"{path}: not an SMPL-X model file (a single array, expected an .npz archive)")
+        with data:
+            missing = [k for k in ("v_template", "shapedirs", "J_regressor") if k not in data.files]
+            if missing:
+                raise ValueError(f"{path}: not an SMPL-X model file (missing key {', '.join(map(repr, missing))})")
+            try:
+                arrays = {k: np.asarray(data[k]) for k in ("v_template", "shapedirs", "J_regressor")}
+            except Exception as e:
+                raise ValueError(f"{path}: cannot read SMPL-X model file ({type(e).__name__}: {e})") from None
+        for k, a in arrays.items():
+            if not np.issubdtype(a.dtype, np.number):
+                raise ValueError(f"{path}: {k} has dtype {a.dtype}, expected numbers")
+        v_template, shapedirs, j_reg = (arrays[k].astype(np.float32)
+                                        for k in ("v_template", "shapedirs", "J_regressor"))
+        if shapedirs.ndim == 2:  # a single component, as smplx tolerates
+            shapedirs = shapedirs[..., None]
+        nv = v_template.shape[0] if v_template.ndim == 2 else -1
+        if v_template.ndim != 2 or v_template.shape[1] != 3:
+            raise ValueError(f"{path}: v_template has shape {v_template.shape}, expected (V, 3)")
+        if shapedirs.shape[:2] != (nv, 3) or shapedirs.ndim != 3:
+            raise ValueError(f"{path}: shapedirs has shape {shapedirs.shape}, expected ({nv}, 3, K)")
+        if j_reg.ndim != 2 or j_reg.shape[1] != nv or j_reg.shape[0] < NUM_JOINTS:
+            raise ValueError(f"{path}: J_regressor has shape {j_reg.shape}, expected (J >= {NUM_JOINTS}, {nv})")
+        return v_template, shapedirs, j_reg
 
     def rest_joints(self, betas: torch.Tensor) -> torch.Tensor:
         b = self._take_betas(betas).to(self.joint_rest.dtype)

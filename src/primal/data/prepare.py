@@ -59,7 +59,7 @@ def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, trai
         except MotionFileError as e:
             if on_error == "raise":
                 raise
-            rejected.append({"file": str(path.relative_to(root)), "reason": str(e).split(": ", 1)[-1]})
+            rejected.append({"file": str(path.relative_to(root)), "reason": e.reason})
             continue
         for n in m.notes:
             notes[n] += 1

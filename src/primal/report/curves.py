@@ -8,17 +8,17 @@ import pandas as pd
 from primal.io_utils import atomic_path
 
 
-def plot_loss_curve(log_csv: str | Path, out_csv: str | Path, out_png: str | Path, title: str = "") -> pd.DataFrame:
-    """Read ``metrics.csv`` (step, train/* columns), write step-wise losses and a plot."""
+def plot_loss_curve(log_csvs: list[Path], out_csv: str | Path, out_png: str | Path, title: str = "") -> pd.DataFrame:
+    """Merge Lightning ``metrics.csv`` logs (one per resumed run; later runs win), write a CSV and a PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    df = pd.read_csv(log_csv)
+    df = pd.concat([pd.read_csv(p) for p in log_csvs if Path(p).stat().st_size > 0], ignore_index=True)
     cols = [c for c in ("train/loss", "train/simple", "train/fk", "train/fkv") if c in df.columns]
     curve = df.dropna(subset=cols[:1])[["step", *cols]].rename(columns=lambda c: c.replace("train/", ""))
-    curve = curve.groupby("step", as_index=False).mean()
+    curve = curve.groupby("step", as_index=False).last()
     with atomic_path(out_csv) as tmp:
         curve.to_csv(tmp, index=False)
     fig, ax = plt.subplots(figsize=(6, 3.5))

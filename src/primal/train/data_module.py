@@ -6,23 +6,22 @@ from torch.utils.data import DataLoader
 
 from primal.data.dataset import WindowDataset
 from primal.data.store import MotionStore
-from primal.train.sampling import EpochSampler
+from primal.train.sampling import StepBatchSampler
 
 
 class WindowDataModule(L.LightningDataModule):
-    """Random windows, ``steps_per_epoch * batch_size`` per epoch, sharded over ranks."""
+    """Random windows served step by step (resumable), sharded over ranks."""
 
-    def __init__(self, store_dir: str, horizon: int, batch_size: int, steps_per_epoch: int,
+    def __init__(self, store_dir: str, horizon: int, batch_size: int, max_steps: int,
                  seed: int = 0, num_workers: int = 0) -> None:
         super().__init__()
         self.store_dir, self.horizon, self.batch_size = store_dir, horizon, batch_size
-        self.steps_per_epoch, self.seed, self.num_workers = steps_per_epoch, seed, num_workers
+        self.max_steps, self.seed, self.num_workers = max_steps, seed, num_workers
 
     def train_dataloader(self) -> DataLoader:
-        world = self.trainer.world_size if self.trainer else 1
-        rank = self.trainer.global_rank if self.trainer else 0
-        length = self.steps_per_epoch * self.batch_size * world
-        ds = WindowDataset(MotionStore(f"{self.store_dir}/train"), self.horizon, self.seed, length)
-        sampler = EpochSampler(length, rank, world)
-        return DataLoader(ds, batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers,
-                          drop_last=True, persistent_workers=self.num_workers > 0)
+        trainer = self.trainer
+        ds = WindowDataset(MotionStore(f"{self.store_dir}/train"), self.horizon, self.seed)
+        sampler = StepBatchSampler(self.batch_size, self.max_steps, lambda: trainer.global_step,
+                                   trainer.global_rank, trainer.world_size)
+        return DataLoader(ds, batch_sampler=sampler, num_workers=self.num_workers,
+                          persistent_workers=False)

@@ -67,8 +67,12 @@ class MotorModule(L.LightningModule):
         self.log_dict({f"train/{k}": v for k, v in losses.items()}, prog_bar=True, batch_size=b)
         return losses["loss"]
 
-    def on_train_batch_end(self, outputs, batch, batch_idx) -> None:
+    def optimizer_step(self, *args, **kwargs) -> None:
+        super().optimizer_step(*args, **kwargs)
+        # inside the step, so a checkpoint written at the end of this batch already holds it
         self.ema.update(self.model, self.global_step)
+
+    def on_train_batch_end(self, outputs, batch, batch_idx) -> None:
         dt = time.perf_counter() - self._t_last
         n = batch["betas"].shape[0] * self.trainer.world_size
         self.log("train/samples_per_s", n / max(dt, 1e-9), batch_size=n)

@@ -1,0 +1,54 @@
+"""Build a denoiser from a config (SPEC §3).
+
+Every denoiser has ``horizon``, ``dim_state`` and ``model(x_t (B, N, D), t (B,) long, seed (B, D))
+-> x0_hat (B, N, D)``. Paper sizes (the defaults): InContext 13,488,139 and AdaLN 17,557,003
+parameters (the paper: 13.49 M and 17.56 M); see each module's docstring for the choices behind them.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields, replace
+
+from torch import nn
+
+from primal.models.adaln import AdaLNDenoiser
+from primal.models.incontext import InContextDenoiser
+from primal.motion.layout import LAYOUT
+
+DENOISERS: dict[str, type[nn.Module]] = {"incontext": InContextDenoiser, "adaln": AdaLNDenoiser}
+PAPER_PARAMS = {"incontext": 13.49e6, "adaln": 17.56e6}
+
+
+@dataclass
+class DenoiserConfig:
+    kind: str = "incontext"  # 'incontext' | 'adaln'
+    dim_state: int = LAYOUT.dim  # 267
+    d_model: int = 256
+    depth: int = 10
+    heads: int = 8
+    ff: int = 2048
+    dropout: float = 0.1
+    horizon: int = 15  # N states per segment
+    num_timesteps: int = 50  # T
+
+
+def build_denoiser(cfg: DenoiserConfig | Mapping | None = None, **overrides) -> nn.Module:
+    """Denoiser for ``cfg`` (a DenoiserConfig or a mapping of its fields), with keyword overrides."""
+    if cfg is None:
+        cfg = DenoiserConfig()
+    elif isinstance(cfg, Mapping):
+        known = {f.name for f in fields(DenoiserConfig)}
+        unknown = set(cfg) - known
+        if unknown:
+            raise ValueError(f"unknown denoiser config keys {sorted(unknown)}; expected {sorted(known)}")
+        cfg = DenoiserConfig(**dict(cfg))
+    cfg = replace(cfg, **overrides)
+    if cfg.kind not in DENOISERS:
+        raise ValueError(f"unknown denoiser kind {cfg.kind!r}; expected one of {sorted(DENOISERS)}")
+    kwargs = asdict(cfg)
+    kind = kwargs.pop("kind")
+    return DENOISERS[kind](**kwargs)
+
+
+def num_parameters(model: nn.Module, trainable_only: bool = False) -> int:
+    return sum(p.numel() for p in model.parameters() if p.requires_grad or not trainable_only)

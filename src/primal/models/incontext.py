@@ -1,0 +1,71 @@
+"""InContext denoiser, the main PRIMAL model: x0_hat = G(x_t, t, seed) (SPEC §3).
+
+  h   = Linear(267 -> d)(x_t)                                   (B, N, d)   N = 15 noisy states
+  c   = TimestepEmbedding(t) + SeedEmbedding(seed)              (B, d)      one condition token
+  h   = PE([c ; h])                                             (B, N+1, d) sinusoidal, all tokens
+  h   = blocks(h)                                               10 pre-LN encoder layers, full attention
+  out = Linear(d -> 267)(h[:, 1:])                              (B, N, D)   condition token dropped
+
+Design choices, pinned by the paper's 13.49 M parameters (d = 256, 10 layers, 8 heads, FF 2048):
+  - each block is ``torch.nn.TransformerEncoderLayer(norm_first=True, activation=silu,
+    batch_first=True)``: attention-probability dropout, dropout after the attention output, after
+    the FF activation and after the FF output (all 0.1); 1,315,072 parameters per layer;
+  - time-embedding MLP of hidden width d (131,584 parameters; 4d would give 13.88 M in total);
+  - the timestep and positional tables are fixed sinusoids (buffers), no final LayerNorm.
+  Total: 68,608 (in) + 131,584 (time) + 68,608 (seed) + 10 x 1,315,072 + 68,619 (out) = 13,488,139.
+
+Block-by-block use (ControlNet adaptors, SPEC §7): ``embed`` -> each of ``blocks`` -> ``head``
+equals ``forward``; ``forward_features`` returns the token features before ``head``.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from primal.models.embeddings import SeedEmbedding, SinusoidalPositionalEncoding, TimestepEmbedding
+
+
+class InContextDenoiser(nn.Module):
+    def __init__(self, dim_state: int = 267, d_model: int = 256, depth: int = 10, heads: int = 8,
+                 ff: int = 2048, dropout: float = 0.1, horizon: int = 15, num_timesteps: int = 50,
+                 max_len: int = 256):
+        super().__init__()
+        self.dim_state, self.d_model, self.depth = dim_state, d_model, depth
+        self.horizon, self.num_timesteps = horizon, num_timesteps
+        self.in_proj = nn.Linear(dim_state, d_model)
+        self.time_emb = TimestepEmbedding(num_timesteps, d_model)
+        self.seed_emb = SeedEmbedding(dim_state, d_model)
+        self.pos_enc = SinusoidalPositionalEncoding(d_model, max_len=max(max_len, horizon + 1))
+        self.blocks = nn.ModuleList([
+            nn.TransformerEncoderLayer(d_model, heads, dim_feedforward=ff, dropout=dropout,
+                                       activation=F.silu, batch_first=True, norm_first=True)
+            for _ in range(depth)
+        ])
+        self.out_proj = nn.Linear(d_model, dim_state)
+
+    def condition(self, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
+        """The condition token: t (B,) long, seed (B, D) -> (B, d)."""
+        if t.dim() == 0:
+            t = t.expand(seed.shape[0])
+        return self.time_emb(t) + self.seed_emb(seed)  # (B, d)
+
+    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
+        """x_t (B, N, D), t (B,), seed (B, D) -> tokens (B, N+1, d), condition token first."""
+        h = self.in_proj(x_t)  # (B, N, d)
+        c = self.condition(t, seed)  # (B, d)
+        h = torch.cat([c[:, None], h], dim=1)  # (B, N+1, d)
+        return self.pos_enc(h)
+
+    def head(self, h: torch.Tensor) -> torch.Tensor:
+        """tokens (B, N+1, d) -> x0_hat (B, N, D)."""
+        return self.out_proj(h[:, 1:])
+
+    def forward_features(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
+        h = self.embed(x_t, t, seed)  # (B, N+1, d)
+        for block in self.blocks:
+            h = block(h)  # (B, N+1, d)
+        return h
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
+        return self.head(self.forward_features(x_t, t, seed))  # (B, N, D)

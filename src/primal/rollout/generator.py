@@ -1,0 +1,296 @@
+"""The one batched autoregressive rollout (SPEC §5): every use case (evaluation, impulses, CBG,
+adaptors through ``conditioner``) goes through :meth:`Rollout.segments`.
+
+Procedure, per batch of B sequences:
+
+0. Start from two world frames (transl, local rotations) and betas; shift the translation so the
+   lowest FK joint of those two frames is ``cfg.initial_height`` above the floor. The first seed is
+   frame 0 with joints J0 and velocity (J1 - J0) (x ``vel_scale``).
+1. Per segment: the canonical frame is set by the seed's world joints; the seed state =
+   (canonical params, joints, velocities); its joint channel is FK of its params when
+   ``reproject``. The impulse is added on the first segment only; the guidance target of this
+   segment (``guidance_schedule``) is re-expressed in this frame.
+2. K denoising steps: ``sampler.sample(model, seed, K, generator=, guidance=)`` -> (B, N, D).
+3. Post-process (each switchable): snap to the ground (1 cm above the world floor, i.e.
+   ``snap_height - origin_y`` in canonical coordinates), then inertialize into the seed.
+4. Map back to the world (frame rotation and origin; pelvis-aware translation); yield states
+   0..N-2 (14 new frames for N = 15); state N-1 becomes the next seed, kept in world coordinates
+   (params, joints: FK when ``reproject`` else the predicted channel, velocity: the predicted
+   channel) and re-canonicalized into its own frame by step 1.
+
+Memory is constant in the rollout length: only the seed crosses segments; :meth:`generate` adds
+the preallocated output buffer of exactly ``num_frames`` frames. Outputs: world translation
+(B, n, 3), local rotations with a world root (B, n, 22, 3, 3) (or axis-angle (B, n, 22, 3)),
+and world joints (B, n, 22, 3) = FK of the output params (or the mapped joint channel).
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import torch
+
+from primal.body.models import BodyModel
+from primal.body.rotations import mat_to_6d, mat_to_aa, sixd_to_mat
+from primal.motion import canonical as cn
+from primal.motion.layout import FPS, LAYOUT, StateLayout
+from primal.rollout.guidance import Guidance, GuidanceTarget
+from primal.rollout.impulses import apply_impulse
+from primal.rollout.postprocess import inertialize, reproject_seed, snap_to_ground
+
+
+class RolloutError(RuntimeError):
+    """Raised when a segment produces non-finite values (names the sequence and the segment)."""
+
+
+@dataclass
+class RolloutConfig:
+    """Switches and numbers of the rollout (SPEC §5); defaults are the paper's."""
+
+    num_steps: int = 50              # K denoising steps per segment
+    reproject: bool = True           # next seed's joints = FK of its params (else predicted joints)
+    snap: bool = True                # ground snapping of each segment
+    inertialize: bool = True         # inertialization blending into the seed
+    snap_height: float = 0.01        # lowest FK joint of a snapped segment (m)
+    initial_height: float | None = 0.01  # lowest joint of the two input frames (None: no shift)
+    inertial_w: float = 10.0         # decay rate w of the inertialization (1/s)
+    vel_scale: float = 1.0           # state velocity unit: 1 = m/frame (released), 30 = m/s
+    fps: float = FPS
+    rotations: str = "rotmat"        # output rotations: "rotmat" (22, 3, 3) or "aa" (22, 3)
+    output_joints: str = "fk"        # "fk" (FK of the output params) or "predicted" (joint channel)
+    output_device: str | None = None  # where generate() keeps its buffer (None: the inputs' device)
+
+    def __post_init__(self) -> None:
+        if self.num_steps < 1:
+            raise ValueError(f"num_steps must be >= 1, got {self.num_steps}")
+        if self.rotations not in ("rotmat", "aa"):
+            raise ValueError(f"rotations must be 'rotmat' or 'aa', got {self.rotations!r}")
+        if self.output_joints not in ("fk", "predicted"):
+            raise ValueError(f"output_joints must be 'fk' or 'predicted', got {self.output_joints!r}")
+        if self.vel_scale <= 0:
+            raise ValueError(f"vel_scale must be positive, got {self.vel_scale}")
+
+
+@dataclass
+class SegmentTiming:
+    """Wall-clock seconds of one segment (CUDA is synchronised before each reading)."""
+
+    canonicalize: float = 0.0
+    denoise: float = 0.0
+    postprocess: float = 0.0
+
+    @property
+    def total(self) -> float:
+        return self.canonicalize + self.denoise + self.postprocess
+
+
+@dataclass
+class Segment:
+    """World-frame output of one segment: frames ``start .. start + n - 1`` of the rollout."""
+
+    index: int
+    start: int
+    transl: torch.Tensor      # (B, n, 3)
+    rotations: torch.Tensor   # (B, n, 22, 3, 3) or (B, n, 22, 3); root in world, body local
+    joints: torch.Tensor      # (B, n, 22, 3)
+    states: torch.Tensor      # (B, N, D) post-processed canonical states of the segment
+    seed: torch.Tensor        # (B, D) canonical seed given to the sampler (impulse included)
+    frame: cn.Frame           # the segment's canonical frame (rot (B, 3, 3), origin (B, 3))
+    timing: SegmentTiming
+
+    @property
+    def num_frames(self) -> int:
+        return self.transl.shape[1]
+
+
+@dataclass
+class RolloutResult:
+    transl: torch.Tensor      # (B, F, 3)
+    rotations: torch.Tensor   # (B, F, 22, 3, 3) or (B, F, 22, 3)
+    joints: torch.Tensor      # (B, F, 22, 3)
+    timing: dict = field(default_factory=dict)  # totals in seconds, segment count, per-frame mean
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+class Rollout:
+    """Autoregressive generator: ``Rollout(model, sampler, body, cfg).generate(...)``.
+
+    model: ``model(x_t (B, N, D), t (B,), seed (B, D)) -> x0_hat`` with ``model.horizon`` = N.
+    sampler: ``sampler.sample(model, seed, num_steps, generator=None, guidance=None) -> (B, N, D)``.
+    """
+
+    def __init__(self, model, sampler, body: BodyModel, cfg: RolloutConfig | None = None,
+                 layout: StateLayout = LAYOUT) -> None:
+        self.model, self.sampler, self.body = model, sampler, body
+        self.cfg = cfg or RolloutConfig()
+        self.layout = layout
+        self.horizon = int(getattr(model, "horizon", 15))
+        if self.horizon < 2:
+            raise ValueError(f"model.horizon must be >= 2 (seed + new states), got {self.horizon}")
+
+    @property
+    def frames_per_segment(self) -> int:
+        return self.horizon - 1
+
+    def num_segments(self, num_frames: int) -> int:
+        return -(-num_frames // self.frames_per_segment)
+
+    # --- helpers ---------------------------------------------------------------------------------
+    def _fk(self, betas: torch.Tensor, transl: torch.Tensor, rotmats: torch.Tensor) -> torch.Tensor:
+        b = betas.reshape(betas.shape[0], *([1] * (transl.dim() - 2)), betas.shape[-1])
+        return self.body.joints_from_rotmats(b, transl, rotmats)
+
+    def _canonical_seed(self, transl, rotmats, joints, vels, pelvis, betas):
+        """World seed (B, ...) -> (frame, canonical seed state (B, D))."""
+        lay = self.layout
+        frame = cn.canonical_frame(joints)
+        c_transl = cn.transl_to_canonical(transl, pelvis, frame)
+        c_root = cn.rotations_to_canonical(rotmats[:, 0], frame)
+        c_rot = torch.cat([c_root[:, None], rotmats[:, 1:]], dim=1)  # (B, 22, 3, 3)
+        seed = lay.pack(c_transl, mat_to_6d(c_rot), cn.points_to_canonical(joints, frame),
+                        cn.vectors_to_canonical(vels, frame))
+        if self.cfg.reproject:
+            seed = reproject_seed(seed, self.body, betas, lay)
+        return frame, seed
+
+    @staticmethod
+    def _check_finite(x: torch.Tensor, what: str, segment: int, start: int, n: int) -> None:
+        bad = ~torch.isfinite(x.flatten(1)).all(dim=1)
+        if bool(bad.any()):
+            seqs = bad.nonzero().flatten().tolist()
+            raise RolloutError(
+                f"non-finite {what} in sequence {seqs[0]} at segment {segment} (frames {start}..{start + n - 1}); "
+                f"affected sequences: {seqs}")
+
+    def _guidance(self, schedule, index: int, start: int, frame: cn.Frame):
+        if schedule is None:
+            return None
+        target = schedule(index, start) if callable(schedule) and not isinstance(schedule, (GuidanceTarget, Guidance)) \
+            else schedule
+        if target is None:
+            return None
+        if isinstance(target, Guidance):  # already canonical (e.g. a fixed canonical goal)
+            return target
+        if isinstance(target, GuidanceTarget):
+            return target.for_frame(frame, self.cfg.vel_scale, self.cfg.fps, self.layout)
+        raise TypeError(f"guidance schedule returned {type(target).__name__}; expected GuidanceTarget, Guidance or None")
+
+    # --- the rollout -----------------------------------------------------------------------------
+    def segments(self, init_transl: torch.Tensor, init_rotmats: torch.Tensor, betas: torch.Tensor,
+                 num_frames: int, generator: torch.Generator | None = None, impulse=None,
+                 guidance_schedule=None, conditioner: Callable | None = None) -> Iterator[Segment]:
+        """Yield world-frame segments until ``num_frames`` frames were produced (last one truncated).
+
+        init_transl (B, 2, 3), init_rotmats (B, 2, 22, 3, 3) world (root in world, body local),
+        betas (B, K). ``impulse``: Impulse, per-sequence list, or None (first segment only).
+        ``guidance_schedule``: None, a GuidanceTarget / Guidance for every segment, or a callable
+        ``(segment_index, start_frame) -> GuidanceTarget | Guidance | None``. ``conditioner``:
+        optional ``(model, frame, segment_index) -> model`` for per-segment conditions (e.g. a
+        world target re-expressed in the segment's frame).
+        """
+        cfg, lay = self.cfg, self.layout
+        if num_frames < 1:
+            raise ValueError(f"num_frames must be >= 1, got {num_frames}")
+        b = init_transl.shape[0]
+        if init_transl.shape != (b, 2, 3) or init_rotmats.shape != (b, 2, lay.num_joints, 3, 3):
+            raise ValueError(f"expected init_transl (B, 2, 3) and init_rotmats (B, 2, {lay.num_joints}, 3, 3); "
+                             f"got {tuple(init_transl.shape)} and {tuple(init_rotmats.shape)}")
+        if betas.dim() != 2 or betas.shape[0] != b:
+            raise ValueError(f"expected betas (B={b}, K), got {tuple(betas.shape)}")
+        device = init_transl.device
+        per_seg = self.frames_per_segment
+        with torch.no_grad():
+            pelvis = self.body.pelvis_rest(betas)  # (B, 3)
+            transl = init_transl.clone()
+            joints = self._fk(betas, transl, init_rotmats)  # (B, 2, 22, 3)
+            if cfg.initial_height is not None:
+                shift = cfg.initial_height - joints[..., 1].flatten(1).amin(1)  # (B,)
+                transl[..., 1] += shift[:, None]
+                joints[..., 1] += shift[:, None, None]
+            # the seed, kept in world coordinates between segments
+            s_transl, s_rot = transl[:, 0], init_rotmats[:, 0]
+            s_joints, s_vels = joints[:, 0], (joints[:, 1] - joints[:, 0]) * cfg.vel_scale
+            del transl, joints
+
+            for index in range(self.num_segments(num_frames)):
+                start = index * per_seg
+                n = min(per_seg, num_frames - start)
+                timing = SegmentTiming()
+                _sync(device)
+                t0 = time.perf_counter()
+                frame, seed = self._canonical_seed(s_transl, s_rot, s_joints, s_vels, pelvis, betas)
+                if index == 0 and impulse is not None:
+                    seed = apply_impulse(seed, impulse, cfg.vel_scale, lay, cfg.fps)
+                guidance = self._guidance(guidance_schedule, index, start, frame)
+                model = conditioner(self.model, frame, index) if conditioner is not None else self.model
+                _sync(device)
+                t1 = time.perf_counter()
+                x = self.sampler.sample(model, seed, cfg.num_steps, generator=generator, guidance=guidance)
+                _sync(device)
+                t2 = time.perf_counter()
+                if x.shape != (b, self.horizon, lay.dim):
+                    raise RolloutError(f"sampler returned shape {tuple(x.shape)} at segment {index}; "
+                                       f"expected {(b, self.horizon, lay.dim)}")
+                self._check_finite(x, "denoised states", index, start, n)
+                if cfg.snap:
+                    # the canonical origin sits at the seed's pelvis height: snap to the world floor
+                    x = snap_to_ground(x, self.body, betas, cfg.snap_height - frame.origin[:, 1], lay)
+                if cfg.inertialize:
+                    x = inertialize(x, seed, cfg.inertial_w, cfg.fps)
+                self._check_finite(x, "post-processed states", index, start, n)
+
+                # back to the world
+                w_transl = cn.transl_to_world(lay.get_transl(x), pelvis, frame)  # (B, N, 3)
+                rot = sixd_to_mat(lay.get_rot6d(x))  # (B, N, 22, 3, 3)
+                w_rot = torch.cat([cn.rotations_to_world(rot[:, :, :1], frame), rot[:, :, 1:]], dim=2)
+                pred_joints = cn.points_to_world(lay.get_joints(x), frame)  # (B, N, 22, 3)
+                fk_joints = self._fk(betas, w_transl, w_rot) if (cfg.output_joints == "fk" or cfg.reproject) else None
+                out_joints = fk_joints if cfg.output_joints == "fk" else pred_joints
+                rot_out = w_rot[:, :n] if cfg.rotations == "rotmat" else mat_to_aa(w_rot[:, :n])
+                self._check_finite(torch.cat([w_transl.flatten(1), w_rot.flatten(1), out_joints.flatten(1)], 1),
+                                   "world outputs", index, start, n)
+                # the next seed (state N-1), in world coordinates
+                last = self.horizon - 1
+                s_transl, s_rot = w_transl[:, last], w_rot[:, last]
+                s_joints = fk_joints[:, last] if cfg.reproject else pred_joints[:, last]
+                s_vels = cn.vectors_to_world(lay.get_vels(x[:, last]), frame)
+                _sync(device)
+                t3 = time.perf_counter()
+                timing.canonicalize, timing.denoise, timing.postprocess = t1 - t0, t2 - t1, t3 - t2
+                yield Segment(index=index, start=start, transl=w_transl[:, :n], rotations=rot_out,
+                              joints=out_joints[:, :n], states=x, seed=seed, frame=frame, timing=timing)
+
+    def generate(self, init_transl: torch.Tensor, init_rotmats: torch.Tensor, betas: torch.Tensor,
+                 num_frames: int, generator: torch.Generator | None = None, impulse=None,
+                 guidance_schedule=None, conditioner: Callable | None = None) -> RolloutResult:
+        """Run :meth:`segments` into preallocated world-frame arrays of exactly ``num_frames`` frames."""
+        if num_frames < 1:
+            raise ValueError(f"num_frames must be >= 1, got {num_frames}")
+        b, nj = init_transl.shape[0], self.layout.num_joints
+        dev = torch.device(self.cfg.output_device) if self.cfg.output_device else init_transl.device
+        dt = init_transl.dtype
+        rot_shape = (b, num_frames, nj, 3, 3) if self.cfg.rotations == "rotmat" else (b, num_frames, nj, 3)
+        transl = torch.empty(b, num_frames, 3, device=dev, dtype=dt)
+        rotations = torch.empty(rot_shape, device=dev, dtype=dt)
+        joints = torch.empty(b, num_frames, nj, 3, device=dev, dtype=dt)
+        tot = SegmentTiming()
+        count = 0
+        for seg in self.segments(init_transl, init_rotmats, betas, num_frames, generator, impulse,
+                                 guidance_schedule, conditioner):
+            sl = slice(seg.start, seg.start + seg.num_frames)
+            transl[:, sl] = seg.transl.to(dev)
+            rotations[:, sl] = seg.rotations.to(dev)
+            joints[:, sl] = seg.joints.to(dev)
+            tot.canonicalize += seg.timing.canonicalize
+            tot.denoise += seg.timing.denoise
+            tot.postprocess += seg.timing.postprocess
+            count += 1
+        timing = {"canonicalize_s": tot.canonicalize, "denoise_s": tot.denoise, "postprocess_s": tot.postprocess,
+                  "total_s": tot.total, "segments": count, "frames": num_frames,
+                  "seconds_per_frame": tot.total / max(num_frames, 1)}
+        return RolloutResult(transl=transl, rotations=rotations, joints=joints, timing=timing)

@@ -1,0 +1,85 @@
+"""Test-time post-processing of generated segments (SPEC §5), all batched and canonical-frame.
+
+Three independent steps, each switchable from :class:`primal.rollout.generator.RolloutConfig`:
+
+- :func:`reproject_seed`: the seed's joint channel becomes FK of its own parameters
+  ("joint re-projection"), so errors of the predicted joint channel do not feed back.
+- :func:`snap_to_ground`: one vertical shift per segment so that the lowest of all N x 22 FK
+  joints sits at ``height`` (1 cm above the WORLD floor in the rollout, which accounts for the
+  canonical origin's height); the joint channel is shifted by the same amount (the release forgot).
+- :func:`inertialize`: the offset between the first generated state and the seed decays over the
+  segment, ``x_i -= d0 (1 + w t_i) exp(-w t_i)``, t_i = i / fps, so the first state equals the seed.
+  All 267 dims are blended linearly, 6D rotations included (as the paper does; the rotations are
+  re-orthonormalised by Gram-Schmidt when decoded).
+
+Shapes: states (B, N, D), seed (B, D), betas (B, K); D = ``layout.dim``.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+
+from primal.body.models import BodyModel
+from primal.body.rotations import sixd_to_mat
+from primal.motion.layout import FPS, LAYOUT, StateLayout
+
+
+def fk_joints(states: torch.Tensor, body: BodyModel, betas: torch.Tensor,
+              layout: StateLayout = LAYOUT) -> torch.Tensor:
+    """FK joints of the parameters in ``states`` (B, ..., D) with betas (B, K) -> (B, ..., 22, 3)."""
+    b = betas.reshape(betas.shape[0], *([1] * (states.dim() - 2)), betas.shape[-1])
+    rotmats = sixd_to_mat(layout.get_rot6d(states))  # (B, ..., 22, 3, 3)
+    return body.joints_from_rotmats(b, layout.get_transl(states), rotmats)
+
+
+def reproject_seed(state: torch.Tensor, body: BodyModel, betas: torch.Tensor,
+                   layout: StateLayout = LAYOUT) -> torch.Tensor:
+    """Seed (B, D) whose joint channel is replaced by FK of its (canonical) parameters.
+
+    Only the joint channel changes; translation, rotations and velocities are kept.
+    """
+    return layout.replace(state, "joints", fk_joints(state, body, betas, layout))
+
+
+def snap_to_ground(states: torch.Tensor, body: BodyModel, betas: torch.Tensor, height=0.01,
+                   layout: StateLayout = LAYOUT, return_shift: bool = False):
+    """Shift each segment (B, N, D) vertically so its lowest FK joint (over N x 22) is at ``height``.
+
+    Changes exactly translation-y and the y coordinate of every joint in the joint channel, by
+    the same per-sequence amount; rotations and velocities are untouched. ``height`` is a float
+    or a per-sequence (B,) tensor, in the coordinates of ``states``: the canonical frame's origin
+    is the seed's pelvis, height included, so the rollout passes ``0.01 - origin_y`` to snap to
+    1 cm above the world floor. With ``return_shift`` also returns the shift (B,) in metres.
+    """
+    joints = fk_joints(states, body, betas, layout)  # (B, N, 22, 3)
+    lowest = joints[..., 1].flatten(1).amin(dim=1)  # (B,)
+    shift = torch.as_tensor(height, dtype=states.dtype, device=states.device) - lowest  # (B,)
+    out = states.clone()
+    ty = layout.transl.start + 1
+    out[..., ty] += shift[:, None]
+    jy = torch.arange(layout.joints.start + 1, layout.joints.stop, 3, device=states.device)
+    out[..., jy] += shift[:, None, None]
+    return (out, shift) if return_shift else out
+
+
+def inertialization_weights(num_states: int, w: float = 10.0, fps: float = FPS,
+                            device=None, dtype=torch.float32) -> torch.Tensor:
+    """(N,) decay profile (1 + w t_i) exp(-w t_i) with t_i = i / fps; equals 1 at i = 0."""
+    t = torch.arange(num_states, dtype=torch.float64) / fps  # on the CPU in double, then moved
+    return ((1.0 + w * t) * torch.exp(-w * t)).to(device=device, dtype=dtype)
+
+
+def inertialize(x_hat: torch.Tensor, seed: torch.Tensor, w: float = 10.0, fps: float = FPS) -> torch.Tensor:
+    """Blend a segment (B, N, D) into its seed (B, D): x_i -= d0 (1 + w t_i) exp(-w t_i).
+
+    d0 = x_hat[:, 0] - seed over all dims, so the first state becomes exactly the seed and the
+    correction fades out (about 5 % left after half a second with w = 10).
+    """
+    if not math.isfinite(w) or w < 0:
+        raise ValueError(f"inertialization rate w must be a finite non-negative number, got {w}")
+    d0 = x_hat[:, 0] - seed  # (B, D)
+    f = inertialization_weights(x_hat.shape[1], w, fps, x_hat.device, x_hat.dtype)  # (N,)
+    out = x_hat - d0[:, None, :] * f[None, :, None]
+    out[:, 0] = seed  # exact (the formula gives it up to rounding)
+    return out
