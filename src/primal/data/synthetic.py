@@ -183,13 +183,9 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def _stance_weight(p: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(contact, weight ramp) of one leg: weight rises after heel strike and falls before toe-off
-    over the double-support time (complementary smoothsteps: the two legs' weights sum to 1)."""
-    ds = np.maximum(s - 0.5, 0.03)
-    contact = p < s
-    h = np.minimum(_smoothstep(p / ds), _smoothstep((s - p) / ds))
-    return contact, np.where(contact, np.maximum(h, 1e-3), 0.0)
+def _master(p_own: np.ndarray, p_other: np.ndarray, c_own: np.ndarray, c_other: np.ndarray) -> np.ndarray:
+    """Whether a leg carries the body: in contact, and the later one down in double support."""
+    return c_own & (~c_other | (p_own < p_other))
 
 
 # --------------------------------------------------------------------------------------------
@@ -299,19 +295,44 @@ def _foot_yaw(p: np.ndarray, s: np.ndarray, heading: np.ndarray, lead: np.ndarra
 class _Posed:
     rotmats: np.ndarray    # (T, 22, 3, 3) local rotations (root first)
     joints: np.ndarray     # (T, 22, 3) FK at zero translation
+    feet: np.ndarray       # (T, 2, 3, 3) global rotation of each foot (ankle joint)
     soles: np.ndarray      # (T, 2, 3, 3) virtual heel/ball/toe points of each foot, zero translation
     contact: np.ndarray    # (T, 2) bool
     weight: np.ndarray     # (T, 2) stance weights (sum 1 where any contact)
+    trailing: np.ndarray   # (T, 2) bool: in contact but not carrying (double support): held by IK
+    phase: np.ndarray      # (T, 2) leg phases
+    stance: np.ndarray     # (T,) stance fraction
 
 
 def _sole_offsets(rest: np.ndarray) -> np.ndarray:
-    """(2, 3, 3) heel/ball/toe points relative to each ankle, in the rest (foot) frame."""
+    """(2, 3, 3) heel / ball / toe-tip points, relative to each ankle (heel, ball) or foot joint (toe),
+    in the rest frame. The sole is 1.7 cm below the foot joint."""
     out = np.zeros((2, 3, 3))
     for k, (ankle, foot) in enumerate(((7, 10), (8, 11))):
-        sole_y = rest[foot, 1] - 0.017
         a, f = rest[ankle], rest[foot]
-        pts = np.array([[a[0], sole_y, a[2] - 0.045], [f[0], sole_y, f[2]], [f[0], sole_y, f[2] + 0.06]])
-        out[k] = pts - a
+        sole_y = f[1] - 0.017
+        out[k, 0] = np.array([a[0], sole_y, a[2] - 0.045]) - a
+        out[k, 1] = np.array([f[0], sole_y, f[2]]) - a
+        out[k, 2] = np.array([0.0, -0.017, 0.05])
+    return out
+
+
+def _fk(rot: np.ndarray, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations through axis-angle and back (so FK here is exactly what a reader of the written
+    file computes), then FK at zero translation: (rotmats, joints (T, 22, 3))."""
+    rt = aa_to_mat(mat_to_aa(torch.from_numpy(rot)))
+    n = rot.shape[0]
+    joints = forward_kinematics(torch.from_numpy(rest), rt, torch.zeros(n, 3, dtype=torch.float64)).numpy()
+    return rt.numpy(), joints
+
+
+def _soles(joints: np.ndarray, feet: np.ndarray, heading_feet: np.ndarray, offs: np.ndarray) -> np.ndarray:
+    """(T, 2, 3, 3) sole points. Heel and ball move with the foot; the toe tip bends at the toes
+    (it stays level with the toes pointing along the foot's yaw), so a raised heel rests on the ball."""
+    out = np.empty(joints.shape[:1] + (2, 3, 3))
+    for k, (ankle, foot) in enumerate(((7, 10), (8, 11))):
+        out[:, k, :2] = joints[:, ankle, None, :] + np.einsum("tij,pj->tpi", feet[:, k], offs[k, :2])
+        out[:, k, 2] = joints[:, foot] + np.einsum("tij,j->ti", _ry(heading_feet[:, k]), offs[k, 2])
     return out
 
 
@@ -400,31 +421,27 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
         feet.append(r_foot)
     rot[:, 10] = rot[:, 11] = np.eye(3)
 
-    # through axis-angle and back, so FK here is exactly what a reader of the written file computes
-    rt = aa_to_mat(mat_to_aa(torch.from_numpy(rot)))
-    joints = forward_kinematics(torch.from_numpy(rest), rt, torch.zeros(n, 3, dtype=torch.float64)).numpy()
-    rot = rt.numpy()
+    feet = np.stack(feet, 1)                                               # (T, 2, 3, 3)
+    rot, joints = _fk(rot, rest)
+    yaw_feet = np.stack([yaw_l + style.toe_out * _DEG, yaw_r - style.toe_out * _DEG], 1)
+    soles = _soles(joints, feet, yaw_feet, _sole_offsets(rest))
 
-    offs = _sole_offsets(rest)                                             # (2, 3, 3)
-    soles = np.stack([joints[:, 7, None, :] + np.einsum("tij,pj->tpi", feet[0], offs[0]),
-                      joints[:, 8, None, :] + np.einsum("tij,pj->tpi", feet[1], offs[1])], axis=1)
-
-    # --- contacts and stance weights: gait phase, blended with the idle weight shift
-    c_l, h_l = _stance_weight(c.p_left, s)
-    c_r, h_r = _stance_weight(c.p_right, s)
-    hs = h_l + h_r
-    wg = np.stack([h_l, h_r], 1) / np.where(hs > 0, hs, 1.0)[:, None]
-    # standing weights follow the weight shift; as soon as the legs really step, the gait's take over
-    # (a blend of the two would let both feet slide while the first steps are small)
+    # --- contacts and weights. Walking: the leg down last carries the body (weight 1), the other
+    # one is held on the floor by IK until toe-off. Standing: weights follow the weight shift. As
+    # soon as the legs really step the gait's weights take over (a blend would let both feet slide).
+    c_l, c_r = c.p_left < s, c.p_right < s
+    m_l, m_r = _master(c.p_left, c.p_right, c_l, c_r), _master(c.p_right, c.p_left, c_r, c_l)
+    wg = np.stack([m_l, m_r], 1).astype(np.float64)
     uw = (u * np.clip(1.0 - a / 0.1, 0.0, 1.0))[:, None]
     wi = np.stack([0.5 - 0.45 * ws, 0.5 + 0.45 * ws], 1)
     w = uw * wi + (1.0 - uw) * wg
     contact = np.stack([c_l, c_r], 1) | (uw > 0.5)
     contact &= ~c.airborne[:, None]
     w = w * contact
-    ws_ = w.sum(1, keepdims=True)
-    w = np.where(ws_ > 0, w / np.where(ws_ > 0, ws_, 1.0), 0.0)
-    return _Posed(rot, joints, soles, contact, w)
+    wsum = w.sum(1, keepdims=True)
+    w = np.where(wsum > 0, w / np.where(wsum > 0, wsum, 1.0), 0.0)
+    trailing = np.stack([c_l & m_r, c_r & m_l], 1) & (uw < 0.5) & contact
+    return _Posed(rot, joints, feet, soles, contact, w, trailing, np.stack([c.p_left, c.p_right], 1), s)
 
 
 # --------------------------------------------------------------------------------------------

@@ -124,6 +124,8 @@ class Rollout:
     sampler: ``sampler.sample(model, seed, num_steps, generator=None, guidance=None) -> (B, N, D)``.
     """
 
+    required_frames = 2  # initial world frames per sequence (the seed and its velocity)
+
     def __init__(self, model, sampler, body: BodyModel, cfg: RolloutConfig | None = None,
                  layout: StateLayout = LAYOUT) -> None:
         self.model, self.sampler, self.body = model, sampler, body
