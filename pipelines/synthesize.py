@@ -11,16 +11,16 @@ from omegaconf import DictConfig
 from common import ROOT, tracked
 
 from primal.data.synthetic import generate_dataset
-from primal.io_utils import atomic_path
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     s = cfg.data.synthetic
-    with tracked(cfg, "synthesize") as run, atomic_path(ROOT / cfg.data.raw_dir) as tmp:
-        files = generate_dataset(tmp, sequences_per_subset=s.sequences_per_subset, seconds=s.seconds, seed=cfg.seed)
-        run.log_metrics({"files": len(files)})
-    print(f"wrote {len(files)} synthetic files to {cfg.data.raw_dir}")
+    with tracked(cfg, "synthesize") as run:
+        manifest = generate_dataset(ROOT / cfg.data.raw_dir, s.sizes, seconds=s.seconds, seed=cfg.seed)
+        run.log_metrics({"files": manifest["num_files"], "seconds": manifest["generation_seconds"]})
+    print(f"wrote {manifest['num_files']} synthetic files to {cfg.data.raw_dir} "
+          f"in {manifest['generation_seconds']:.1f} s")
 
 
 if __name__ == "__main__":

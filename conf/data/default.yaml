@@ -11,6 +11,6 @@ test_subsets: [HumanEva, SFU]
 horizon: 15                    # states per segment N; windows load N + 1 frames
 shape_noise: 1.0               # sigma of N(0, sigma^2) noise on betas per window (0: ground truth)
 vel_unit: m/frame              # m/frame (released models) | m/s
-synthetic:
-  sequences_per_subset: 4
-  seconds: 20.0
+synthetic:                     # the embedded dataset (primal.data.synthetic)
+  sizes: cpu                   # a size preset (smoke | cpu) or sequences per subset (int)
+  seconds: null                # null: the preset's clip lengths

@@ -3,8 +3,7 @@
 profile_name: paper
 data:
   synthetic:
-    sequences_per_subset: 40
-    seconds: 30.0
+    sizes: cpu
 train:
   batch_size: 256
   max_steps: 1000000
@@ -13,3 +12,10 @@ train:
   precision: 32-true
 sampler:
   num_steps: 50
+eval:                  # SPEC §8 exactly (the defaults of conf/eval/default.yaml, stated here)
+  num_steps: 50
+  batch_size: 256
+  ard: {max_poses: 200000}
+  realism: {subsets: {HumanEva: 80, SFU: 160}, num_frames: 240}
+  impulses: {subsets: {SFU: 45}, names: [left_kick, right_kick, run_forward, flip_back, roll_forward], num_frames: 90}
+  cbg: {subsets: {SFU: 45}, directions_deg: [0, 90, 180, 270], speeds: [1.0, 4.0], num_frames: 90}

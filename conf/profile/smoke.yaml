@@ -3,8 +3,7 @@
 profile_name: smoke
 data:
   synthetic:
-    sequences_per_subset: 1
-    seconds: 6.0
+    sizes: smoke
 model:
   d_model: 32
   depth: 2
@@ -17,3 +16,10 @@ train:
   log_every_n_steps: 1
 sampler:
   num_steps: 5
+eval:                  # tiny protocols: seconds on CPU (counts are capped by what the data hold)
+  num_steps: 2
+  batch_size: 64
+  ard: {max_poses: 2000}
+  realism: {subsets: {HumanEva: 2, SFU: 2}, num_frames: 30}
+  impulses: {subsets: {SFU: 2}, names: [left_kick, run_forward], num_frames: 30}
+  cbg: {subsets: {SFU: 1}, directions_deg: [0, 180], speeds: [1.0], num_frames: 36}

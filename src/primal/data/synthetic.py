@@ -30,14 +30,18 @@ the stride length their legs produce, so the walked speed matches the requested 
 solved analytically so each foot has a prescribed pitch and the heading's yaw (feet flat in stance,
 heel strike, toe-off). Forward kinematics (batched over frames) then gives the joints at zero
 translation, and the translation is derived, not invented:
-- horizontally, the stance foot (joints 10/11) is pinned: the root moves by minus the weighted
-  stance-foot displacement, so stance feet do not skate; in the air it moves at the requested
-  (running) or jump velocity;
-- vertically, the lowest virtual sole point (heel, ball, toe under joints 7/8/10/11) touches y = 0
-  while any foot is in contact, so nothing penetrates the floor; flight phases (running, jumps) follow
-  a parabola under g = 9.81 between take-off and landing.
+- horizontally, the stance foot (joints 10/11) is pinned: the root moves by minus the carrying
+  foot's displacement, so stance feet do not skate; in double support the foot down last carries
+  and a two-bone IK (hip + knee) holds the trailing foot where it stands until toe-off; in the air
+  the root moves at the requested (running) or jump velocity;
+- vertically, the lowest virtual sole point (heel, ball, toe under joints 7/8/10/11; the sole is
+  1.7 cm below the foot joint) touches y = 0 while a foot is in contact, so nothing penetrates the
+  floor; flight phases (running, jumps) follow a parabola under g = 9.81 between take-off and landing.
 Idle standing adds slow sway, weight shifts (legs tilting in parallel, the loaded foot pinned) and
 looking around. Jumps crouch, push off, fly ballistically (0.38-0.55 s) and land with absorption.
+Known simplifications: the trailing foot of a fast walk (> ~1.5 m/s) may leave the floor a little
+early (the IK runs out of leg), and a landing foot can hover up to a few cm for the first frames of
+double support; turning walkers lose ~5% of the requested speed.
 Body shapes: betas ~ N(0, 0.7^2) per subject (first 10; the 6 extra SMPL-X betas are zero).
 
 Everything is deterministic for a seed (numpy ``Generator`` streams derived from the seed, subset
@@ -65,7 +69,7 @@ from primal.data.coords import yup_to_zup
 from primal.io_utils import atomic_path
 
 __all__ = [
-    "FRAME_RATES", "KINDS", "MANIFEST_NAME", "PROFILES", "SyntheticProfile", "SyntheticSequence",
+    "FRAME_RATES", "KINDS", "MANIFEST_NAME", "MIN_SECONDS", "PROFILES", "SyntheticProfile", "SyntheticSequence",
     "Segment", "TEST_SUBSETS", "TRAIN_SUBSETS", "amass_arrays", "generate_dataset", "generate_sequence",
     "sample_betas",
 ]
@@ -79,6 +83,7 @@ NUM_BETAS = 16          # stored per file, as in AMASS SMPL-X N
 SHAPE_BETAS = 10        # betas that carry shape here (the rest are zero)
 BETA_STD = 0.7
 GRAVITY = 9.81
+MIN_SECONDS = 4.0       # shortest clip: room for a lead-in, one jump or a few steps, and a stop
 
 _DEG = math.pi / 180.0
 
@@ -317,13 +322,11 @@ def _sole_offsets(rest: np.ndarray) -> np.ndarray:
     return out
 
 
-def _fk(rot: np.ndarray, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations through axis-angle and back (so FK here is exactly what a reader of the written
-    file computes), then FK at zero translation: (rotmats, joints (T, 22, 3))."""
-    rt = aa_to_mat(mat_to_aa(torch.from_numpy(rot)))
+def _fk(rot: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Joints (T, 22, 3) at zero translation: the project's batched FK, in float64."""
     n = rot.shape[0]
-    joints = forward_kinematics(torch.from_numpy(rest), rt, torch.zeros(n, 3, dtype=torch.float64)).numpy()
-    return rt.numpy(), joints
+    return forward_kinematics(torch.from_numpy(rest), torch.from_numpy(rot),
+                              torch.zeros(n, 3, dtype=torch.float64)).numpy()
 
 
 def _soles(joints: np.ndarray, feet: np.ndarray, heading_feet: np.ndarray, offs: np.ndarray) -> np.ndarray:
@@ -383,6 +386,11 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     pel_roll = style.pelvis * 3.0 * np.minimum(ga, 1.2) * np.cos(2 * np.pi * (c.p_left - 0.25)) * (1 - g * 0.4)
     root_pitch = 2.0 + 3.0 * g + jp["root_pitch"] + 0.8 * nz[:, 0]
     root_roll = pel_roll - 1.5 * ws + 0.6 * nz[:, 1] + c.lean_roll / _DEG
+    # the pelvis' obliquity is taken up at the hips (legs stay upright), and the legs tilt a little
+    # in parallel so the pelvis sways over the stance foot (a few cm)
+    sway = -4.0 * np.minimum(ga, 1.2) * np.cos(2 * np.pi * (c.p_left - 0.25)) * (1 - 0.5 * g)
+    _set(ang, 1, z=sway - pel_roll)
+    _set(ang, 2, z=sway - pel_roll)
 
     # --- spine, neck, head
     lean = (1.0 - g) * (2.0 + 2.5 * c.speed) + g * (6.0 + 1.5 * c.speed) + style.lean + jp["spine"]
@@ -411,7 +419,7 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     rot = _rx(ang[..., 0]) @ _rz(ang[..., 2]) @ _ry(ang[..., 1])            # (T, 22, 3, 3)
     rot[:, 0] = _ry(c.heading + pel_yaw * _DEG) @ _rx(root_pitch * _DEG) @ _rz(root_roll * _DEG)
 
-    # --- ankles solved so each foot has the heading's yaw (toed out) and the prescribed pitch
+    # --- ankles solved so each foot has its yaw (toed out) and the prescribed pitch
     feet = []
     for hip, knee, ankle, pitch, toe, yaw in ((1, 4, 7, foot_l, style.toe_out, yaw_l),
                                               (2, 5, 8, foot_r, -style.toe_out, yaw_r)):
@@ -422,7 +430,7 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     rot[:, 10] = rot[:, 11] = np.eye(3)
 
     feet = np.stack(feet, 1)                                               # (T, 2, 3, 3)
-    rot, joints = _fk(rot, rest)
+    joints = _fk(rot, rest)
     yaw_feet = np.stack([yaw_l + style.toe_out * _DEG, yaw_r - style.toe_out * _DEG], 1)
     soles = _soles(joints, feet, yaw_feet, _sole_offsets(rest))
 
@@ -447,6 +455,12 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
 # --------------------------------------------------------------------------------------------
 # Translation from contacts
 
+def _runs(mask: np.ndarray) -> list[np.ndarray]:
+    """Index arrays of the maximal runs of True in a boolean mask."""
+    idx = np.flatnonzero(mask)
+    return np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []
+
+
 def _translation(posed: _Posed, fps: float, v_air: np.ndarray, start_xz: np.ndarray) -> np.ndarray:
     """Root translation (T, 3): stance feet pinned, lowest sole on the floor, ballistic flights."""
     j, n = posed.joints, posed.joints.shape[0]
@@ -454,19 +468,28 @@ def _translation(posed: _Posed, fps: float, v_air: np.ndarray, start_xz: np.ndar
     pin = j[:, (10, 11)][..., (0, 2)]                                      # (T, 2, 2) x/z of the feet
     d = np.zeros((n, 2))
     if n > 1:
-        w = 0.5 * (posed.weight[1:] + posed.weight[:-1])                   # (T-1, 2)
+        # the foot down at t holds the step t-1 -> t (at take-off: the foot that was down at t-1);
+        # only steps with no foot down at either end follow the flight velocity
+        w = np.where(ground[1:, None], posed.weight[1:], posed.weight[:-1])   # (T-1, 2)
         d_ground = -np.einsum("tk,tkc->tc", w, pin[1:] - pin[:-1])
-        both = ground[1:] & ground[:-1]
-        d[1:] = np.where(both[:, None], d_ground, v_air[1:] / fps)
+        either = ground[1:] | ground[:-1]
+        d[1:] = np.where(either[:, None], d_ground, v_air[1:] / fps)
     xz = np.cumsum(d, axis=0)
     xz += start_xz - (xz[0] + j[0, 0, (0, 2)])
 
-    y = -posed.soles[..., 1].min(axis=(1, 2))                              # lowest sole on the floor
+    # lowest sole on the floor; a trailing foot is left out (IK then holds it where it stands)
+    sole_y = np.where(posed.trailing[:, :, None], np.inf, posed.soles[..., 1])
+    y = -sole_y.min(axis=(1, 2))
+    # at heel strike the trailing foot may still reach lower than the new one: start the double
+    # support at the height that keeps the trailing foot on the floor and settle onto the new foot
+    y_all = -posed.soles[..., 1].min(axis=(1, 2))
+    for k in range(2):
+        for r in _runs(posed.trailing[:, k]):
+            lift = max(y_all[r[0]] - y[r[0]], 0.0)
+            y[r] += lift * (1.0 - _smoothstep((r - r[0]) / len(r)))
     air = ~ground
     if air.any():
-        idx = np.flatnonzero(air)
-        runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-        for r in runs:
+        for r in _runs(air):
             i0, i1 = r[0] - 1, r[-1] + 1
             if i0 < 0 or i1 >= n:
                 continue                                                   # (never planned) keep floor contact
@@ -477,12 +500,92 @@ def _translation(posed: _Posed, fps: float, v_air: np.ndarray, start_xz: np.ndar
     return np.stack([xz[:, 0], y, xz[:, 1]], axis=1)
 
 
+def _align(u: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) smallest rotations taking directions ``u`` onto ``t`` (both (n, 3), any length)."""
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    t = t / np.linalg.norm(t, axis=-1, keepdims=True)
+    k = np.cross(u, t)
+    c = (u * t).sum(-1)
+    kx = np.zeros(u.shape[:-1] + (3, 3))
+    kx[..., 0, 1], kx[..., 0, 2], kx[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
+    kx -= np.swapaxes(kx, -1, -2)
+    return np.eye(3) + kx + kx @ kx / (1.0 + np.maximum(c, -0.999))[..., None, None]
+
+
+_LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))   # hip, knee, ankle, foot joints of the left and right leg
+_RELEASE = 0.12                           # cycle fraction after toe-off over which the IK fades out
+
+
+def _hold_trailing(posed: _Posed, transl: np.ndarray, rest: np.ndarray) -> _Posed:
+    """Two-bone IK on the trailing leg in double support: its knee bends and its hip turns so the
+    foot (joint 10/11) stays where it was when the other foot came down; after toe-off the
+    correction fades out over the start of the swing. Returns the re-posed motion (FK redone)."""
+    rot, joints = posed.rotmats.copy(), posed.joints.copy()
+    n = rot.shape[0]
+    changed = False
+    for k, (hip, knee, ankle, foot) in enumerate(_LEGS):
+        hold = posed.trailing[:, k]
+        if not hold.any():
+            continue
+        changed = True
+        start = np.zeros(n, bool)
+        start[0] = hold[0]
+        start[1:] = hold[1:] & ~hold[:-1]
+        first = np.maximum.accumulate(np.where(start, np.arange(n), 0))
+        ball = posed.joints[:, foot] + transl                              # world foot joints now
+        target_ball = ball[first]
+        idx = np.flatnonzero(hold)
+        r0, r_h, r_f = rot[idx, 0], rot[idx, hip], posed.feet[idx, k]
+        target = target_ball[idx] - np.einsum("nij,j->ni", r_f, rest[foot] - rest[ankle])
+        hip_w = posed.joints[idx, hip] + transl[idx]
+        t = np.einsum("nji,nj->ni", r0, target - hip_w)                    # in the pelvis frame
+        b1, b2 = rest[knee] - rest[hip], rest[ankle] - rest[knee]
+        a_ = b1[1] * b2[1] + b1[2] * b2[2]
+        b_ = b1[2] * b2[1] - b1[1] * b2[2]
+        c_ = 0.5 * ((t ** 2).sum(-1) - b1 @ b1 - b2 @ b2) - b1[0] * b2[0]
+        kappa = np.arctan2(b_, a_) + np.arccos(np.clip(c_ / math.hypot(a_, b_), -1.0, 1.0))
+        kappa = np.clip(kappa, 0.0, 150 * _DEG)
+        leg = b1 + np.einsum("nij,j->ni", _rx(kappa), b2)
+        new_h = _align(np.einsum("nij,nj->ni", r_h, leg), t) @ r_h
+        # correction as (hip rotation, knee angle) deltas, to fade out after toe-off
+        d_hip = np.zeros((n, 3, 3)) + np.eye(3)
+        d_knee = np.zeros(n)
+        d_hip[idx] = new_h @ np.swapaxes(r_h, -1, -2)
+        old_k = np.arctan2(rot[idx, knee, 2, 1], rot[idx, knee, 1, 1])
+        d_knee[idx] = kappa - old_k
+        last = np.maximum.accumulate(np.where(hold, np.arange(n), -1))
+        p = posed.phase[:, k]
+        fade = np.where(hold, 1.0, 0.0)
+        after = ~hold & (last >= 0) & ~posed.contact[:, k] & (p >= posed.stance) \
+            & (p < posed.stance + _RELEASE) & (np.arange(n) - last < n)
+        fade[after] = 1.0 - _smoothstep((p[after] - posed.stance[after]) / _RELEASE)
+        sel = np.flatnonzero(fade > 0)
+        src = np.where(hold, np.arange(n), np.maximum(last, 0))[sel]
+        dh = mat_to_aa(torch.from_numpy(d_hip[src])).numpy() * fade[sel, None]
+        rot[sel, hip] = aa_to_mat(torch.from_numpy(dh)).numpy() @ rot[sel, hip]
+        kap = np.arctan2(rot[sel, knee, 2, 1], rot[sel, knee, 1, 1]) + d_knee[src] * fade[sel]
+        rot[sel, knee] = _rx(kap)
+        g_hip = rot[sel, 0] @ rot[sel, hip]
+        g_knee = g_hip @ rot[sel, knee]
+        rot[sel, ankle] = np.swapaxes(g_knee, -1, -2) @ posed.feet[sel, k]
+        # re-pose this leg only (the rest of the body is unchanged)
+        joints[sel, knee] = joints[sel, hip] + np.einsum("nij,j->ni", g_hip, rest[knee] - rest[hip])
+        joints[sel, ankle] = joints[sel, knee] + np.einsum("nij,j->ni", g_knee, rest[ankle] - rest[knee])
+        joints[sel, foot] = joints[sel, ankle] + np.einsum("nij,j->ni", posed.feet[sel, k], rest[foot] - rest[ankle])
+    if not changed:
+        return posed
+    yaw = np.arctan2(posed.feet[:, :, 0, 2], posed.feet[:, :, 2, 2])      # yaw of each foot's forward axis
+    soles = _soles(joints, posed.feet, yaw, _sole_offsets(rest))
+    return _Posed(rot, joints, posed.feet, soles, posed.contact, posed.weight, posed.trailing, posed.phase,
+                  posed.stance)
+
+
 # --------------------------------------------------------------------------------------------
 # Stride calibration: how far one gait cycle carries the body, per amplitude and walk/run blend
 
-_A_GRID = np.linspace(0.0, 2.0, 21)
-_G_GRID = np.linspace(0.0, 1.0, 5)
-_CAL_SAMPLES = 96
+_A_GRID = np.linspace(0.0, 2.0, 13)
+_G_GRID = np.linspace(0.0, 1.0, 3)
+_CAL_SAMPLES = 72
 
 
 def _calibrate(rest: np.ndarray, style: _Style) -> np.ndarray:
@@ -496,9 +599,9 @@ def _calibrate(rest: np.ndarray, style: _Style) -> np.ndarray:
     pin = posed.joints[:, (10, 11), 2].reshape(ng, na, m, 2)               # forward (+z) of each foot
     wt = posed.weight.reshape(ng, na, m, 2)
     gr = posed.contact.any(1).reshape(ng, na, m)
-    w = 0.5 * (wt[:, :, 1:] + wt[:, :, :-1])
+    w = wt[:, :, 1:]
     dz = -(w * (pin[:, :, 1:] - pin[:, :, :-1])).sum(-1)
-    dz = np.where(gr[:, :, 1:] & gr[:, :, :-1], dz, 0.0)
+    dz = np.where(gr[:, :, 1:] & gr[:, :, :-1], dz, 0.0)          # stance only: flights go at the set speed
     dist = np.maximum(dz.sum(-1), 0.0)
     dist[:, 0] = 0.0
     return np.maximum.accumulate(dist + 1e-6 * np.arange(na), axis=1)      # strictly increasing in amp
@@ -551,9 +654,9 @@ def _fit(items: list[tuple], seconds: float, min_flex: float = 2.5) -> list[tupl
             items.pop(optional[-1])
             continue
         break
-    if rest < 0:  # only fixed items left and too long: shrink them all
+    if rest < 0:  # only required items left and still too long: shrink the fixed ones, drop the rest
         scale = seconds / fixed
-        return [(it[0], it[1] * scale, it[3]) for it in items]
+        return [(it[0], it[1] * scale, it[3]) for it in items if it[1] is not None]
     return [(it[0], it[1] if it[1] is not None else rest * it[2] / wsum, it[3]) for it in items]
 
 
@@ -593,7 +696,7 @@ def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
                  ("walk", None, 0.5, {"speed": float(rng.uniform(0.6, 1.0)), "yaw_rate": turn(0, 30)}, True),
                  ("idle", None, 1.0, {}, True)]
     elif kind == "jump":
-        items = [idle(1.0, 1.5), jump()]
+        items = [idle(0.6, 1.2), jump()]
         total = sum(it[1] for it in items)
         while True:
             gap, nxt = idle(0.8, 1.6), jump(optional=True)
@@ -734,8 +837,8 @@ def generate_sequence(kind: str, seconds: float, fps: float, betas: np.ndarray, 
     """
     if kind not in KINDS:
         raise ValueError(f"unknown synthetic sequence kind {kind!r}; known: {', '.join(KINDS)}")
-    if seconds <= 0 or fps <= 0:
-        raise ValueError(f"seconds and fps must be positive (got {seconds}, {fps})")
+    if not seconds >= MIN_SECONDS or not fps > 0:
+        raise ValueError(f"a synthetic clip needs seconds >= {MIN_SECONDS:g} and fps > 0 (got {seconds}, {fps})")
     body = body if body is not None else MannequinBody()
     betas = np.asarray(betas, dtype=np.float64).reshape(-1)
     if betas.shape[0] < NUM_BETAS:
@@ -755,6 +858,9 @@ def generate_sequence(kind: str, seconds: float, fps: float, betas: np.ndarray, 
     posed = _pose(ctrl, style, rest)
     start = rng.uniform(-0.5, 0.5, 2)
     transl = _translation(posed, fps, ctrl.v_air, start)
+    posed = _hold_trailing(posed, transl, rest)
+    # the re-posed trailing/swing leg must not dip below the floor: lift where needed (vertical only)
+    transl[:, 1] += np.maximum(0.0, -(posed.soles[..., 1].min(axis=(1, 2)) + transl[:, 1]))
     aa = mat_to_aa(torch.from_numpy(posed.rotmats)).numpy()                # (T, 22, 3)
     return SyntheticSequence(kind=kind, fps=float(fps), betas=betas, transl=transl, root_orient=aa[:, 0],
                              body_pose=aa[:, 1:], segments=segs)
@@ -779,8 +885,10 @@ def amass_arrays(seq: SyntheticSequence, body: BodyModel | None = None) -> dict[
     }
 
 
-def _resolve_sizes(num_sequences_per_subset: dict[str, int] | str | SyntheticProfile,
+def _resolve_sizes(num_sequences_per_subset: dict[str, int] | int | str | SyntheticProfile,
                    seconds: float | tuple[float, float] | None) -> tuple[dict[str, int], tuple[float, float], int]:
+    if isinstance(num_sequences_per_subset, (int, np.integer)) and not isinstance(num_sequences_per_subset, bool):
+        num_sequences_per_subset = {s: int(num_sequences_per_subset) for s in TRAIN_SUBSETS + TEST_SUBSETS}
     if isinstance(num_sequences_per_subset, str):
         if num_sequences_per_subset not in PROFILES:
             raise ValueError(f"unknown synthetic profile {num_sequences_per_subset!r}; known: {', '.join(PROFILES)}")
@@ -792,8 +900,8 @@ def _resolve_sizes(num_sequences_per_subset: dict[str, int] | str | SyntheticPro
         sizes, secs, subjects = dict(num_sequences_per_subset), (20.0, 30.0), 4
     if seconds is not None:
         secs = (float(seconds), float(seconds)) if np.isscalar(seconds) else (float(seconds[0]), float(seconds[1]))
-    if secs[0] <= 0 or secs[1] < secs[0]:
-        raise ValueError(f"seconds must be positive and (min, max) ordered, got {secs}")
+    if secs[0] < MIN_SECONDS or secs[1] < secs[0]:
+        raise ValueError(f"seconds must be >= {MIN_SECONDS:g} and (min, max) ordered, got {secs}")
     for name, k in sizes.items():
         if int(k) < 0 or "/" in name or name in ("", ".", ".."):
             raise ValueError(f"bad subset entry {name!r}: {k}")
@@ -801,16 +909,18 @@ def _resolve_sizes(num_sequences_per_subset: dict[str, int] | str | SyntheticPro
 
 
 def generate_dataset(out_dir: str | Path,
-                     num_sequences_per_subset: dict[str, int] | str | SyntheticProfile = "cpu",
+                     num_sequences_per_subset: dict[str, int] | int | str | SyntheticProfile = "cpu",
                      seconds: float | tuple[float, float] | None = None, seed: int = 0,
                      fps: float | Sequence[float] = FRAME_RATES, kinds: Sequence[str] | None = None,
-                     body: BodyModel | None = None, subjects: int | None = None) -> dict:
+                     body: BodyModel | None = None, subjects: int | None = None, compress: bool = True) -> dict:
     """Write the synthetic AMASS-layout dataset under ``out_dir`` (replaced atomically); return the manifest.
 
-    ``num_sequences_per_subset``: a profile name (``smoke``, ``cpu``), a ``SyntheticProfile`` or a
-    ``{subset: count}`` dict. ``seconds``: per-sequence length, one value or a (min, max) range
+    ``num_sequences_per_subset``: a profile name (``smoke``, ``cpu``), a ``SyntheticProfile``, a
+    ``{subset: count}`` dict, or one count for each of ``TRAIN_SUBSETS + TEST_SUBSETS``. ``seconds``: per-sequence length, one value or a (min, max) range
     (default: the profile's). ``fps``: one rate, or rates dealt to the files in turn (default 30,
     60, 100, 120). ``kinds``: the sequence kinds dealt in turn (default all of ``KINDS``).
+    ``subjects``: subjects per subset (default: the profile's). ``compress``: zip-deflate the npz
+    members (about 5x smaller, since hands/jaw/eyes are zeros; ``np.load`` reads both).
     Sequence i of the whole dataset has kind ``kinds[i % len(kinds)]``; the same seed gives the same
     arrays.
     """
@@ -843,7 +953,7 @@ def generate_dataset(out_dir: str | Path,
                 subject = f"subject_{subj + 1:02d}"
                 rel = Path(subset) / subject / f"{kind}_{i:02d}_stageii.npz"
                 (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-                np.savez(tmp / rel, **amass_arrays(seq, body))
+                (np.savez_compressed if compress else np.savez)(tmp / rel, **amass_arrays(seq, body))
                 files.append({
                     "path": rel.as_posix(), "subset": subset, "subject": subject, "kind": kind,
                     "fps": rate, "frames": seq.num_frames, "seconds": seq.num_frames / rate,

@@ -1,0 +1,56 @@
+"""`dvc repro` end to end with profile=smoke on a temporary copy of the repository."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def sh(cmd: list[str], cwd: Path, timeout: int = 900) -> str:
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}", "OMP_NUM_THREADS": "1",
+           "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true", "PYTHONPATH": str(cwd / "src")}
+    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, f"{' '.join(cmd)} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
+    return out.stdout
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the tracked (and untracked, not ignored) files, as a fresh git repo, profile smoke."""
+    dst = tmp_path_factory.mktemp("repo")
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for f in files:
+        if (ROOT / f).is_file():
+            (dst / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / f, dst / f)
+    for stale in ("dvc.lock",):
+        (dst / stale).unlink(missing_ok=True)
+    params = yaml.safe_load((dst / "params.yaml").read_text())
+    params["profile"] = "smoke"
+    (dst / "params.yaml").write_text(yaml.safe_dump(params))
+    sh(["git", "init", "-q"], dst)
+    return dst
+
+
+def test_dvc_repro_smoke_then_noop(repo):
+    sh(["dvc", "repro"], repo, timeout=1800)
+    report = yaml.safe_load((repo / "reports/data/data_report.json").read_text())
+    assert report["accepted"] > 0 and report["frames"]["test"] > 0 and report["rejected_count"] == 0
+    assert "synthetic" in report["data"]
+    for variant in ("incontext_15f", "adaln_15f", "incontext_8f"):
+        assert (repo / f"models/{variant}/model.ckpt").exists()
+        assert (repo / f"reports/pretrain/{variant}/metrics.json").exists()
+    assert (repo / "mlflow.db").exists()
+    again = sh(["dvc", "repro"], repo)
+    assert "Running stage" not in again, again
+    metrics = sh(["dvc", "metrics", "show"], repo)
+    assert "incontext_15f" in metrics and "accepted" in metrics
