@@ -42,6 +42,8 @@ stages:
       incontext_15f: {model: incontext, horizon: 15}
       adaln_15f: {model: adaln, horizon: 15}
       incontext_8f: {model: incontext, horizon: 8}
+      dip: {model: dip, horizon: 15}      # baselines: window sizes come from conf/model/<model>.yaml
+      dart: {model: dart, horizon: 15}
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}

@@ -1,6 +1,8 @@
 """DVC stage `pretrain@<variant>`: train a denoiser on the prepared store (SPEC §4).
 
 Also the sweep entry point: `python pipelines/pretrain.py -m model=incontext,adaln data.horizon=8,15`.
+The baselines of SPEC §9 train here too (`model=dip`, `model=dart`): their windows come from the
+model's `history` + `future` (conf/model/{dip,dart}.yaml), not from `data.horizon`.
 """
 from __future__ import annotations
 
@@ -18,19 +20,24 @@ from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 
 from primal.io_utils import atomic_path, write_json  # noqa: E402
 from primal.report.curves import plot_loss_curve  # noqa: E402
+from primal.models.baselines import BASELINE_KINDS  # noqa: E402
 from primal.train.data_module import WindowDataModule  # noqa: E402
-from primal.train.module import MotorModule  # noqa: E402
+from primal.train.module import module_class  # noqa: E402
 
 
 def module_kwargs(cfg: DictConfig) -> dict:
     t = cfg.train
-    model = {**OmegaConf.to_container(cfg.model, resolve=True), "horizon": cfg.data.horizon,
-             "num_timesteps": cfg.diffusion.num_timesteps}
+    model = OmegaConf.to_container(cfg.model, resolve=True)
+    model.pop("by_profile", None)  # the baselines' per-profile table, already resolved into their keys
+    if model["kind"] not in BASELINE_KINDS:  # PRIMAL's horizon; a baseline's windows are history + future
+        model["horizon"] = cfg.data.horizon
+    # a baseline declares its own (short) diffusion chain; PRIMAL's models use the diffusion group
+    model["num_timesteps"] = model.get("num_timesteps", cfg.diffusion.num_timesteps)
     train = {"lr": t.lr, "adam_betas": list(t.adam_betas), "weight_decay": t.weight_decay,
              "max_steps": t.max_steps, "ema_decay": t.ema_decay, "ema_start_frac": t.ema_start_frac,
              "shape_noise": cfg.data.shape_noise, "loss": dict(t.loss), "seed": cfg.seed,
              "vel_scale": 30.0 if cfg.data.vel_unit == "m/s" else 1.0,
-             "num_timesteps": cfg.diffusion.num_timesteps}
+             "num_timesteps": model["num_timesteps"]}
     body = {"kind": cfg.body.kind, "model_path": cfg.body.model_path, "num_betas": cfg.body.num_betas}
     return {"model": model, "train": train, "body": body}
 
@@ -56,8 +63,8 @@ def main(cfg: DictConfig) -> float:
             deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir),
             max_epochs=-1, callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.ckpt_every,
                                                      save_last=True, save_top_k=-1, filename="{step}")])
-        module = MotorModule(**module_kwargs(cfg))
-        data = WindowDataModule(str(ROOT / cfg.data.store_dir), cfg.data.horizon, t.batch_size,
+        module = module_class(cfg.model.kind)(**module_kwargs(cfg))
+        data = WindowDataModule(str(ROOT / cfg.data.store_dir), module.window_states, t.batch_size,
                                 t.max_steps, cfg.seed, t.num_workers)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
         if trainer.global_rank != 0:

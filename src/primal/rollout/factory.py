@@ -1,33 +1,42 @@
 """Checkpoint -> ready-to-run motion generator: the one entry point for CLI, protocols, benchmarks."""
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import torch
 
-from primal.diffusion.sampler import DDPMSampler
-from primal.diffusion.schedule import NoiseSchedule
 from primal.rollout.generator import Rollout, RolloutConfig
 
 
 def load_generator(checkpoint: str, device: str = "cpu", num_steps: int | None = None, ema: bool = True,
                    spacing: str = "trailing", **rollout_overrides) -> Rollout:
-    """A :class:`Rollout` over a trained checkpoint (EMA weights by default).
+    """A :class:`Rollout` over a trained checkpoint (EMA weights by default) of any model kind.
 
     ``rollout_overrides`` set :class:`RolloutConfig` fields (``snap=False``, ...). The rollout needs
-    ``required_frames`` (= 2) initial world frames per sequence.
+    ``generator.required_frames`` initial world frames per sequence: 2 for PRIMAL's models,
+    history + 1 for the baselines (SPEC §9). ``num_steps`` defaults to the model's T; the
+    baselines are defined by their own short chains (T = 10), so a larger ``num_steps`` (e.g. the
+    50 steps of PRIMAL's evaluation) is capped at their T with a warning.
     """
-    from primal.train.module import MotorModule
+    from primal.models.baselines import BASELINE_KINDS
+    from primal.train.module import load_module
 
-    module = MotorModule.load_from_checkpoint(checkpoint, map_location=device)
+    module = load_module(checkpoint, map_location=device)
     model = module.denoiser(ema).to(device)
     train = module.hparams["train"]
-    cfg = RolloutConfig(num_steps=num_steps or train.get("num_timesteps", 50),
-                        vel_scale=train.get("vel_scale", 1.0))
+    T = train.get("num_timesteps", 50)
+    steps = num_steps or T
+    kind = module.hparams["model"].get("kind")
+    if kind in BASELINE_KINDS and steps > T:
+        warnings.warn(f"{checkpoint}: the {kind} baseline samples at most its {T} trained steps; "
+                      f"num_steps={steps} capped at {T}", stacklevel=2)
+        steps = T
+    cfg = RolloutConfig(num_steps=steps, vel_scale=train.get("vel_scale", 1.0))
     cfg = replace(cfg, **rollout_overrides)
-    sampler = DDPMSampler(NoiseSchedule(train.get("num_timesteps", 50)), spacing=spacing)
-    rollout = Rollout(model, sampler, module.body.to(device), cfg)
+    rollout = Rollout(model, module.make_sampler(spacing), module.body.to(device), cfg)
     rollout.checkpoint = checkpoint
+    rollout.kind = kind
     return rollout
 
 

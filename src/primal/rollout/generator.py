@@ -1,27 +1,47 @@
-"""The one batched autoregressive rollout (SPEC §5): every use case (evaluation, impulses, CBG,
-adaptors through ``conditioner``) goes through :meth:`Rollout.segments`.
+"""The one batched autoregressive rollout (SPEC §5, §9): every use case (evaluation, impulses, CBG,
+adaptors through ``conditioner``, the DiP- and DART-style baselines) goes through
+:meth:`Rollout.segments`.
+
+A model declares how it is conditioned and what it returns (the defaults are PRIMAL's):
+  ``history`` H (default 1)    clean states it is conditioned on: the last H world frames, all in
+                               the canonical frame of the LAST of them (the seed). H = 1: the
+                               condition is the seed state (B, D); H > 1: the history (B, H, D).
+  ``horizon`` N                states the sampler returns per segment.
+  ``includes_seed`` (True)     whether the returned state 0 re-predicts the seed (PRIMAL: the 15
+                               states start at the seed) or all N states are new frames that follow
+                               the seed (the baselines: DiP's N future frames, DART's 8).
+So ``required_frames`` = H + 1 initial world frames (H history frames, plus one for the last one's
+velocity) and a segment covers the timeline from the seed: L = N states with the seed included,
+L = N + 1 states (the seed prepended) otherwise; it adds L - 1 frames.
 
 Procedure, per batch of B sequences:
 
-0. Start from two world frames (transl, local rotations) and betas; shift the translation so the
-   lowest FK joint of those two frames is ``cfg.initial_height`` above the floor. The first seed is
-   frame 0 with joints J0 and velocity (J1 - J0) (x ``vel_scale``).
-1. Per segment: the canonical frame is set by the seed's world joints; the seed state =
-   (canonical params, joints, velocities); its joint channel is FK of its params when
-   ``reproject``. The impulse is added on the first segment only; the guidance target of this
+0. Start from H + 1 world frames (transl, local rotations) and betas; shift the translation so the
+   lowest FK joint of those frames is ``cfg.initial_height`` above the floor. The first history is
+   frames 0..H-1 with joints J_i and velocities (J_{i+1} - J_i) (x ``vel_scale``); its last frame
+   (frame H-1; frame 0 for PRIMAL) is the first seed.
+1. Per segment: the canonical frame is set by the seed's world joints; the history states =
+   (canonical params, joints, velocities); their joint channel is FK of their params when
+   ``reproject``. The impulse is added on the first segment only, to every history state (for
+   PRIMAL: the seed; for the baselines: all H frames, SPEC §8); the guidance target of this
    segment (``guidance_schedule``) is re-expressed in this frame.
-2. K denoising steps: ``sampler.sample(model, seed, K, generator=, guidance=)`` -> (B, N, D).
-3. Post-process (each switchable): snap to the ground (1 cm above the world floor, i.e.
-   ``snap_height - origin_y`` in canonical coordinates), then inertialize into the seed.
-4. Map back to the world (frame rotation and origin; pelvis-aware translation); yield states
-   0..N-2 (14 new frames for N = 15); state N-1 becomes the next seed, kept in world coordinates
-   (params, joints: FK when ``reproject`` else the predicted channel, velocity: the predicted
-   channel) and re-canonicalized into its own frame by step 1.
+2. K denoising steps: ``sampler.sample(model, condition, K, generator=, guidance=)`` -> (B, N, D).
+3. Post-process (each switchable): snap the N returned states to the ground (1 cm above the world
+   floor, i.e. ``snap_height - origin_y`` in canonical coordinates), then, when the model
+   re-predicts the seed, inertialize into it (a model whose states all follow the seed has no
+   offset to blend: its history conditioning is what keeps the boundary continuous).
+4. Map back to the world (frame rotation and origin; pelvis-aware translation); yield the
+   segment's states 0..L-2 (14 new frames for PRIMAL's N = 15: the seed and 13 more; the seed and
+   N - 1 more for the baselines); state L-1 becomes the next seed. The last H states of the
+   timeline (params, joints: FK when ``reproject`` else the predicted channel, velocity: the
+   predicted channel) are kept in world coordinates as the next history and re-canonicalized
+   into the new seed's frame by step 1.
 
-Memory is constant in the rollout length: only the seed crosses segments; :meth:`generate` adds
-the preallocated output buffer of exactly ``num_frames`` frames. Outputs: world translation
-(B, n, 3), local rotations with a world root (B, n, 22, 3, 3) (or axis-angle (B, n, 22, 3)),
-and world joints (B, n, 22, 3) = FK of the output params (or the mapped joint channel).
+Memory is constant in the rollout length: only the history crosses segments; :meth:`generate` adds
+the preallocated output buffer of exactly ``num_frames`` frames. Outputs start at the first seed
+(input frame H-1): world translation (B, n, 3), local rotations with a world root
+(B, n, 22, 3, 3) (or axis-angle (B, n, 22, 3)), and world joints (B, n, 22, 3) = FK of the output
+params (or the mapped joint channel).
 """
 from __future__ import annotations
 
@@ -51,9 +71,9 @@ class RolloutConfig:
     num_steps: int = 50              # K denoising steps per segment
     reproject: bool = True           # next seed's joints = FK of its params (else predicted joints)
     snap: bool = True                # ground snapping of each segment
-    inertialize: bool = True         # inertialization blending into the seed
+    inertialize: bool = True         # inertialization blending into the seed (models that re-predict it)
     snap_height: float = 0.01        # lowest FK joint of a snapped segment (m)
-    initial_height: float | None = 0.01  # lowest joint of the two input frames (None: no shift)
+    initial_height: float | None = 0.01  # lowest joint of the input frames (None: no shift)
     inertial_w: float = 10.0         # decay rate w of the inertialization (1/s)
     vel_scale: float = 1.0           # state velocity unit: 1 = m/frame (released), 30 = m/s
     fps: float = FPS
@@ -87,17 +107,23 @@ class SegmentTiming:
 
 @dataclass
 class Segment:
-    """World-frame output of one segment: frames ``start .. start + n - 1`` of the rollout."""
+    """World-frame output of one segment: frames ``start .. start + n - 1`` of the rollout.
+
+    ``states`` is the segment from its seed on (L states; for a model that does not re-predict
+    the seed, the seed followed by the N returned states); ``history`` the H canonical states the
+    model was conditioned on (the seed is its last).
+    """
 
     index: int
     start: int
     transl: torch.Tensor      # (B, n, 3)
     rotations: torch.Tensor   # (B, n, 22, 3, 3) or (B, n, 22, 3); root in world, body local
     joints: torch.Tensor      # (B, n, 22, 3)
-    states: torch.Tensor      # (B, N, D) post-processed canonical states of the segment
-    seed: torch.Tensor        # (B, D) canonical seed given to the sampler (impulse included)
+    states: torch.Tensor      # (B, L, D) post-processed canonical states of the segment, seed first
+    seed: torch.Tensor        # (B, D) canonical seed (the last history state; impulse included)
     frame: cn.Frame           # the segment's canonical frame (rot (B, 3, 3), origin (B, 3))
     timing: SegmentTiming
+    history: torch.Tensor | None = None  # (B, H, D) canonical history given to the sampler
 
     @property
     def num_frames(self) -> int:
@@ -120,11 +146,11 @@ def _sync(device: torch.device) -> None:
 class Rollout:
     """Autoregressive generator: ``Rollout(model, sampler, body, cfg).generate(...)``.
 
-    model: ``model(x_t (B, N, D), t (B,), seed (B, D)) -> x0_hat`` with ``model.horizon`` = N.
-    sampler: ``sampler.sample(model, seed, num_steps, generator=None, guidance=None) -> (B, N, D)``.
+    model: ``model(x_t (B, N, D), t (B,), condition) -> x0_hat`` with ``model.horizon`` = N and the
+    optional ``history`` / ``includes_seed`` attributes of the module docstring; condition = the
+    seed (B, D) when ``history`` is 1, else the history (B, H, D).
+    sampler: ``sampler.sample(model, condition, num_steps, generator=None, guidance=None) -> (B, N, D)``.
     """
-
-    required_frames = 2  # initial world frames per sequence (the seed and its velocity)
 
     def __init__(self, model, sampler, body: BodyModel, cfg: RolloutConfig | None = None,
                  layout: StateLayout = LAYOUT) -> None:
@@ -132,12 +158,22 @@ class Rollout:
         self.cfg = cfg or RolloutConfig()
         self.layout = layout
         self.horizon = int(getattr(model, "horizon", 15))
-        if self.horizon < 2:
-            raise ValueError(f"model.horizon must be >= 2 (seed + new states), got {self.horizon}")
+        self.history = int(getattr(model, "history", 1))
+        self.includes_seed = bool(getattr(model, "includes_seed", True))
+        if self.history < 1:
+            raise ValueError(f"model.history must be >= 1, got {self.history}")
+        if self.horizon < (2 if self.includes_seed else 1):
+            raise ValueError(f"model.horizon must be >= {2 if self.includes_seed else 1} "
+                             f"({'seed + new states' if self.includes_seed else 'new states'}), got {self.horizon}")
+
+    @property
+    def required_frames(self) -> int:
+        """Initial world frames per sequence: the H history frames and one more for the last velocity."""
+        return self.history + 1
 
     @property
     def frames_per_segment(self) -> int:
-        return self.horizon - 1
+        return self.horizon - 1 if self.includes_seed else self.horizon
 
     def num_segments(self, num_frames: int) -> int:
         return -(-num_frames // self.frames_per_segment)
@@ -147,18 +183,18 @@ class Rollout:
         b = betas.reshape(betas.shape[0], *([1] * (transl.dim() - 2)), betas.shape[-1])
         return self.body.joints_from_rotmats(b, transl, rotmats)
 
-    def _canonical_seed(self, transl, rotmats, joints, vels, pelvis, betas):
-        """World seed (B, ...) -> (frame, canonical seed state (B, D))."""
+    def _canonical_history(self, transl, rotmats, joints, vels, pelvis, betas):
+        """World history (B, H, ...) -> (frame of its last state, canonical history states (B, H, D))."""
         lay = self.layout
-        frame = cn.canonical_frame(joints)
-        c_transl = cn.transl_to_canonical(transl, pelvis, frame)
-        c_root = cn.rotations_to_canonical(rotmats[:, 0], frame)
-        c_rot = torch.cat([c_root[:, None], rotmats[:, 1:]], dim=1)  # (B, 22, 3, 3)
-        seed = lay.pack(c_transl, mat_to_6d(c_rot), cn.points_to_canonical(joints, frame),
+        frame = cn.canonical_frame(joints[:, -1])
+        c_transl = cn.transl_to_canonical(transl, pelvis, frame)  # (B, H, 3)
+        c_root = cn.rotations_to_canonical(rotmats[:, :, 0], frame)  # (B, H, 3, 3)
+        c_rot = torch.cat([c_root[:, :, None], rotmats[:, :, 1:]], dim=2)  # (B, H, 22, 3, 3)
+        hist = lay.pack(c_transl, mat_to_6d(c_rot), cn.points_to_canonical(joints, frame),
                         cn.vectors_to_canonical(vels, frame))
         if self.cfg.reproject:
-            seed = reproject_seed(seed, self.body, betas, lay)
-        return frame, seed
+            hist = reproject_seed(hist, self.body, betas, lay)
+        return frame, hist
 
     @staticmethod
     def _check_finite(x: torch.Tensor, what: str, segment: int, start: int, n: int) -> None:
@@ -188,8 +224,9 @@ class Rollout:
                  guidance_schedule=None, conditioner: Callable | None = None) -> Iterator[Segment]:
         """Yield world-frame segments until ``num_frames`` frames were produced (last one truncated).
 
-        init_transl (B, 2, 3), init_rotmats (B, 2, 22, 3, 3) world (root in world, body local),
-        betas (B, K). ``impulse``: Impulse, per-sequence list, or None (first segment only).
+        init_transl (B, H+1, 3), init_rotmats (B, H+1, 22, 3, 3) world (root in world, body local),
+        H + 1 = ``required_frames``; betas (B, K). ``impulse``: Impulse, per-sequence list, or None
+        (first segment only, added to every history state).
         ``guidance_schedule``: None, a GuidanceTarget / Guidance for every segment, or a callable
         ``(segment_index, start_frame) -> GuidanceTarget | Guidance | None``. ``conditioner``:
         optional ``(model, frame, segment_index) -> model`` for per-segment conditions (e.g. a
@@ -198,9 +235,9 @@ class Rollout:
         cfg, lay = self.cfg, self.layout
         if num_frames < 1:
             raise ValueError(f"num_frames must be >= 1, got {num_frames}")
-        b = init_transl.shape[0]
-        if init_transl.shape != (b, 2, 3) or init_rotmats.shape != (b, 2, lay.num_joints, 3, 3):
-            raise ValueError(f"expected init_transl (B, 2, 3) and init_rotmats (B, 2, {lay.num_joints}, 3, 3); "
+        b, h, f = init_transl.shape[0], self.history, self.required_frames
+        if init_transl.shape != (b, f, 3) or init_rotmats.shape != (b, f, lay.num_joints, 3, 3):
+            raise ValueError(f"expected init_transl (B, {f}, 3) and init_rotmats (B, {f}, {lay.num_joints}, 3, 3); "
                              f"got {tuple(init_transl.shape)} and {tuple(init_rotmats.shape)}")
         if betas.dim() != 2 or betas.shape[0] != b:
             raise ValueError(f"expected betas (B={b}, K), got {tuple(betas.shape)}")
@@ -209,14 +246,14 @@ class Rollout:
         with torch.no_grad():
             pelvis = self.body.pelvis_rest(betas)  # (B, 3)
             transl = init_transl.clone()
-            joints = self._fk(betas, transl, init_rotmats)  # (B, 2, 22, 3)
+            joints = self._fk(betas, transl, init_rotmats)  # (B, H+1, 22, 3)
             if cfg.initial_height is not None:
                 shift = cfg.initial_height - joints[..., 1].flatten(1).amin(1)  # (B,)
                 transl[..., 1] += shift[:, None]
                 joints[..., 1] += shift[:, None, None]
-            # the seed, kept in world coordinates between segments
-            s_transl, s_rot = transl[:, 0], init_rotmats[:, 0]
-            s_joints, s_vels = joints[:, 0], (joints[:, 1] - joints[:, 0]) * cfg.vel_scale
+            # the history (B, H, ...), kept in world coordinates between segments; its last frame is the seed
+            h_transl, h_rot = transl[:, :h], init_rotmats[:, :h]
+            h_joints, h_vels = joints[:, :h], (joints[:, 1:] - joints[:, :-1]) * cfg.vel_scale
             del transl, joints
 
             for index in range(self.num_segments(num_frames)):
@@ -225,14 +262,17 @@ class Rollout:
                 timing = SegmentTiming()
                 _sync(device)
                 t0 = time.perf_counter()
-                frame, seed = self._canonical_seed(s_transl, s_rot, s_joints, s_vels, pelvis, betas)
+                frame, hist = self._canonical_history(h_transl, h_rot, h_joints, h_vels, pelvis, betas)
                 if index == 0 and impulse is not None:
-                    seed = apply_impulse(seed, impulse, cfg.vel_scale, lay, cfg.fps)
+                    hist = torch.stack([apply_impulse(hist[:, k], impulse, cfg.vel_scale, lay, cfg.fps)
+                                        for k in range(h)], dim=1)
+                seed = hist[:, -1]  # (B, D)
                 guidance = self._guidance(guidance_schedule, index, start, frame)
                 model = conditioner(self.model, frame, index) if conditioner is not None else self.model
                 _sync(device)
                 t1 = time.perf_counter()
-                x = self.sampler.sample(model, seed, cfg.num_steps, generator=generator, guidance=guidance)
+                x = self.sampler.sample(model, seed if h == 1 else hist, cfg.num_steps, generator=generator,
+                                        guidance=guidance)
                 _sync(device)
                 t2 = time.perf_counter()
                 if x.shape != (b, self.horizon, lay.dim):
@@ -242,30 +282,38 @@ class Rollout:
                 if cfg.snap:
                     # the canonical origin sits at the seed's pelvis height: snap to the world floor
                     x = snap_to_ground(x, self.body, betas, cfg.snap_height - frame.origin[:, 1], lay)
-                if cfg.inertialize:
+                if cfg.inertialize and self.includes_seed:
                     x = inertialize(x, seed, cfg.inertial_w, cfg.fps)
                 self._check_finite(x, "post-processed states", index, start, n)
+                x = x if self.includes_seed else torch.cat([seed[:, None], x], dim=1)  # (B, L, D), seed first
 
                 # back to the world
-                w_transl = cn.transl_to_world(lay.get_transl(x), pelvis, frame)  # (B, N, 3)
-                rot = sixd_to_mat(lay.get_rot6d(x))  # (B, N, 22, 3, 3)
+                w_transl = cn.transl_to_world(lay.get_transl(x), pelvis, frame)  # (B, L, 3)
+                rot = sixd_to_mat(lay.get_rot6d(x))  # (B, L, 22, 3, 3)
                 w_rot = torch.cat([cn.rotations_to_world(rot[:, :, :1], frame), rot[:, :, 1:]], dim=2)
-                pred_joints = cn.points_to_world(lay.get_joints(x), frame)  # (B, N, 22, 3)
+                pred_joints = cn.points_to_world(lay.get_joints(x), frame)  # (B, L, 22, 3)
                 fk_joints = self._fk(betas, w_transl, w_rot) if (cfg.output_joints == "fk" or cfg.reproject) else None
                 out_joints = fk_joints if cfg.output_joints == "fk" else pred_joints
                 rot_out = w_rot[:, :n] if cfg.rotations == "rotmat" else mat_to_aa(w_rot[:, :n])
                 self._check_finite(torch.cat([w_transl.flatten(1), w_rot.flatten(1), out_joints.flatten(1)], 1),
                                    "world outputs", index, start, n)
-                # the next seed (state N-1), in world coordinates
-                last = self.horizon - 1
-                s_transl, s_rot = w_transl[:, last], w_rot[:, last]
-                s_joints = fk_joints[:, last] if cfg.reproject else pred_joints[:, last]
-                s_vels = cn.vectors_to_world(lay.get_vels(x[:, last]), frame)
+                # the next history: the last H frames of the timeline (state L-1 is the next seed)
+                length = x.shape[1]
+                k = min(h, length - 1)  # of them from this segment, the rest carried over
+                tail = slice(length - k, length)
+                n_joints = fk_joints[:, tail] if cfg.reproject else pred_joints[:, tail]
+                n_vels = cn.vectors_to_world(lay.get_vels(x[:, tail]), frame)
+                new = (w_transl[:, tail], w_rot[:, tail], n_joints, n_vels)
+                if k < h:
+                    new = tuple(torch.cat([old[:, k - h:], nw], dim=1) for old, nw in
+                                zip((h_transl, h_rot, h_joints, h_vels), new))
+                h_transl, h_rot, h_joints, h_vels = new
                 _sync(device)
                 t3 = time.perf_counter()
                 timing.canonicalize, timing.denoise, timing.postprocess = t1 - t0, t2 - t1, t3 - t2
                 yield Segment(index=index, start=start, transl=w_transl[:, :n], rotations=rot_out,
-                              joints=out_joints[:, :n], states=x, seed=seed, frame=frame, timing=timing)
+                              joints=out_joints[:, :n], states=x, seed=seed, frame=frame, timing=timing,
+                              history=hist)
 
     def generate(self, init_transl: torch.Tensor, init_rotmats: torch.Tensor, betas: torch.Tensor,
                  num_frames: int, generator: torch.Generator | None = None, impulse=None,

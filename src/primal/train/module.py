@@ -1,4 +1,10 @@
-"""Lightning module for pretraining a denoiser (SPEC §4)."""
+"""Lightning module for pretraining a denoiser (SPEC §4).
+
+:class:`MotorModule` trains PRIMAL's denoisers; the baselines of SPEC §9 subclass it
+(:mod:`primal.train.baseline_modules`) and override the hooks ``build_model``, ``window_states``,
+``losses`` and ``make_sampler``. :func:`module_class` / :func:`load_module` pick the class from the
+model ``kind``, so a checkpoint of any of them loads through one call.
+"""
 from __future__ import annotations
 
 import time
@@ -9,6 +15,7 @@ import torch
 
 from primal.body.models import make_body
 from primal.data.dataset import canonical_batch
+from primal.diffusion.sampler import DDPMSampler
 from primal.diffusion.schedule import NoiseSchedule
 from primal.models.factory import DenoiserConfig, build_denoiser
 from primal.train.ema import EMA
@@ -45,12 +52,35 @@ class MotorModule(L.LightningModule):
         self.save_hyperparameters()
         loss = train.pop("loss", {}) if isinstance(train, dict) else {}
         self.cfg = TrainConfig(**{**train, "loss": LossWeights(**loss)})
-        self.model = build_denoiser(DenoiserConfig(**model))
+        self.model = self.build_model(dict(model))
         self.ema = EMA(self.model, self.cfg.ema_decay, int(self.cfg.ema_start_frac * self.cfg.max_steps))
         self.body = make_body(**body)
         self.schedule = NoiseSchedule(self.cfg.num_timesteps)
         self._t_last = None
 
+    # --- hooks the baselines override ----------------------------------------------------------
+    def build_model(self, model: dict) -> torch.nn.Module:
+        return build_denoiser(DenoiserConfig(**model))
+
+    @property
+    def window_states(self) -> int:
+        """Canonical states per training window (the data module loads one frame more)."""
+        return self.model.horizon
+
+    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator) -> dict[str, torch.Tensor]:
+        """Loss terms (``loss`` = their weighted sum) of canonical windows x0 (B, N, D), RNG ``g``."""
+        b = x0.shape[0]
+        t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device)
+        noise = torch.randn(x0.shape, generator=g).to(x0)
+        x_t = self.schedule.add_noise(x0, noise, t)
+        x0_hat = self.model(x_t, t, x0[:, 0])
+        return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
+
+    def make_sampler(self, spacing: str = "trailing"):
+        """The sampler of this model's rollouts (DDPM over the training schedule)."""
+        return DDPMSampler(NoiseSchedule(self.cfg.num_timesteps), spacing=spacing)
+
+    # --- training ----------------------------------------------------------------------------------
     def on_train_batch_start(self, batch, batch_idx) -> None:
         torch.manual_seed(step_seed(self.cfg.seed, self.global_step, self.global_rank))  # dropout
         self._t_last = time.perf_counter()
@@ -58,13 +88,8 @@ class MotorModule(L.LightningModule):
     def training_step(self, batch, batch_idx):
         g = torch.Generator().manual_seed(step_seed(self.cfg.seed, self.global_step, self.global_rank) + 1)
         x0, betas = canonical_batch(batch, self.body, self.cfg.shape_noise, g, vel_scale=self.cfg.vel_scale)
-        b = x0.shape[0]
-        t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device)
-        noise = torch.randn(x0.shape, generator=g).to(x0)
-        x_t = self.schedule.add_noise(x0, noise, t)
-        x0_hat = self.model(x_t, t, x0[:, 0])
-        losses = diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
-        self.log_dict({f"train/{k}": v for k, v in losses.items()}, prog_bar=True, batch_size=b)
+        losses = self.losses(x0, betas, g)
+        self.log_dict({f"train/{k}": v for k, v in losses.items()}, prog_bar=True, batch_size=x0.shape[0])
         return losses["loss"]
 
     def optimizer_step(self, *args, **kwargs) -> None:
@@ -86,9 +111,26 @@ class MotorModule(L.LightningModule):
         return (self.ema.model if ema else self.model).eval()
 
 
+def module_class(kind: str) -> type[MotorModule]:
+    """The Lightning module that trains a model ``kind`` (PRIMAL's denoisers or a baseline)."""
+    from primal.models.baselines import BASELINE_KINDS
+
+    if kind in BASELINE_KINDS:
+        from primal.train.baseline_modules import BASELINE_MODULES
+
+        return BASELINE_MODULES[kind]
+    return MotorModule
+
+
+def load_module(path: str, map_location: str = "cpu") -> MotorModule:
+    """A trained module of the class its checkpoint's model ``kind`` names."""
+    hparams = torch.load(path, map_location="cpu", weights_only=False, mmap=True)["hyper_parameters"]
+    return module_class(hparams["model"].get("kind", "incontext")).load_from_checkpoint(path, map_location=map_location)
+
+
 def load_denoiser(path: str, ema: bool = True, map_location: str = "cpu") -> tuple[torch.nn.Module, dict]:
     """A trained denoiser and its hyper-parameters from a Lightning checkpoint."""
-    module = MotorModule.load_from_checkpoint(path, map_location=map_location)
+    module = load_module(path, map_location=map_location)
     return module.denoiser(ema), dict(module.hparams)
 
 

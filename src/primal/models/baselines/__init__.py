@@ -1,0 +1,87 @@
+"""Baselines with PRIMAL's state representation, data and pretraining stage (SPEC §9).
+
+- ``dip``:  :class:`DiPDenoiser`, diffusion over N future states given M past states
+            (the paper's DiP: M = 20, N = 40, 10 diffusion steps).
+- ``dart``: :class:`DARTModel`, a VAE over primitives of 2 history + 8 future states and a
+            10-step latent diffusion model.
+
+Both declare ``history`` (M), ``horizon`` (the states one rollout segment returns) and
+``includes_seed = False`` for :class:`primal.rollout.generator.Rollout`, which conditions them on
+the last ``history`` world frames in the canonical frame of the last one; training windows hold
+``history + future`` canonical states in that same frame (``history + future + 1`` loaded frames).
+Lightning modules: :mod:`primal.train.baseline_modules`; configs: ``conf/model/{dip,dart}.yaml``.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+
+from torch import nn
+
+from primal.models.baselines.dart import DARTModel, DARTSampler, LatentDenoiser, PrimitiveVAE
+from primal.models.baselines.dip import DiPDenoiser
+from primal.motion.layout import LAYOUT
+
+
+@dataclass
+class DiPConfig:
+    kind: str = "dip"
+    dim_state: int = LAYOUT.dim
+    d_model: int = 256
+    depth: int = 10
+    heads: int = 8
+    ff: int = 2048
+    dropout: float = 0.1
+    history: int = 20  # M past states (DiP: 20)
+    future: int = 40  # N generated states per segment (DiP: 40)
+    num_timesteps: int = 10  # T of DiP's diffusion
+
+
+@dataclass
+class DARTConfig:
+    kind: str = "dart"
+    dim_state: int = LAYOUT.dim
+    d_model: int = 256
+    depth: int = 4  # layers of the VAE encoder, of its decoder and blocks of the latent MLP
+    heads: int = 8
+    ff: int = 1024
+    dropout: float = 0.1
+    history: int = 2
+    future: int = 8
+    latent_tokens: int = 1
+    latent_dim: int = 128
+    num_timesteps: int = 10  # T of the latent diffusion
+    kl_weight: float = 1e-4  # training only: weight of the KL term of the VAE loss
+    latent_weight: float = 1.0  # training only: weight of the latent diffusion loss
+
+
+CONFIGS: dict[str, type] = {"dip": DiPConfig, "dart": DARTConfig}
+BASELINE_KINDS = tuple(CONFIGS)
+TRAINING_KEYS = {"dart": ("kl_weight", "latent_weight")}  # objective settings, not network ones
+
+
+def baseline_config(cfg: Mapping):
+    """The config dataclass of a baseline from a mapping with its ``kind`` (unknown keys: error)."""
+    kind = cfg.get("kind")
+    if kind not in CONFIGS:
+        raise ValueError(f"unknown baseline kind {kind!r}; expected one of {sorted(CONFIGS)}")
+    cls = CONFIGS[kind]
+    known = {f.name for f in fields(cls)}
+    unknown = set(cfg) - known
+    if unknown:
+        raise ValueError(f"unknown {kind} config keys {sorted(unknown)}; expected {sorted(known)}")
+    return cls(**dict(cfg))
+
+
+def build_baseline(cfg: Mapping) -> nn.Module:
+    """The network of a baseline config (a mapping or a config dataclass)."""
+    cfg = cfg if isinstance(cfg, (DiPConfig, DARTConfig)) else baseline_config(cfg)
+    kwargs = asdict(cfg)
+    kind = kwargs.pop("kind")
+    for key in TRAINING_KEYS.get(kind, ()):
+        kwargs.pop(key)
+    return DiPDenoiser(**kwargs) if kind == "dip" else DARTModel(**kwargs)
+
+
+__all__ = ["BASELINE_KINDS", "DARTConfig", "DARTModel", "DARTSampler", "DiPConfig", "DiPDenoiser",
+           "LatentDenoiser", "PrimitiveVAE", "baseline_config", "build_baseline"]

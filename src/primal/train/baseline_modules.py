@@ -1,0 +1,112 @@
+"""Lightning modules of the baselines (SPEC §9), trained by the same pretraining stage.
+
+They reuse :class:`primal.train.module.MotorModule` (data, canonicalization, EMA, optimiser,
+per-step seeding, checkpoints) and override its hooks. A training window holds
+``history + future`` canonical states (``history + future + 1`` loaded frames): the data
+pipeline canonicalizes it in the frame of state 0, :func:`reframe_states` moves it into the frame
+of the last history state (the rollout's seed), then it is split into history and future.
+
+- :class:`DiPModule`: DDPM x0-prediction over the future given the history; PRIMAL's loss
+  (L_simple + L_FK + L_FKV) on the future states.
+- :class:`DARTModule`: the primitive VAE (PRIMAL's loss on the decoded future + ``kl_weight`` KL)
+  and the latent denoiser (MSE to the stop-gradient posterior mean, x0-prediction) in one step.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from primal.body.models import BodyModel
+from primal.body.rotations import mat_to_6d, sixd_to_mat
+from primal.diffusion.sampler import DDPMSampler
+from primal.diffusion.schedule import NoiseSchedule
+from primal.models.baselines import DARTSampler, baseline_config, build_baseline
+from primal.motion import canonical as cn
+from primal.motion.layout import LAYOUT, StateLayout
+from primal.train.losses import diffusion_losses
+from primal.train.module import MotorModule
+
+
+def reframe_states(states: torch.Tensor, betas: torch.Tensor, body: BodyModel, index: int,
+                   layout: StateLayout = LAYOUT) -> torch.Tensor:
+    """States (B, W, D) of a canonical window -> the same states in the canonical frame of state ``index``.
+
+    The frame of state ``index`` is built from its joint channel exactly as the data pipeline and
+    the rollout build frames (:func:`primal.motion.canonical.canonical_frame`), so the result is
+    the window canonicalized at that state. Rigid maps only: translation (pelvis-aware, betas
+    (B, K)), root orientation, joints and velocities change; body rotations do not.
+    """
+    if index == 0:
+        return states
+    frame = cn.canonical_frame(layout.get_joints(states[:, index]))
+    pelvis = body.pelvis_rest(betas)  # (B, 3)
+    transl = cn.transl_to_canonical(layout.get_transl(states), pelvis, frame)  # (B, W, 3)
+    rot6d = layout.get_rot6d(states)  # (B, W, 22, 6)
+    root = mat_to_6d(cn.rotations_to_canonical(sixd_to_mat(rot6d[:, :, 0]), frame))  # (B, W, 6)
+    rot6d = torch.cat([root[:, :, None], rot6d[:, :, 1:]], dim=2)
+    joints = cn.points_to_canonical(layout.get_joints(states), frame)
+    vels = cn.vectors_to_canonical(layout.get_vels(states), frame)
+    return layout.pack(transl, rot6d, joints, vels)
+
+
+class BaselineModule(MotorModule):
+    """Shared parts: the config and network of ``model['kind']``, windows of history + future."""
+
+    def build_model(self, model: dict) -> torch.nn.Module:
+        self.model_cfg = baseline_config(model)
+        return build_baseline(self.model_cfg)
+
+    @property
+    def history(self) -> int:
+        return self.model_cfg.history
+
+    @property
+    def window_states(self) -> int:
+        return self.model_cfg.history + self.model_cfg.future
+
+    def split(self, x0: torch.Tensor, betas: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Window (B, H+F, D) in the frame of state 0 -> history (B, H, D), future (B, F, D), both in
+        the frame of state H-1."""
+        if x0.shape[1] != self.window_states:
+            raise ValueError(f"{self.model_cfg.kind}: expected windows of {self.window_states} states "
+                             f"(history {self.history} + future {self.model_cfg.future}), got {x0.shape[1]}")
+        x = reframe_states(x0, betas, self.body, self.history - 1)
+        return x[:, :self.history], x[:, self.history:]
+
+
+class DiPModule(BaselineModule):
+    """DiP-style: x0_hat(future) = G(x_t, t, history)."""
+
+    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator) -> dict[str, torch.Tensor]:
+        hist, fut = self.split(x0, betas)
+        t = torch.randint(0, self.cfg.num_timesteps, (fut.shape[0],), generator=g).to(self.device)
+        noise = torch.randn(fut.shape, generator=g).to(fut)
+        x0_hat = self.model(self.schedule.add_noise(fut, noise, t), t, hist)
+        return diffusion_losses(x0_hat, fut, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
+
+
+class DARTModule(BaselineModule):
+    """DART-style: VAE over primitives + latent diffusion on the stop-gradient posterior mean."""
+
+    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator) -> dict[str, torch.Tensor]:
+        cfg, net = self.model_cfg, self.model
+        hist, fut = self.split(x0, betas)
+        mu, logvar = net.vae.encode(hist, fut)  # (B, Lz, Dz)
+        eps = torch.randn(mu.shape, generator=g).to(mu)
+        fut_hat = net.vae.decode(mu + torch.exp(0.5 * logvar) * eps, hist)
+        rec = diffusion_losses(fut_hat, fut, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
+        kl = 0.5 * (mu.square() + logvar.exp() - 1.0 - logvar).mean()
+        # latent diffusion p(z | history), x0-prediction on the posterior mean (no gradient into the VAE)
+        z0 = mu.detach()
+        t = torch.randint(0, self.cfg.num_timesteps, (z0.shape[0],), generator=g).to(self.device)
+        noise = torch.randn(z0.shape, generator=g).to(z0)
+        latent = F.mse_loss(net.denoiser(self.schedule.add_noise(z0, noise, t), t, hist), z0)
+        loss = rec["loss"] + cfg.kl_weight * kl + cfg.latent_weight * latent
+        return {"loss": loss, "rec": rec["loss"], "simple": rec["simple"], "fk": rec["fk"], "fkv": rec["fkv"],
+                "kl": kl, "latent": latent, "latent_std": z0.std()}
+
+    def make_sampler(self, spacing: str = "trailing"):
+        return DARTSampler(DDPMSampler(NoiseSchedule(self.cfg.num_timesteps), spacing=spacing))
+
+
+BASELINE_MODULES: dict[str, type[BaselineModule]] = {"dip": DiPModule, "dart": DARTModule}
