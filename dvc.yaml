@@ -73,3 +73,65 @@ stages:
             y: loss
         - reports/pretrain/${key}/loss.png:
             cache: false
+
+  evaluate:
+    foreach: [realism, impulses, cbg]
+    do:
+      cmd: python pipelines/evaluate.py profile=${profile} device=${device} eval.protocol=${item}
+      params: [profile, device]
+      deps:
+        - data/prepared
+        - models/incontext_15f
+        - models/adaln_15f
+        - models/incontext_8f
+        - models/dip
+        - models/dart
+        - reports/data/data_report.json
+        - pipelines/evaluate.py
+        - src/primal/eval
+        - src/primal/rollout
+        - src/primal/models
+        - src/primal/diffusion
+        - src/primal/train
+        - src/primal/body
+        - src/primal/motion
+        - src/primal/data/store.py
+        - src/primal/report/tables.py
+        - conf/eval/default.yaml
+        - conf/profile/${profile}.yaml
+        - conf/control/impulses.yaml
+        - conf/sampler
+      outs:
+        - reports/eval/${item}/per_sequence.csv: {cache: false}
+        - reports/eval/${item}/config.yaml: {cache: false}
+      metrics:
+        - reports/eval/${item}/metrics.json: {cache: false}
+      plots:
+        - reports/eval/${item}/traces.csv: {cache: false, x: frame}
+        - reports/eval/${item}/foot_height.png: {cache: false}
+        - reports/eval/${item}/speed.png: {cache: false}
+        - reports/eval/${item}/metrics.png: {cache: false}
+
+  tables:
+    cmd: python pipelines/tables.py profile=${profile}
+    params: [profile]
+    deps:
+      - reports/eval/realism/metrics.json
+      - reports/eval/impulses/metrics.json
+      - reports/eval/cbg/metrics.json
+      - reports/data/data_report.json
+      - pipelines/tables.py
+      - src/primal/report/tables.py
+      - conf/eval/default.yaml
+    outs:
+      - reports/tables/table1_realism.md: {cache: false}
+      - reports/tables/table1_realism.csv: {cache: false}
+      - reports/tables/table1_realism.tex: {cache: false}
+      - reports/tables/table2_impulses.md: {cache: false}
+      - reports/tables/table2_impulses.csv: {cache: false}
+      - reports/tables/table2_impulses.tex: {cache: false}
+      - reports/tables/cbg_control.md: {cache: false}
+      - reports/tables/cbg_control.csv: {cache: false}
+      - reports/tables/cbg_control.tex: {cache: false}
+    plots:
+      - reports/tables/figures: {cache: false}

@@ -1,0 +1,49 @@
+"""DVC stage `tables`: the paper's tables from the evaluation metric files.
+
+    python pipelines/tables.py profile=cpu
+
+Reads ``reports/eval/{realism,impulses,cbg}/metrics.json`` and the data report; writes
+``reports/tables/{table1_realism,table2_impulses,cbg_control}.{md,csv,tex}`` (our numbers, the
+paper's in adjacent columns, the ground-truth row, a caption with profile / data / checkpoints /
+sampler steps) and ``reports/tables/figures/*_bars.png``; logs them to MLflow.
+"""
+from __future__ import annotations
+
+import json
+
+import hydra
+from omegaconf import DictConfig
+
+from common import ROOT, tracked
+
+from primal.report.tables import TABLE_NAMES, data_label, render_tables  # noqa: E402
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    t = cfg.eval.tables
+    metrics = {}
+    for protocol in t.protocols:
+        path = ROOT / t.eval_dir / protocol / "metrics.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no metrics for protocol {protocol!r} (run `dvc repro evaluate@{protocol}`)")
+        metrics[protocol] = json.loads(path.read_text())
+    data = data_label(ROOT / cfg.eval.data_report)
+    profiles = {m.get("profile") for m in metrics.values()}
+    if len(profiles) > 1:
+        raise ValueError(f"metric files come from different profiles {sorted(map(str, profiles))}: re-run evaluate")
+    profile = profiles.pop() or cfg.profile_name
+    with tracked(cfg, "tables", data=data) as run:
+        paths = render_tables(metrics, ROOT / t.out_dir, data=data, profile=profile,
+                              ard_scale=float(cfg.eval.ard.report_scale))
+        for files in paths.values():
+            for p in files.values():
+                run.log_artifact(p, "tables")
+    for protocol, files in paths.items():
+        print(f"{TABLE_NAMES[protocol]}: " + ", ".join(str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
+                                                   for p in files.values()))
+    print((ROOT / t.out_dir / f"{TABLE_NAMES[next(iter(paths))]}.md").read_text())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,427 @@
+"""Tables (Markdown, CSV, LaTeX) and figures (PNG) from the evaluation metric files.
+
+Inputs are the ``reports/eval/<protocol>/metrics.json`` files written by ``pipelines/evaluate.py``
+(see :mod:`primal.eval.protocols`). Every table has
+
+- one row per evaluated model, the paper's numbers for that model in the column right after ours
+  (``PAPER_NUMBERS``, SPEC §8, the one place they live), paper-only rows for the off-the-shelf
+  baselines we do not run, and a ground-truth row (the same metrics on the real test chunks);
+- a caption stating the profile, the data (from the data report), the checkpoints, the sampler
+  steps and the initial-state counts, the ARD unit (ours is NOT the paper's NRDF unit), and, for
+  anything but AMASS, a visible note that the numbers are not a reproduction of the paper.
+
+Figures: per-frame traces (foot height, pelvis speed) and metric bars (ours / paper / ground truth).
+"""
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from primal.io_utils import atomic_path, write_text
+
+# ----------------------------------------------------------------------------------------------
+# the paper's numbers (SPEC §8; paper Tab. 1 and 2). ARD is x1e-3 in NRDF units; BPR in percent.
+# ----------------------------------------------------------------------------------------------
+
+PAPER_NUMBERS: dict[str, dict[str, dict[str, Any]]] = {
+    "realism": {  # Tab. 1
+        "incontext_15f": {"label": "InContext (ours)", "asr": 0.024, "ancr": 1.0, "ard": 0.074, "bpr": None},
+        "adaln_15f": {"label": "AdaLN (ours)", "asr": 0.036, "ancr": 1.0, "ard": 0.147, "bpr": None},
+        "dart": {"label": "DART (our implemented)", "asr": 0.072, "ancr": 1.0, "ard": 0.077, "bpr": 34.88},
+        "dip": {"label": "DiP (our implemented)", "asr": 0.065, "ancr": 1.0, "ard": 0.174, "bpr": 41.15},
+    },
+    "realism_off_the_shelf": {  # Tab. 1, baselines we do not run
+        "dip_off_the_shelf": {"label": "DiP (off-the-shelf)", "asr": 0.067, "ancr": 1.0, "ard": 7.373, "bpr": 20.81},
+        "closd": {"label": "CLoSD (off-the-shelf)", "asr": 0.019, "ancr": 1.0, "ard": 1.994, "bpr": 9.17},
+        "motionlcm": {"label": "MotionLCM (off-the-shelf)", "asr": 0.149, "ancr": 1.0, "ard": None, "bpr": None},
+    },
+    "impulses": {  # Tab. 2
+        "incontext_15f": {"label": "InContext", "asr": 0.088, "ancr": 1.0, "ard": 0.511, "bpr": None},
+        "dart": {"label": "DART diffusion", "asr": 0.159, "ancr": 0.961, "ard": 2.259, "bpr": 21.29},
+        "dip": {"label": "DiP", "asr": 0.126, "ancr": 0.995, "ard": 0.645, "bpr": 10.50},
+        "incontext_8f": {"label": "InContext-8f", "asr": 0.172, "ancr": 0.995, "ard": 7.903, "bpr": 30.66},
+    },
+    "cbg": {},  # the paper reports CBG only in its supplementary material (not available)
+}
+
+MODEL_LABELS = {"incontext_15f": "InContext", "adaln_15f": "AdaLN", "incontext_8f": "InContext-8f",
+                "dip": "DiP-style", "dart": "DART-style"}
+GT_LABEL = "Ground truth (real test chunks)"
+TABLE_NAMES = {"realism": "table1_realism", "impulses": "table2_impulses", "cbg": "cbg_control"}
+TITLES = {"realism": "Motion realism (Tab. 1)", "impulses": "Reactions to induced impulses (Tab. 2)",
+          "cbg": "Classifier-based guidance: speed and direction control"}
+NOT_PAPER = ("NOT a reproduction of the paper: these numbers come from the embedded synthetic data "
+             "(procedural motions, not AMASS) and measure the code path, not the method.")
+
+
+def data_label(path: str | Path) -> str:
+    """The data the store was prepared from: the data report's ``data`` key."""
+    import json
+
+    try:
+        return str(json.loads(Path(path).read_text()).get("data", "unknown (no `data` key in the data report)"))
+    except (OSError, ValueError):
+        return f"unknown (no data report at {path})"
+
+
+def label(name: str) -> str:
+    return MODEL_LABELS.get(name, name)
+
+
+def ordered(m: Mapping[str, Any], key: str = "models") -> dict[str, Any]:
+    """``m[key]`` in evaluation order (``m["order"]``; JSON files store keys sorted)."""
+    rows = dict(m.get(key, {}))
+    order = [k for k in m.get("order", []) if k in rows]
+    return {k: rows[k] for k in order + [k for k in rows if k not in order]}
+
+
+# ----------------------------------------------------------------------------------------------
+# a table
+# ----------------------------------------------------------------------------------------------
+
+@dataclass
+class Table:
+    """Columns, rows of cells (str / float / int / None) with per-column number formats, a caption."""
+
+    name: str
+    title: str
+    columns: list[str]
+    rows: list[list[Any]]
+    formats: list[str]
+    caption: str
+    notes: list[str] = field(default_factory=list)
+
+    def cell(self, value: Any, j: int) -> str:
+        if value is None or (isinstance(value, float) and not np.isfinite(value)):
+            return "—"
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and self.formats[j]:
+            return format(value, self.formats[j])
+        return str(value)
+
+    def text_rows(self) -> list[list[str]]:
+        return [[self.cell(v, j) for j, v in enumerate(r)] for r in self.rows]
+
+    # --- renderers -------------------------------------------------------------------------------
+    def to_markdown(self) -> str:
+        out = [f"# {self.title}", ""]
+        out += [f"> **{n}**" if n == NOT_PAPER else f"> {n}" for n in self.notes]
+        if self.notes:
+            out.append("")
+        out.append("| " + " | ".join(self.columns) + " |")
+        out.append("|" + "|".join("---" if j == 0 else "---:" for j in range(len(self.columns))) + "|")
+        out += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in self.text_rows()]
+        out += ["", f"*{self.caption}*", ""]
+        return "\n".join(out)
+
+    def to_csv(self) -> str:
+        """Comment lines (``# ``) with the title, notes and caption, then the table (raw numbers)."""
+        buf = io.StringIO()
+        for line in [self.title, *self.notes, self.caption]:
+            buf.write("# " + line.replace("\n", " ") + "\n")
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.columns)
+        for r in self.rows:
+            w.writerow(["" if v is None or (isinstance(v, float) and not np.isfinite(v)) else v for v in r])
+        return buf.getvalue()
+
+    def to_latex(self) -> str:
+        esc = _latex_escape
+        spec = "l" + "r" * (len(self.columns) - 1)
+        lines = ["\\begin{table}[t]", "\\centering", "\\small", f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
+                 " & ".join(esc(c) for c in self.columns) + " \\\\", "\\midrule"]
+        for r in self.text_rows():
+            if r[0] == GT_LABEL:
+                lines.append("\\midrule")
+            lines.append(" & ".join(esc(c).replace("—", "--") for c in r) + " \\\\")
+        lines += ["\\bottomrule", "\\end{tabular}"]
+        cap = " ".join([f"\\textbf{{{esc(n)}}}" if n == NOT_PAPER else esc(n) for n in self.notes] + [esc(self.caption)])
+        lines += [f"\\caption{{{esc(self.title)}. {cap}}}", f"\\label{{tab:{self.name}}}", "\\end{table}", ""]
+        return "\n".join(lines)
+
+    def write(self, out_dir: str | Path) -> dict[str, Path]:
+        out_dir = Path(out_dir)
+        paths = {ext: out_dir / f"{self.name}.{ext}" for ext in ("md", "csv", "tex")}
+        write_text(paths["md"], self.to_markdown())
+        write_text(paths["csv"], self.to_csv())
+        write_text(paths["tex"], self.to_latex())
+        return paths
+
+
+_LATEX = {"\\": "\\textbackslash{}", "&": "\\&", "%": "\\%", "$": "\\$", "#": "\\#", "_": "\\_",
+          "{": "\\{", "}": "\\}", "~": "\\textasciitilde{}", "^": "\\textasciicircum{}",
+          "↓": "$\\downarrow$", "↑": "$\\uparrow$", "×": "$\\times$", "≥": "$\\geq$", "°": "$^\\circ$"}
+
+
+def _latex_escape(s: str) -> str:
+    return "".join(_LATEX.get(ch, ch) for ch in str(s))
+
+
+# ----------------------------------------------------------------------------------------------
+# captions
+# ----------------------------------------------------------------------------------------------
+
+def _counts(m: Mapping[str, Any]) -> str:
+    init = m.get("initial_states", {})
+    parts = []
+    for sub, c in init.get("subsets", {}).items():
+        s = f"{sub} {c['selected']}"
+        if c["selected"] < c["requested"]:
+            s += f" of {c['requested']} asked (only {c['available']} chunks exist)"
+        parts.append(s)
+    return (f"{init.get('total', '?')} initial states ({', '.join(parts)}; non-overlapping "
+            f"{init.get('chunk_frames', '?')}-frame chunks of the test split)")
+
+
+def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None) -> str:
+    """Profile, data, checkpoints, sampler steps, counts, lengths, seed, ARD unit."""
+    models = ordered(m)
+    steps = ", ".join(f"{label(k)} {v.get('num_steps')}" for k, v in models.items())
+    ckpts = ", ".join(f"{label(k)}: {v.get('checkpoint')}" for k, v in models.items())
+    ard = (m.get("ard_model") or {}).get("unit_note", "not computed")
+    parts = [f"Profile: {profile or m.get('profile', '?')}", f"data: {data or m.get('data', '?')}",
+             f"sampler: DDPM, denoising steps per segment {steps or 'n/a'} ({m.get('spacing', '?')} spacing, "
+             f"EMA weights: {m.get('ema', '?')})", f"checkpoints: {ckpts or 'none'}", _counts(m),
+             f"{m.get('num_frames', '?')} generated frames per sequence at 30 fps, betas ~ N(0, I), seed {m.get('seed', '?')}"]
+    if protocol == "impulses":
+        parts.append(f"impulses: {', '.join(m.get('impulses', []))} (each applied to every initial state)")
+    if protocol == "cbg":
+        c = m.get("conditions", {})
+        parts.append(f"goals: directions {c.get('directions_deg')} deg relative to the initial facing x speeds "
+                     f"{c.get('speeds')} m/s; errors from frame {c.get('start_frame')}; the paper reports CBG only "
+                     f"in its supplementary material, so there are no paper numbers")
+    parts.append(f"ARD (ours) printed x1e3, unit {ard}; the paper's ARD column is NRDF x1e-3 (not comparable)")
+    parts.append("ASR/ANCR thresholds: " + _thresholds(m.get("metric_config", {})))
+    if m.get("skipped"):
+        parts.append("not evaluated (no checkpoint): " + ", ".join(label(k) for k in m["skipped"]))
+    if m.get("unsupported"):
+        parts.append("no classifier-based guidance in: " + ", ".join(label(k) for k in m["unsupported"]))
+    gt_frames = (m.get("ground_truth") or {}).get("num_frames", m.get("num_frames", "?"))
+    parts.append(f"paper numbers: SPEC §8 (paper Tab. 1/2); ground truth: the same metrics on the first {gt_frames} "
+                 f"frames of the same real chunks (their own betas)")
+    return "; ".join(parts) + "."
+
+
+def _thresholds(c: Mapping[str, Any]) -> str:
+    if not c:
+        return "?"
+    return (f"feet {c.get('foot_joints')} |h| < {c.get('contact_height')} m and speed > {c.get('skate_speed')} m/s; "
+            f"collision below {c.get('penetration_height')} m")
+
+
+def notes(m: Mapping[str, Any], data: str | None, profile: str | None) -> list[str]:
+    out = []
+    d = str(data or m.get("data", ""))
+    if "amass" not in d.lower() or "not amass" in d.lower():
+        out.append(NOT_PAPER)
+    p = profile or m.get("profile")
+    if p != "paper":
+        out.append(f"Profile `{p}`: smaller models, fewer initial states and fewer sampler steps than the paper "
+                   "(profile=paper runs SPEC §8 exactly).")
+    out.append("ARD here is a nearest-training-pose distance, not the paper's NRDF unit: compare ARD only "
+               "within a column.")
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the three tables
+# ----------------------------------------------------------------------------------------------
+
+def _ard(v: Any, scale: float) -> Any:
+    return None if v is None else float(v) * scale
+
+
+def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
+                  ard_scale: float = 1000.0) -> Table:
+    """Tab. 1 (protocol='realism') or Tab. 2 (protocol='impulses')."""
+    paper = PAPER_NUMBERS.get(protocol, {})
+    cols = ["Model", "ASR ↓", "ASR (paper)", "ANCR ↑", "ANCR (paper)", "ARD ×1e-3 ↓ (ours)",
+            "ARD ×1e-3 (paper, NRDF)", "BPR % (paper)", "ASR (GMD var.) ↓", "N"]
+    fmts = ["", ".3f", ".3f", ".3f", ".3f", ".3f", ".3f", ".2f", ".3f", "d"]
+    rows = []
+    for name, s in ordered(m).items():
+        p = paper.get(name, {})
+        rows.append([label(name), s.get("asr"), p.get("asr"), s.get("ancr"), p.get("ancr"),
+                     _ard(s.get("ard"), ard_scale), p.get("ard"), p.get("bpr"), s.get("asr_gmd"),
+                     s.get("num_sequences")])
+    for name in m.get("skipped", {}):
+        p = paper.get(name, {})
+        if p:
+            rows.append([f"{label(name)} (not evaluated)", None, p.get("asr"), None, p.get("ancr"), None,
+                         p.get("ard"), p.get("bpr"), None, None])
+    if protocol == "realism":
+        for p in PAPER_NUMBERS["realism_off_the_shelf"].values():
+            rows.append([f"{p['label']} (paper only)", None, p["asr"], None, p["ancr"], None, p["ard"], p["bpr"],
+                         None, None])
+    g = m.get("ground_truth", {})
+    rows.append([GT_LABEL, g.get("asr"), None, g.get("ancr"), None, _ard(g.get("ard"), ard_scale), None, None,
+                 g.get("asr_gmd"), g.get("num_sequences")])
+    return Table(TABLE_NAMES[protocol], TITLES[protocol], cols, rows, fmts, caption(protocol, m, data, profile),
+                 notes(m, data, profile))
+
+
+def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
+              ard_scale: float = 1000.0) -> Table:
+    """CBG control: velocity error per goal speed and overall, facing error, realism; guided and
+    unguided rows per model, then the ground truth (no goal: control errors undefined)."""
+    speeds = [f"{s:g}" for s in m.get("conditions", {}).get("speeds", [])]
+    cols = (["Model", "Guidance"] + [f"Vel. err. @{s} m/s ↓" for s in speeds] +
+            ["Vel. err. (all) ↓", "Facing err. (deg) ↓", "ASR ↓", "ANCR ↑", "ARD ×1e-3 ↓ (ours)", "Paper", "N"])
+    fmts = ["", ""] + [".3f"] * len(speeds) + [".3f", ".1f", ".3f", ".3f", ".3f", "", "d"]
+
+    def row(name: str, guidance: str, s: Mapping[str, Any]) -> list[Any]:
+        by = s.get("by_speed", {})
+        return ([name, guidance] + [by.get(sp, {}).get("velocity_error") for sp in speeds] +
+                [s.get("velocity_error"), s.get("facing_error_deg"), s.get("asr"), s.get("ancr"),
+                 _ard(s.get("ard"), ard_scale), "n/a (Sup. Mat.)", s.get("num_sequences")])
+
+    rows = []
+    for name, s in ordered(m).items():
+        rows.append(row(label(name), "CBG", s))
+        if name in m.get("unguided", {}):
+            rows.append(row(label(name), "none", m["unguided"][name]))
+    for name, why in m.get("unsupported", {}).items():
+        rows.append([label(name), "not supported"] + [None] * (len(cols) - 4) + ["n/a (Sup. Mat.)", None])
+    g = m.get("ground_truth", {})
+    gt = row(GT_LABEL, "—", g)
+    gt[-2] = None
+    rows.append(gt)
+    return Table(TABLE_NAMES["cbg"], TITLES["cbg"], cols, rows, fmts, caption("cbg", m, data, profile),
+                 notes(m, data, profile))
+
+
+def build_table(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
+                ard_scale: float = 1000.0) -> Table:
+    if protocol in ("realism", "impulses"):
+        return realism_table(protocol, m, data, profile, ard_scale)
+    if protocol == "cbg":
+        return cbg_table(m, data, profile, ard_scale)
+    raise ValueError(f"unknown protocol {protocol!r}")
+
+
+def render_tables(metrics: Mapping[str, Mapping[str, Any]], out_dir: str | Path, data: str | None = None,
+                  profile: str | None = None, ard_scale: float = 1000.0) -> dict[str, dict[str, Path]]:
+    """Write ``<out_dir>/<table>.{md,csv,tex}`` for every protocol in ``metrics`` and the bar figures
+    ``<out_dir>/figures/<table>_bars.png``; returns {protocol: {ext: path}}."""
+    out = {}
+    for protocol, m in metrics.items():
+        t = build_table(protocol, m, data, profile, ard_scale)
+        out[protocol] = t.write(out_dir)
+        png = Path(out_dir) / "figures" / f"{t.name}_bars.png"
+        plot_paper_bars(protocol, m, png, f"{t.title} — {profile or m.get('profile')} profile, {data or m.get('data')}")
+        out[protocol]["png"] = png
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# figures
+# ----------------------------------------------------------------------------------------------
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    _plt().close(fig)
+
+
+def plot_traces(curves: Mapping[str, Mapping[str, np.ndarray]], key: str, path: str | Path, title: str = "",
+                fps: float = 30.0, ylabel: str = "", reference: float | None = None,
+                goals: Sequence[float] | None = None) -> None:
+    """Per-frame curves ``curves[row][key]`` over time, one line per row (ground truth dashed black).
+    With ``goals`` (CBG), one panel per goal speed (``speed@<s>`` curves) with the goal as a line."""
+    plt = _plt()
+    panels = [None] if not goals else list(goals)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 3.4), squeeze=False)
+    for ax, goal in zip(axes[0], panels):
+        k = key if goal is None else f"{key}@{goal:g}"
+        for row, cs in curves.items():
+            v = cs.get(k, cs.get(key) if row == "ground_truth" else None)
+            if v is None:
+                continue
+            t = np.arange(len(v)) / fps
+            style = {"color": "k", "ls": "--"} if row == "ground_truth" else {}
+            ax.plot(t, v, label=label(row) if row != "ground_truth" else "ground truth", lw=1.3, **style)
+        if reference is not None:
+            ax.axhline(reference, color="grey", lw=0.8, ls=":", label=f"{reference:g} m")
+        if goal is not None:
+            ax.axhline(goal, color="red", lw=0.8, ls=":", label=f"goal {goal:g} m/s")
+            ax.set_title(f"goal speed {goal:g} m/s", fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_metric_bars(m: Mapping[str, Any], path: str | Path, title: str = "") -> None:
+    """Bars of ASR, ANCR, ARD (and CBG errors) per model, with the ground truth."""
+    plt = _plt()
+    rows = {label(k): v for k, v in ordered(m).items()}
+    rows.update({f"{label(k)} (no CBG)": v for k, v in ordered(m, "unguided").items()})
+    rows["ground truth"] = m.get("ground_truth", {})
+    keys = ["asr", "ancr", "ard"] + (["velocity_error", "facing_error_deg"] if m.get("protocol") == "cbg" else [])
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.4), squeeze=False)
+    names = list(rows)
+    for ax, k in zip(axes[0], keys):
+        vals = [rows[n].get(k) for n in names]
+        vals = [np.nan if v is None else v for v in vals]
+        colors = ["k" if n == "ground truth" else f"C{i}" for i, n in enumerate(names)]
+        ax.bar(range(len(names)), vals, color=colors)
+        ax.set_xticks(range(len(names)))
+        ax.set_xticklabels(names, rotation=45, ha="right", fontsize=7)
+        ax.set_title(k, fontsize=9)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_paper_bars(protocol: str, m: Mapping[str, Any], path: str | Path, title: str = "") -> None:
+    """ASR and ANCR of ours next to the paper's, per model, with the ground truth (CBG: velocity
+    error per goal speed, guided vs unguided)."""
+    plt = _plt()
+    if protocol == "cbg":
+        speeds = [f"{s:g}" for s in m.get("conditions", {}).get("speeds", [])]
+        names = list(ordered(m))
+        fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(names) * max(len(speeds), 1)), 3.4))
+        w = 0.8 / max(2 * len(speeds), 1)
+        for i, sp in enumerate(speeds):
+            for j, (src, tag) in enumerate(((m.get("models", {}), "CBG"), (m.get("unguided", {}), "none"))):
+                vals = [src.get(n, {}).get("by_speed", {}).get(sp, {}).get("velocity_error") for n in names]
+                vals = [np.nan if v is None else v for v in vals]
+                ax.bar(np.arange(len(names)) + (2 * i + j) * w, vals, w, label=f"{sp} m/s, guidance {tag}")
+        ax.set_xticks(np.arange(len(names)) + w * (len(speeds) - 0.5))
+        ax.set_xticklabels([label(n) for n in names], fontsize=8)
+        ax.set_ylabel("velocity error (m/s)")
+        ax.legend(fontsize=7)
+    else:
+        paper = PAPER_NUMBERS.get(protocol, {})
+        names = list(ordered(m)) + ["ground_truth"]
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+        for ax, k in zip(axes, ("asr", "ancr")):
+            ours = [(m["ground_truth"] if n == "ground_truth" else m["models"][n]).get(k) for n in names]
+            pap = [paper.get(n, {}).get(k) for n in names]
+            x = np.arange(len(names))
+            ax.bar(x - 0.2, [np.nan if v is None else v for v in ours], 0.4, label="ours")
+            ax.bar(x + 0.2, [np.nan if v is None else v for v in pap], 0.4, label="paper")
+            ax.set_xticks(x)
+            ax.set_xticklabels(["ground truth" if n == "ground_truth" else label(n) for n in names],
+                               rotation=30, ha="right", fontsize=8)
+            ax.set_title(k.upper(), fontsize=9)
+            ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)

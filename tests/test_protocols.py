@@ -1,0 +1,265 @@
+"""Evaluation protocols (SPEC §8): initial states, batching, counts and keys of the metric files.
+
+Fast tests drive the protocols in-process with a fake generator (any history length, like the
+DiP/DART-style baselines); the slow test trains a tiny smoke checkpoint and runs
+`pipelines/evaluate.py` for each protocol and `pipelines/tables.py` on the result.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from fakes import write_fake_store
+from primal.body.models import MannequinBody
+from primal.data.store import MotionStore
+from primal.eval.metrics import MetricConfig, PoseManifold
+from primal.eval.protocols import (EvalModel, ProtocolSettings, build_pose_distance, cbg_goals, run_protocol,
+                                   select_initial_states)
+from primal.rollout.guidance import GuidanceTarget
+from primal.rollout.impulses import Impulse, load_impulses
+
+ROOT = Path(__file__).resolve().parents[1]
+REALISM_KEYS = {"asr", "asr_gmd", "ancr", "ard", "num_sequences"}
+
+
+class StandStill:
+    """A generator that holds the last initial frame (standing still) and records its calls."""
+
+    def __init__(self, body, required_frames: int) -> None:
+        self.body, self.required_frames = body, required_frames
+        self.cfg = SimpleNamespace(num_steps=3)
+        self.calls: list[dict] = []
+
+    def generate(self, init_transl, init_rotmats, betas, num_frames, generator=None, impulse=None,
+                 guidance_schedule=None):
+        b = init_transl.shape[0]
+        self.calls.append({"transl": tuple(init_transl.shape), "rot": tuple(init_rotmats.shape),
+                           "betas": betas.clone(), "impulse": impulse, "guidance": guidance_schedule})
+        rot = init_rotmats[:, -1:].expand(b, num_frames, 22, 3, 3)
+        transl = init_transl[:, -1:].expand(b, num_frames, 3).clone()
+        joints = self.body.joints_from_rotmats(betas[:, None], transl, rot)
+        joints[..., 1] -= joints[..., 1].flatten(1).amin(1)[:, None, None]  # feet on the floor
+        return SimpleNamespace(joints=joints, rotations=rot, transl=transl)
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    root = write_fake_store(tmp_path_factory.mktemp("store") / "prepared", sequences=3, frames=60)
+    return MotionStore(root / "test"), MotionStore(root / "train")
+
+
+def settings(protocol: str, **kw) -> ProtocolSettings:
+    base = {"realism": dict(subsets={"HumanEva": 2, "SFU": 4}, num_frames=30),
+            "impulses": dict(subsets={"SFU": 3}, num_frames=20, impulse_names=["left_kick", "flip_back"]),
+            "cbg": dict(subsets={"SFU": 2}, num_frames=40, directions_deg=[0, 90, 180, 270], speeds=[1.0, 4.0])}
+    return ProtocolSettings(protocol=protocol, batch_size=5, **{**base[protocol], **kw})
+
+
+def test_initial_states_are_non_overlapping_chunks_and_counts_are_recorded(store):
+    test, _ = store
+    s = select_initial_states(test, {"HumanEva": 5, "SFU": 4}, chunk_frames=25, seed=0)
+    # 3 SFU sequences of 60 frames -> 2 chunks of 25 each (starts 0, 25); no HumanEva at all
+    assert s.counts == {"HumanEva": {"requested": 5, "available": 0, "selected": 0},
+                        "SFU": {"requested": 4, "available": 6, "selected": 4}}
+    assert len(s) == 4 and s.transl.shape == (4, 25, 3) and s.pose.shape == (4, 25, 22, 3)
+    assert set(s.starts) <= {0, 25}
+    assert len(set(zip(s.names, s.starts))) == 4
+    k = test.meta["names"].index(s.names[0])
+    a = int(test.offsets[k]) + s.starts[0]
+    np.testing.assert_array_equal(s.joints[0], test.joints[a:a + 25])
+    again = select_initial_states(test, {"HumanEva": 5, "SFU": 4}, chunk_frames=25, seed=0)
+    assert again.names == s.names and again.starts == s.starts  # seeded
+    first = select_initial_states(test, {"SFU": 2}, chunk_frames=25, selection="first")
+    assert first.starts == [0, 25] and first.names[0] == first.names[1]
+    everything = select_initial_states(test, {"SFU": 100}, chunk_frames=25)
+    assert everything.counts["SFU"] == {"requested": 100, "available": 6, "selected": 6}
+    with pytest.raises(ValueError, match="no chunk"):
+        select_initial_states(test, {"HumanEva": 3}, chunk_frames=25)
+
+
+def test_pose_manifold_from_training_poses(store):
+    _, train = store
+    pm = build_pose_distance(train, max_poses=50, seed=0)
+    assert isinstance(pm, PoseManifold) and len(pm) == 50 and pm.total_poses == train.num_frames
+    d = pm.distance(torch.from_numpy(np.array(train.pose[:10, 1:])), rep="aa")
+    assert d.shape == (10,) and (d >= 0).all()
+
+
+@pytest.mark.parametrize("history", [2, 5])
+def test_realism_passes_history_frames_and_counts(store, history):
+    test, train = store
+    st = settings("realism")
+    states = select_initial_states(test, st.subsets, st.chunk, st.seed)
+    body = MannequinBody()
+    gens = [StandStill(body, history), StandStill(body, history)]
+    models = [EvalModel("a", gens[0], "a.ckpt"), EvalModel("b", gens[1], "b.ckpt")]
+    res = run_protocol(models, states, st, MetricConfig(), build_pose_distance(train, max_poses=200),
+                       skipped={"dip": "missing"})
+    m = res.metrics
+    assert list(m["models"]) == ["a", "b"] and m["skipped"] == {"dip": "missing"}
+    assert m["initial_states"]["subsets"]["SFU"] == {"requested": 4, "available": 6, "selected": 4}
+    assert m["initial_states"]["subsets"]["HumanEva"]["selected"] == 0
+    for row in (m["models"]["a"], m["ground_truth"]):
+        assert REALISM_KEYS <= set(row) and row["num_sequences"] == 4
+        assert set(row["by_subset"]) == {"SFU"}
+    a = m["models"]["a"]
+    assert a["required_frames"] == history and a["num_steps"] == 3 and a["checkpoint"] == "a.ckpt"
+    assert a["asr"] == 0.0 and a["ancr"] == 1.0  # standing still on the floor
+    # batches of 5 -> one call of 4; the first `history` frames of each chunk; 16 random betas
+    assert [c["transl"] for c in gens[0].calls] == [(4, history, 3)]
+    assert gens[0].calls[0]["rot"] == (4, history, 22, 3, 3)
+    assert torch.equal(gens[0].calls[0]["betas"], gens[1].calls[0]["betas"])  # shared by models
+    assert m["metric_config"] == MetricConfig().to_dict()
+    assert len(res.per_sequence) == 3 * 4
+    assert {"foot_height", "speed"} <= set(res.traces["a"]) and len(res.traces["a"]["speed"]) == 30
+
+
+def test_chunks_shorter_than_the_rollout_give_a_chunk_long_ground_truth(store):
+    test, _ = store
+    st = settings("realism", chunk_frames=20)
+    states = select_initial_states(test, st.subsets, st.chunk, st.seed)
+    res = run_protocol([EvalModel("m", StandStill(MannequinBody(), 2))], states, st, MetricConfig())
+    assert res.metrics["ground_truth"]["num_frames"] == 20 and res.metrics["num_frames"] == 30
+    assert res.metrics["initial_states"]["subsets"]["SFU"]["available"] == 9  # 3 x 60 // 20
+    assert len(res.traces["m"]["speed"]) == 30 and len(res.traces["ground_truth"]["speed"]) == 20
+    assert res.metrics["models"]["m"]["ard"] is None  # no pose distance given: ARD not computed
+
+
+def test_impulses_one_batch_per_impulse(store):
+    test, train = store
+    st = settings("impulses")
+    states = select_initial_states(test, st.subsets, st.chunk, st.seed)
+    gen = StandStill(MannequinBody(), 3)
+    imps = load_impulses(ROOT / "conf/control/impulses.yaml")
+    res = run_protocol([EvalModel("m", gen)], states, st, MetricConfig(), build_pose_distance(train, max_poses=100),
+                       impulses=imps)
+    m = res.metrics
+    assert [c["impulse"].name for c in gen.calls] == ["left_kick", "flip_back"]
+    assert all(isinstance(c["impulse"], Impulse) and c["transl"] == (3, 3, 3) for c in gen.calls)
+    assert m["impulses"] == ["left_kick", "flip_back"]
+    assert m["models"]["m"]["num_sequences"] == 6 and set(m["models"]["m"]["by_impulse"]) == {"left_kick", "flip_back"}
+    assert m["ground_truth"]["num_sequences"] == 3
+    with pytest.raises(ValueError, match="unknown impulses"):
+        run_protocol([EvalModel("m", gen)], states, settings("impulses", impulse_names=["nope"]), MetricConfig(),
+                     impulses=imps)
+
+
+def test_cbg_goals_relative_to_initial_facing_and_errors(store):
+    test, train = store
+    st = settings("cbg")
+    states = select_initial_states(test, st.subsets, st.chunk, st.seed)
+    goals = cbg_goals(states, st.directions_deg, st.speeds)
+    assert len(goals["state"]) == 2 * 4 * 2
+    face = states.facing()
+    i0 = (goals["direction_deg"] == 0) & (goals["speed"] == 1.0)
+    np.testing.assert_allclose(goals["direction"][i0], face, atol=1e-9)
+    i90 = goals["direction_deg"] == 90  # the body's left: up x forward
+    left = np.stack([face[:, 1], -face[:, 0]], -1)  # (x, z) of Y x (fx, 0, fz) = (fz, 0, -fx)
+    np.testing.assert_allclose(goals["direction"][i90][:2], left, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(goals["velocity"], axis=1), goals["speed"])
+
+    gen = StandStill(MannequinBody(), 2)
+    res = run_protocol([EvalModel("m", gen)], states, st, MetricConfig(), build_pose_distance(train, max_poses=100))
+    m = res.metrics
+    # 16 guided sequences in batches of 5 (guidance targets per batch), then 2 unguided
+    assert [c["transl"][0] for c in gen.calls] == [5, 5, 5, 1, 2]
+    g = gen.calls[0]["guidance"]
+    assert isinstance(g, GuidanceTarget) and g.velocity.shape == (5, 3) and g.facing.shape == (5, 3)
+    assert gen.calls[-1]["guidance"] is None
+    s = m["models"]["m"]
+    assert s["num_sequences"] == 16 and set(s["by_speed"]) == {"1", "4"} and set(s["by_direction"]) == {"0", "90", "180", "270"}
+    # standing still: the velocity error is the goal speed, the facing error the goal angle
+    assert s["by_speed"]["1"]["velocity_error"] == pytest.approx(1.0, abs=1e-6)
+    assert s["by_speed"]["4"]["velocity_error"] == pytest.approx(4.0, abs=1e-6)
+    # (the fake holds frame 1; the fake data turn by 1 rad/s, so its facing is ~2 deg off frame 0's)
+    assert s["by_direction"]["0"]["facing_error_deg"] == pytest.approx(0.0, abs=3.0)
+    assert s["by_direction"]["90"]["facing_error_deg"] == pytest.approx(90.0, abs=3.0)
+    assert s["by_direction"]["180"]["facing_error_deg"] == pytest.approx(180.0, abs=3.0)
+    assert m["unguided"]["m"]["velocity_error"] == pytest.approx(2.5, abs=1e-6)
+    assert m["ground_truth"]["velocity_error"] is None and m["ground_truth"]["num_sequences"] == 2
+    assert m["conditions"]["start_frame"] == 30
+    class NoGuidance(StandStill):
+        def generate(self, *args, guidance_schedule=None, **kw):
+            if guidance_schedule is not None:
+                raise NotImplementedError("no CBG here")
+            return super().generate(*args, **kw)
+
+    res = run_protocol([EvalModel("m", gen), EvalModel("latent", NoGuidance(MannequinBody(), 3))], states, st,
+                       MetricConfig())
+    assert list(res.metrics["models"]) == ["m"] and res.metrics["unsupported"] == {"latent": "no CBG here"}
+    with pytest.raises(ValueError, match="control_start_frame"):
+        run_protocol([EvalModel("m", gen)], states, settings("cbg", num_frames=31, chunk_frames=40), MetricConfig())
+
+
+# ----------------------------------------------------------------------------------------------
+# end to end: smoke checkpoint -> evaluate@{realism, impulses, cbg} -> tables
+# ----------------------------------------------------------------------------------------------
+
+def _run(cmd: list[str]) -> str:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out.stdout
+
+
+@pytest.mark.slow
+def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
+    write_fake_store(tmp_path / "prepared", sequences=3, frames=60)
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports" / "data_report.json").write_text(json.dumps({"data": "embedded synthetic (not AMASS)"}))
+    common = ["profile=smoke", f"data.store_dir={tmp_path}/prepared", f"data.report_dir={tmp_path}/reports",
+              f"tracking.uri=sqlite:///{tmp_path}/mlflow.db"]
+    _run([sys.executable, str(ROOT / "pipelines/pretrain.py"), *common, "train.max_steps=4", "train.ckpt_every=2",
+          f"train.ckpt_dir={tmp_path}/ckpt", f"train.out_dir={tmp_path}/models/incontext_15f",
+          f"train.report_dir={tmp_path}/pretrain", f"hydra.run.dir={tmp_path}/hydra/pretrain"])
+    shutil.copytree(tmp_path / "models/incontext_15f", tmp_path / "models/adaln_15f")  # a second model
+    ev = [*common, f"eval.model_dir={tmp_path}/models", f"eval.out_dir={tmp_path}/eval",
+          "eval.models=[incontext_15f,adaln_15f,dip]"]
+    expected = {"realism": 2, "impulses": 2 * 2, "cbg": 1 * 2}  # smoke: states x conditions per model
+    # the DVC stages run one protocol each; by hand a list runs them in one process
+    _run([sys.executable, str(ROOT / "pipelines/evaluate.py"), *ev, "eval.protocol=[realism,impulses,cbg]",
+          f"hydra.run.dir={tmp_path}/hydra/evaluate"])
+    for protocol, n in expected.items():
+        d = tmp_path / "eval" / protocol
+        for f in ("metrics.json", "per_sequence.csv", "traces.csv", "foot_height.png", "speed.png",
+                  "metrics.png", "config.yaml"):
+            assert (d / f).stat().st_size > 0, f
+        m = json.loads((d / "metrics.json").read_text())
+        assert m["protocol"] == protocol and m["profile"] == "smoke" and m["data"].startswith("embedded")
+        assert m["order"] == ["incontext_15f", "adaln_15f"] and set(m["models"]) == set(m["order"])
+        assert set(m["skipped"]) == {"dip"}
+        assert m["metric_config"] == MetricConfig().to_dict()
+        for name, s in m["models"].items():
+            assert REALISM_KEYS <= set(s) and s["num_sequences"] == n, (protocol, name)
+            assert s["num_steps"] == 2 and s["required_frames"] == 2
+            assert s["checkpoint"] == str(tmp_path / "models" / name / "model.ckpt")
+        assert REALISM_KEYS <= set(m["ground_truth"])
+        rows = pd.read_csv(d / "per_sequence.csv")
+        assert (rows["row"] == "incontext_15f").sum() == n * (2 if protocol == "cbg" else 1)  # + unguided
+    r = json.loads((tmp_path / "eval/realism/metrics.json").read_text())
+    assert r["initial_states"]["subsets"] == {"HumanEva": {"requested": 2, "available": 0, "selected": 0},
+                                              "SFU": {"requested": 2, "available": 6, "selected": 2}}
+    assert r["num_frames"] == 30 and r["initial_states"]["chunk_frames"] == 30
+    c = json.loads((tmp_path / "eval/cbg/metrics.json").read_text())
+    assert CONTROL <= set(c["models"]["incontext_15f"]) and set(c["unguided"]) == {"incontext_15f", "adaln_15f"}
+
+    _run([sys.executable, str(ROOT / "pipelines/tables.py"), *common, f"eval.out_dir={tmp_path}/eval",
+          f"eval.tables.out_dir={tmp_path}/tables", f"hydra.run.dir={tmp_path}/hydra/tables"])
+    for name in ("table1_realism", "table2_impulses", "cbg_control"):
+        for ext in ("md", "csv", "tex"):
+            text = (tmp_path / "tables" / f"{name}.{ext}").read_text()
+            assert "smoke" in text and "NOT a reproduction" in text, (name, ext)
+        assert (tmp_path / "tables" / "figures" / f"{name}_bars.png").stat().st_size > 0
+
+
+CONTROL = {"velocity_error", "facing_error_deg", "by_speed", "by_direction"}
