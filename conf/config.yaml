@@ -11,7 +11,7 @@ defaults:
   - tracking: mlflow
   - profile: cpu
   - _self_
-  - override hydra/launcher: joblib
+  - override hydra/launcher: parallel   # joblib, 2 jobs (conf/hydra/launcher/parallel.yaml)
 
 seed: 0
 device: cpu          # cpu | cuda | cuda:N
@@ -29,5 +29,3 @@ hydra:
   sweep:
     dir: multirun/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
-  launcher:
-    n_jobs: 2          # joblib: parallel sweep jobs on this machine

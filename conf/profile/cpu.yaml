@@ -11,8 +11,8 @@ model:
   ff: 512
 train:
   batch_size: 64
-  max_steps: 3000
-  ckpt_every: 500
+  max_steps: 600
+  ckpt_every: 200
   log_every_n_steps: 25
 sampler:
   num_steps: 10

@@ -29,10 +29,24 @@ def mat_to_6d(mat: torch.Tensor) -> torch.Tensor:
 
 
 def sixd_to_mat(d6: torch.Tensor) -> torch.Tensor:
-    """6D (..., 6) -> rotation matrix (..., 3, 3) by Gram-Schmidt on the two rows."""
-    rows = d6.reshape(*d6.shape[:-1], 2, 3)
-    # roma orthonormalises COLUMNS; our 6D holds rows, so work on the transpose.
-    return roma.special_gramschmidt(rows.transpose(-1, -2)).transpose(-1, -2)
+    """6D (..., 6) -> rotation matrix (..., 3, 3) by Gram-Schmidt on the two rows.
+
+    Rows a = d6[:3], b = d6[3:]: r0 = a / |a|, r1 = (b - (r0.b) r0) / |.|, r2 = r0 x r1 (the same
+    maths as ``roma.special_gramschmidt`` on the transpose). Written on the 6 components as whole
+    tensors because reductions over a size-3 axis are slow on CPU: ~4x faster forward and backward
+    for the training losses' 15 x 22 rotations per sample.
+    """
+    a0, a1, a2, b0, b1, b2 = d6.unbind(-1)
+    na = (a0 * a0 + a1 * a1 + a2 * a2).sqrt()
+    x0, x1, x2 = a0 / na, a1 / na, a2 / na
+    d = x0 * b0 + x1 * b1 + x2 * b2
+    y0, y1, y2 = b0 - d * x0, b1 - d * x1, b2 - d * x2
+    ny = (y0 * y0 + y1 * y1 + y2 * y2).sqrt()
+    y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
+    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    # stack on a new FIRST axis (contiguous writes), then move it last: faster than stacking at -1
+    m = torch.stack([x0, x1, x2, y0, y1, y2, z0, z1, z2], 0).movedim(0, -1)
+    return m.reshape(*d6.shape[:-1], 3, 3)
 
 
 def aa_to_6d(aa: torch.Tensor) -> torch.Tensor:

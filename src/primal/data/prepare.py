@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,23 @@ def fk_joints(body: BodyModel, motion) -> np.ndarray:
     return j.numpy().astype(np.float32)
 
 
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the block with ``n`` torch intra-op threads (restored afterwards).
+
+    Preparation works file by file on small tensors, which intra-op threads do not speed up; on a
+    machine whose cores are busy with other work they slow every op down by a scheduler slice
+    (measured: resampling 35x slower with 2 threads on 2 cores loaded by other jobs).
+    """
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+@torch_threads(1)
 def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, train_subsets: Iterable[str],
                   test_subsets: Iterable[str], fps: float = 30.0, min_frames: int = 17,
                   on_error: str = "skip", progress: bool = True) -> dict:
@@ -38,6 +56,7 @@ def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, trai
 
     Files of subsets in neither list are left out (and counted in the report). With
     ``on_error='skip'`` a bad file is recorded with its reason; with ``'raise'`` it stops the stage.
+    Torch runs one intra-op thread meanwhile (see :func:`torch_threads`); the result does not change.
     """
     root = Path(root)
     if not root.is_dir():
