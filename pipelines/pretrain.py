@@ -49,6 +49,8 @@ def main(cfg: DictConfig) -> float:
     ckpt_dir, out_dir, report_dir = ROOT / t.ckpt_dir, ROOT / t.out_dir, ROOT / t.report_dir
     last = ckpt_dir / "last.ckpt"
     resume = str(last) if t.resume and last.exists() else None
+    if resume is None:
+        shutil.rmtree(report_dir / "log", ignore_errors=True)  # a fresh run's curve starts clean
     with tracked(cfg, f"pretrain/{t.variant}", variant=t.variant, resumed_from=resume or "") as run:
         loggers = [CSVLogger(str(report_dir / "log"), name="")]  # one version per (resumed) run
         if run.enabled:
