@@ -1,0 +1,175 @@
+data:
+  amass_root: ''
+  raw_dir: data/raw/synthetic
+  store_dir: data/prepared
+  report_dir: reports/data
+  fps: 30.0
+  min_frames: 17
+  on_error: skip
+  train_subsets:
+  - ACCAD
+  - BMLmovi
+  - BMLrub
+  - CMU
+  - DFaust
+  - Eyes_Japan_Dataset
+  - HDM05
+  - PosePrior
+  - SOMA
+  - MoSh
+  - SSM
+  test_subsets:
+  - HumanEva
+  - SFU
+  horizon: 15
+  shape_noise: 1.0
+  vel_unit: m/frame
+  synthetic:
+    sizes: cpu
+    seconds: null
+body:
+  kind: mannequin
+  model_path: null
+  num_betas: 16
+model:
+  kind: incontext
+  d_model: 128
+  depth: 4
+  heads: 4
+  ff: 512
+  dropout: 0.1
+diffusion:
+  num_timesteps: 50
+  beta_schedule: squaredcos_cap_v2
+train:
+  lr: 0.0001
+  adam_betas:
+  - 0.9
+  - 0.999
+  weight_decay: 0.01
+  batch_size: 64
+  max_steps: 600
+  ckpt_every: 200
+  ema_decay: 0.999
+  ema_start_frac: 0.05
+  loss:
+    fk: 1.0
+    fkv: 1.0
+  gradient_clip_val: null
+  num_workers: 0
+  accelerator: auto
+  devices: 1
+  strategy: auto
+  num_nodes: 1
+  precision: 32-true
+  log_every_n_steps: 25
+  resume: true
+  variant: incontext_15f
+  ckpt_dir: checkpoints/incontext_15f
+  out_dir: models/incontext_15f
+  report_dir: reports/pretrain/incontext_15f
+sampler:
+  num_steps: 10
+  spacing: trailing
+eval:
+  protocol: impulses
+  models:
+  - incontext_15f
+  - adaln_15f
+  - incontext_8f
+  - dip
+  - dart
+  model_dir: models
+  skip_missing: true
+  out_dir: reports/eval
+  store_dir: data/prepared
+  data_report: reports/data/data_report.json
+  seed: 0
+  device: cpu
+  batch_size: 64
+  num_steps: 10
+  model_num_steps:
+    dip: null
+    dart: null
+  spacing: trailing
+  ema: true
+  rollout_overrides: {}
+  betas_std: 1.0
+  num_betas: 16
+  selection: random
+  gt_floor: none
+  metrics:
+    fps: 30.0
+    up_axis: 1
+    floor_height: 0.0
+    foot_joints:
+    - 10
+    - 11
+    pelvis_joint: 0
+    left_hip: 1
+    right_hip: 2
+    contact_height: 0.05
+    skate_speed: 0.15
+    gmd_contact_height: 0.05
+    gmd_skate_speed: 0.5
+    gmd_window: 5
+    penetration_height: -0.05
+    control_start_frame: 30
+  ard:
+    kind: manifold
+    max_poses: 20000
+    joint_reduce: mean
+    candidates: 32
+    nrdf_path: null
+    report_scale: 1000.0
+  realism:
+    subsets:
+      HumanEva: 16
+      SFU: 32
+    num_frames: 240
+    chunk_frames: null
+  impulses:
+    subsets:
+      SFU: 15
+    names:
+    - left_kick
+    - right_kick
+    - run_forward
+    - flip_back
+    - roll_forward
+    file: conf/control/impulses.yaml
+    num_frames: 90
+    chunk_frames: null
+  cbg:
+    subsets:
+      SFU: 8
+    directions_deg:
+    - 0
+    - 90
+    - 180
+    - 270
+    speeds:
+    - 1.0
+    - 4.0
+    num_frames: 90
+    chunk_frames: null
+    facing: true
+    w_move: 50.0
+    w_facing: 25.0
+    horizontal: false
+    unguided_reference: true
+  tables:
+    eval_dir: reports/eval
+    out_dir: reports/tables
+    protocols:
+    - realism
+    - impulses
+    - cbg
+tracking:
+  uri: sqlite:///mlflow.db
+  enabled: true
+profile_name: cpu
+seed: 0
+device: cpu
+experiment: primal
+run_name: evaluate
