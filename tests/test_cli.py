@@ -1,0 +1,219 @@
+"""`primal generate`: config, errors, and the npz it writes round-trips through the project's reader."""
+from __future__ import annotations
+
+import io
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from fakes import write_fake_store
+from primal import cli
+from primal.body.models import MannequinBody
+from primal.body.rotations import aa_to_mat
+from primal.data.loading import load_motion
+from primal.data.store import MotionStore
+from primal.io.export import read_joints, read_meta, write_amass_npz
+
+ROOT = Path(__file__).resolve().parents[1]
+TOL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def body():
+    return MannequinBody()
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A smoke checkpoint trained by pipelines/pretrain.py on a fake store (once per module)."""
+    tmp = tmp_path_factory.mktemp("cli")
+    write_fake_store(tmp / "store")
+    (tmp / "reports").mkdir()
+    (tmp / "reports" / "data_report.json").write_text("{}")
+    cmd = [sys.executable, str(ROOT / "pipelines/pretrain.py"), "profile=smoke", f"data.store_dir={tmp}/store",
+           f"data.report_dir={tmp}/reports", f"train.ckpt_dir={tmp}/ckpt", f"train.out_dir={tmp}/out",
+           f"train.report_dir={tmp}/report", "train.max_steps=8", "train.ckpt_every=8",
+           "tracking.enabled=false", f"hydra.run.dir={tmp}/hydra"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    ckpt = tmp / "out" / "model.ckpt"
+    assert ckpt.is_file()
+    return tmp, ckpt
+
+
+def overrides(tmp: Path, ckpt: Path, name: str, *extra: str) -> list[str]:
+    return [f"checkpoint={ckpt}", f"init.split={tmp}/store/test", f"out={tmp}/{name}.npz", "num_frames=33",
+            "num_steps=3", "progress=false", *extra]
+
+
+def run_generate(tmp, ckpt, name, *extra):
+    log = io.StringIO()
+    out = cli.generate(cli.compose(overrides(tmp, ckpt, name, *extra)), out=log)
+    return out, log.getvalue()
+
+
+def assert_round_trip(path: Path, out, body, i: int = 0) -> None:
+    m = load_motion(path, body)
+    assert m.fps == 30.0 and m.model_type == "smplx" and m.num_frames == out.transl.shape[1]
+    np.testing.assert_allclose(m.transl, out.transl[i].numpy(), atol=TOL)
+    rot = aa_to_mat(torch.from_numpy(np.concatenate([m.root_orient[:, None], m.body_pose], 1)))
+    np.testing.assert_allclose(rot.numpy(), out.rotations[i].numpy(), atol=TOL)
+    np.testing.assert_allclose(m.betas, out.betas[i].numpy(), atol=1e-6)
+    np.testing.assert_allclose(read_joints(path), out.joints[i].numpy(), atol=TOL)
+    with torch.no_grad():  # the stored joints are FK of the stored parameters
+        fk = body.joints(torch.from_numpy(m.betas[:10]), torch.from_numpy(m.transl),
+                         torch.from_numpy(m.root_orient), torch.from_numpy(m.body_pose))
+    np.testing.assert_allclose(fk.numpy(), out.joints[i].numpy(), atol=TOL)
+
+
+# --- fast: config and argument handling (no model) -------------------------------------------
+def test_config_composes_with_defaults_and_overrides():
+    cfg = cli.compose(["goal.speed=1.5", "init.frame=3", "goal.schedule=[{frame: 28, direction: 90}]"])
+    assert cfg["checkpoint"] == "models/incontext_15f/model.ckpt"
+    assert cfg["out"] == "outputs/generated.npz" and cfg["num_frames"] == 240 and cfg["num_steps"] == 50
+    assert cfg["init"] == {"file": None, "frame": 3, "split": "data/prepared/test", "split_index": 0}
+    assert cfg["betas"] is None and cfg["impulse"] is None
+    assert set(cfg["control"]["impulses"]) == {"left_kick", "right_kick", "run_forward", "flip_back", "roll_forward"}
+    assert cfg["goal"]["schedule"] == [{"frame": 28, "direction": 90}]
+
+
+def test_bad_override_is_one_line_error(capsys):
+    assert cli.main(["generate", "no_such_key=1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("primal generate: error:") and "no_such_key" in err and err.count("\n") == 1
+
+
+def test_missing_checkpoint_says_dvc_repro(tmp_path, capsys):
+    assert cli.main(["generate", f"checkpoint={tmp_path}/none.ckpt", "progress=false"]) == 2
+    err = capsys.readouterr().err
+    assert "none.ckpt" in err and "dvc repro" in err
+
+
+def test_unknown_impulse_lists_known(tmp_path, capsys):
+    assert cli.main(["generate", "impulse=moonwalk", f"checkpoint={tmp_path}/none.ckpt"]) == 2
+    err = capsys.readouterr().err
+    assert "moonwalk" in err and "left_kick" in err and "roll_forward" in err
+
+
+def test_help_and_print_config(capsys):
+    assert cli.main(["generate", "--help"]) == 0
+    assert "usage: primal generate" in capsys.readouterr().out
+    assert cli.main(["generate", "--cfg", "num_frames=7"]) == 0
+    assert "num_frames: 7" in capsys.readouterr().out
+    assert cli.main(["dance"]) == 2
+
+
+def test_guidance_schedule_semantics():
+    sched = cli.guidance_schedule({"speed": 2.0, "direction": 90.0, "facing": None, "face_movement": True,
+                                   "schedule": [{"frame": 28, "speed": 0.5}, {"frame": 56, "direction": 180.0}]},
+                                  heading_deg=0.0)
+    t0, t1, t2 = sched(0, 0), sched(2, 28), sched(4, 56)
+    np.testing.assert_allclose(t0.velocity.numpy(), [2.0, 0.0, 0.0], atol=1e-6)  # 90 deg = +x
+    np.testing.assert_allclose(t0.facing.numpy(), [1.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(t1.velocity.numpy(), [0.5, 0.0, 0.0], atol=1e-6)  # speed overridden only
+    np.testing.assert_allclose(t2.velocity.numpy(), [0.0, 0.0, -2.0], atol=1e-6)  # last entry counts
+    only_speed = cli.guidance_schedule({"speed": 1.0}, heading_deg=-90.0)(0, 0)
+    np.testing.assert_allclose(only_speed.velocity.numpy(), [-1.0, 0.0, 0.0], atol=1e-6)  # initial heading
+    assert only_speed.facing is None
+    assert cli.guidance_schedule({"speed": None, "direction": None, "schedule": []}, 0.0) is None
+    with pytest.raises(cli.CLIError, match="schedule"):
+        cli.guidance_schedule({"schedule": [{"speed": 1.0}]}, 0.0)
+
+
+def test_exporter_writes_z_up_amass_layout(tmp_path, body):
+    g = np.random.default_rng(0)
+    transl, aa, betas = g.normal(size=(12, 3)), g.normal(0, 0.4, (12, 22, 3)), g.normal(size=16)
+    joints = np.asarray(body.joints(torch.tensor(betas[:10]).float(), torch.tensor(transl).float(),
+                                    torch.tensor(aa[:, 0]).float(), torch.tensor(aa[:, 1:]).float()).detach())
+    path = write_amass_npz(tmp_path / "m.npz", transl, aa, betas, body, joints=joints, meta={"seed": 3})
+    with np.load(path) as z:
+        assert {"poses", "trans", "betas", "mocap_frame_rate", "gender", "surface_model_type", "joints"} <= set(z.files)
+        assert z["poses"].shape == (12, 165) and float(z["mocap_frame_rate"]) == 30.0
+        assert str(z["surface_model_type"]) == "smplx" and str(z["gender"]) == "neutral"
+        np.testing.assert_allclose(z["joints"][..., 2], joints[..., 1], atol=1e-6)  # Z-up: height is z
+    m = load_motion(path, body)
+    np.testing.assert_allclose(m.transl, transl, atol=1e-5)
+    np.testing.assert_allclose(read_joints(path), joints, atol=1e-6)
+    assert read_meta(path) == {"seed": 3}
+    assert not list(tmp_path.glob(".m.npz*"))  # atomic: no temp left
+
+
+# --- with a trained checkpoint -----------------------------------------------------------------
+@pytest.mark.slow
+def test_generate_from_test_split_round_trips(trained, body):
+    tmp, ckpt = trained
+    out, log = run_generate(tmp, ckpt, "split", "init.split_index=1", "init.frame=4")
+    assert out.transl.shape == (1, 33, 3) and out.rotations.shape == (1, 33, 22, 3, 3)
+    assert log.count("segment ") == 3 and "frames/s" in log and "x real time" in log
+    assert_round_trip(out.paths[0], out, body)
+    # the first frame is the initial frame (rotations as stored; lifted to 1 cm above the floor)
+    seq = MotionStore(tmp / "store/test").sequence(1)
+    np.testing.assert_allclose(out.rotations[0, 0].numpy(), aa_to_mat(torch.from_numpy(seq["pose"][4].copy())).numpy(),
+                               atol=1e-5)
+    np.testing.assert_allclose(out.transl[0, 0, [0, 2]].numpy(), seq["transl"][4, [0, 2]], atol=1e-5)
+    with torch.no_grad():
+        j45 = body.joints(torch.from_numpy(seq["betas"][:10].copy()), torch.from_numpy(seq["transl"][4:6].copy()),
+                          torch.from_numpy(seq["pose"][4:6, 0].copy()), torch.from_numpy(seq["pose"][4:6, 1:].copy()))
+    lift = 0.01 - float(j45[..., 1].min())  # the two initial frames are lifted to 1 cm
+    assert abs(float(out.transl[0, 0, 1]) - (float(seq["transl"][4, 1]) + lift)) < 1e-5
+    meta = read_meta(out.paths[0])
+    assert meta["settings"]["num_steps"] == 3 and "timing" in meta
+    assert (tmp / "split.json").is_file()
+
+
+@pytest.mark.slow
+def test_generate_from_a_motion_file_with_controls(trained, body):
+    tmp, ckpt = trained
+    seq = MotionStore(tmp / "store/test").sequence(0)
+    clip = write_amass_npz(tmp / "clip.npz", seq["transl"][:20], seq["pose"][:20], seq["betas"], body)
+    plain, _ = run_generate(tmp, ckpt, "file_plain", f"init.file={clip}", "init.frame=6")
+    controlled, log = run_generate(tmp, ckpt, "file_ctrl", f"init.file={clip}", "init.frame=6", "impulse=left_kick",
+                                   "goal.speed=2.0", "goal.direction=90",
+                                   "goal.schedule=[{frame: 14, speed: 0.5, direction: 180}]",
+                                   "betas=random", "num_samples=2")
+    assert len(controlled.paths) == 2 and all(p.is_file() for p in controlled.paths)
+    assert "impulse left_kick" in log and "guidance on" in log
+    for i in range(2):
+        assert_round_trip(controlled.paths[i], controlled, body, i)
+    assert not torch.allclose(controlled.betas[0], controlled.betas[1])
+    np.testing.assert_allclose(plain.rotations[0, 0].numpy(), aa_to_mat(torch.from_numpy(seq["pose"][6].copy())).numpy(),
+                               atol=1e-5)
+    assert not torch.allclose(plain.joints[0, 14:], controlled.joints[0, 14:], atol=1e-3)
+
+
+@pytest.mark.slow
+def test_bad_init_file_and_frame(trained, tmp_path, capsys):
+    tmp, ckpt = trained
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    assert cli.main(["generate", f"checkpoint={ckpt}", f"init.file={bad}", "progress=false"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "not an npz archive" in err
+    assert cli.main(["generate", f"checkpoint={ckpt}", f"init.split={tmp}/store/test", "init.frame=59",
+                     "progress=false"]) == 2
+    assert "init.frame=59" in capsys.readouterr().err
+    assert cli.main(["generate", f"checkpoint={ckpt}", f"init.split={tmp_path}/nothing"]) == 2
+    assert "dvc repro prepare" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_console_script_process_is_deterministic(trained, body):
+    """`python -m primal.cli generate ...` in a fresh process writes what the in-process run makes."""
+    tmp, ckpt = trained
+    extra = ("impulse=run_forward", "goal.speed=1.0", "seed=5")
+    ref, _ = run_generate(tmp, ckpt, "inproc", *extra)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, "-m", "primal.cli", "generate", *overrides(tmp, ckpt, "proc", *extra)],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.count("segment ") == 3 and "frames/s" in res.stdout
+    assert_round_trip(tmp / "proc.npz", ref, body)
+    other, _ = run_generate(tmp, ckpt, "seed6", "impulse=run_forward", "goal.speed=1.0", "seed=6")
+    assert not math.isclose(float(other.transl.sum()), float(ref.transl.sum()), rel_tol=1e-6)
