@@ -22,7 +22,6 @@ time are both recorded (the machine may be shared: compare CPU times across runs
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import platform
 import shutil
@@ -41,22 +40,10 @@ from primal.body.models import MannequinBody  # noqa: E402
 from primal.body.rotations import aa_to_mat  # noqa: E402
 from primal.data.coords import yup_to_zup  # noqa: E402
 from primal.data.loading import iter_motion_files  # noqa: E402
-from primal.data.prepare import fk_joints, prepare_store  # noqa: E402
+from primal.data.prepare import fk_joints, prepare_store, torch_threads  # noqa: E402
 from primal.data.readers import read_motion  # noqa: E402
 from primal.data.resample import resample  # noqa: E402
 from primal.io_utils import write_json  # noqa: E402
-
-try:
-    from primal.data.prepare import torch_threads  # noqa: E402
-except ImportError:  # an older checkout (to compare before/after): the same helper, here
-    @contextlib.contextmanager
-    def torch_threads(n: int):
-        old = torch.get_num_threads()
-        torch.set_num_threads(n)
-        try:
-            yield
-        finally:
-            torch.set_num_threads(old)
 
 AMASS_FRAMES = 4_000_000  # ~37 h of AMASS at 30 fps
 TARGET_S = 600.0          # 10 minutes on 2 cores
