@@ -150,3 +150,14 @@ def test_eval_is_deterministic_and_conditioned(kind):
     m.train()
     with torch.no_grad():
         assert not torch.allclose(m(x, t, s), m(x, t, s))  # dropout is active in training
+
+
+@pytest.mark.parametrize("B", [1, 9])  # transposed-weight path (<= 128 tokens) and the F.linear path
+def test_incontext_fast_inference_path_equals_module_path(B):
+    m = small("incontext").eval()
+    x, t, s = inputs(B=B)
+    with torch.no_grad():
+        fast = m(x, t, s)
+        m.fast_inference = False
+        ref = m(x, t, s)
+    torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
