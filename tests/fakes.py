@@ -1,6 +1,9 @@
 """Small fake data shared by tests (not a fixture file: import what you need)."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,3 +39,38 @@ def write_fake_store(root: str | Path, sequences: int = 3, frames: int = 60) -> 
                                           joints, betas, 120.0))
         write_split(root / split, records)
     return root
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_pipeline(script: str, *args: str, timeout: int = 300) -> str:
+    """Run ``pipelines/<script>`` with Hydra overrides in a subprocess; fail the test with its stderr."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    out = subprocess.run([sys.executable, str(ROOT / "pipelines" / script), *args], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, f"{script} {' '.join(args)}\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
+    return out.stdout
+
+
+def fake_workspace(tmp: str | Path, data_report: str = "{}") -> Path:
+    """A temp workspace for the stages: ``store/`` (fake prepared data) and ``reports/data_report.json``."""
+    tmp = Path(tmp)
+    write_fake_store(tmp / "store")
+    (tmp / "reports").mkdir(exist_ok=True)
+    (tmp / "reports" / "data_report.json").write_text(data_report)
+    return tmp
+
+
+def pretrain_args(tmp: str | Path, name: str, steps: int, *extra: str) -> list[str]:
+    """Overrides of pipelines/pretrain.py for a smoke run in workspace ``tmp`` under ``tmp/name``."""
+    return ["profile=smoke", f"data.store_dir={tmp}/store", f"data.report_dir={tmp}/reports",
+            f"train.ckpt_dir={tmp}/{name}/ckpt", f"train.out_dir={tmp}/{name}/out",
+            f"train.report_dir={tmp}/{name}/report", f"train.max_steps={steps}",
+            f"tracking.uri=sqlite:///{tmp}/mlflow.db", f"hydra.run.dir={tmp}/{name}/hydra", *extra]
+
+
+def smoke_checkpoint(tmp: str | Path, name: str, steps: int, *extra: str) -> Path:
+    """Train with pipelines/pretrain.py in workspace ``tmp``; return ``tmp/name/out/model.ckpt``."""
+    run_pipeline("pretrain.py", *pretrain_args(tmp, name, steps, *extra))
+    return Path(tmp) / name / "out" / "model.ckpt"

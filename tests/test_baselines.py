@@ -2,15 +2,12 @@
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 
-from fakes import write_fake_store
+from fakes import fake_workspace, smoke_checkpoint
 from test_rollout import FakeSampler, initial_frames
 from test_train import BODY, fake_batch
 
@@ -200,24 +197,13 @@ def test_impulse_on_all_history_frames_of_the_first_segment(body):
 
 # --- a trained checkpoint through pipelines/pretrain.py and load_generator -----------------------
 def pretrain(tmp: Path, model: str, steps: int = 6) -> Path:
-    cmd = [sys.executable, str(ROOT / "pipelines/pretrain.py"), "profile=smoke", f"model={model}",
-           f"data.store_dir={tmp}/store", f"data.report_dir={tmp}/reports", f"train.ckpt_dir={tmp}/{model}/ckpt",
-           f"train.out_dir={tmp}/{model}/out", f"train.report_dir={tmp}/{model}/report",
-           f"train.max_steps={steps}", "train.ckpt_every=3", "train.batch_size=4", f"train.variant={model}",
-           f"tracking.uri=sqlite:///{tmp}/mlflow.db", f"hydra.run.dir={tmp}/{model}/hydra"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
-    return tmp / model / "out" / "model.ckpt"
+    return smoke_checkpoint(tmp, model, steps, f"model={model}", "train.ckpt_every=3", "train.batch_size=4",
+                            f"train.variant={model}")
 
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("baselines")
-    write_fake_store(tmp / "store")
-    (tmp / "reports").mkdir()
-    (tmp / "reports" / "data_report.json").write_text("{}")
-    return tmp
+    return fake_workspace(tmp_path_factory.mktemp("baselines"))
 
 
 @pytest.mark.slow

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from fakes import write_fake_store
+from fakes import fake_workspace, run_pipeline
 from primal import cli
 from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
@@ -32,17 +32,10 @@ def body():
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A smoke checkpoint trained by pipelines/pretrain.py on a fake store (once per module)."""
-    tmp = tmp_path_factory.mktemp("cli")
-    write_fake_store(tmp / "store")
-    (tmp / "reports").mkdir()
-    (tmp / "reports" / "data_report.json").write_text("{}")
-    cmd = [sys.executable, str(ROOT / "pipelines/pretrain.py"), "profile=smoke", f"data.store_dir={tmp}/store",
-           f"data.report_dir={tmp}/reports", f"train.ckpt_dir={tmp}/ckpt", f"train.out_dir={tmp}/out",
-           f"train.report_dir={tmp}/report", "train.max_steps=8", "train.ckpt_every=8",
-           "tracking.enabled=false", f"hydra.run.dir={tmp}/hydra"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-3000:]
+    tmp = fake_workspace(tmp_path_factory.mktemp("cli"))
+    run_pipeline("pretrain.py", "profile=smoke", f"data.store_dir={tmp}/store", f"data.report_dir={tmp}/reports",
+                 f"train.ckpt_dir={tmp}/ckpt", f"train.out_dir={tmp}/out", f"train.report_dir={tmp}/report",
+                 "train.max_steps=8", "train.ckpt_every=8", "tracking.enabled=false", f"hydra.run.dir={tmp}/hydra")
     ckpt = tmp / "out" / "model.ckpt"
     assert ckpt.is_file()
     return tmp, ckpt

@@ -7,10 +7,7 @@ DiP/DART-style baselines); the slow test trains a tiny smoke checkpoint and runs
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -19,7 +16,7 @@ import pandas as pd
 import pytest
 import torch
 
-from fakes import write_fake_store
+from fakes import run_pipeline, write_fake_store
 from primal.body.models import MannequinBody
 from primal.data.store import MotionStore
 from primal.eval.metrics import MetricConfig, PoseManifold
@@ -205,13 +202,6 @@ def test_cbg_goals_relative_to_initial_facing_and_errors(store):
 # end to end: smoke checkpoint -> evaluate@{realism, impulses, cbg} -> tables
 # ----------------------------------------------------------------------------------------------
 
-def _run(cmd: list[str]) -> str:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
-    out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
-    return out.stdout
-
-
 @pytest.mark.slow
 def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
     write_fake_store(tmp_path / "prepared", sequences=3, frames=60)
@@ -219,16 +209,16 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
     (tmp_path / "reports" / "data_report.json").write_text(json.dumps({"data": "embedded synthetic (not AMASS)"}))
     common = ["profile=smoke", f"data.store_dir={tmp_path}/prepared", f"data.report_dir={tmp_path}/reports",
               f"tracking.uri=sqlite:///{tmp_path}/mlflow.db"]
-    _run([sys.executable, str(ROOT / "pipelines/pretrain.py"), *common, "train.max_steps=4", "train.ckpt_every=2",
-          f"train.ckpt_dir={tmp_path}/ckpt", f"train.out_dir={tmp_path}/models/incontext_15f",
-          f"train.report_dir={tmp_path}/pretrain", f"hydra.run.dir={tmp_path}/hydra/pretrain"])
+    run_pipeline("pretrain.py", *common, "train.max_steps=4", "train.ckpt_every=2",
+                 f"train.ckpt_dir={tmp_path}/ckpt", f"train.out_dir={tmp_path}/models/incontext_15f",
+          f"train.report_dir={tmp_path}/pretrain", f"hydra.run.dir={tmp_path}/hydra/pretrain")
     shutil.copytree(tmp_path / "models/incontext_15f", tmp_path / "models/adaln_15f")  # a second model
     ev = [*common, f"eval.model_dir={tmp_path}/models", f"eval.out_dir={tmp_path}/eval",
           "eval.models=[incontext_15f,adaln_15f,dip]"]
     expected = {"realism": 2, "impulses": 2 * 2, "cbg": 1 * 2}  # smoke: states x conditions per model
     # the DVC stages run one protocol each; by hand a list runs them in one process
-    _run([sys.executable, str(ROOT / "pipelines/evaluate.py"), *ev, "eval.protocol=[realism,impulses,cbg]",
-          f"hydra.run.dir={tmp_path}/hydra/evaluate"])
+    run_pipeline("evaluate.py", *ev, "eval.protocol=[realism,impulses,cbg]",
+          f"hydra.run.dir={tmp_path}/hydra/evaluate")
     for protocol, n in expected.items():
         d = tmp_path / "eval" / protocol
         for f in ("metrics.json", "per_sequence.csv", "traces.csv", "foot_height.png", "speed.png",
@@ -253,8 +243,8 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
     c = json.loads((tmp_path / "eval/cbg/metrics.json").read_text())
     assert CONTROL <= set(c["models"]["incontext_15f"]) and set(c["unguided"]) == {"incontext_15f", "adaln_15f"}
 
-    _run([sys.executable, str(ROOT / "pipelines/tables.py"), *common, f"eval.out_dir={tmp_path}/eval",
-          f"eval.tables.out_dir={tmp_path}/tables", f"hydra.run.dir={tmp_path}/hydra/tables"])
+    run_pipeline("tables.py", *common, f"eval.out_dir={tmp_path}/eval",
+          f"eval.tables.out_dir={tmp_path}/tables", f"hydra.run.dir={tmp_path}/hydra/tables")
     for name in ("table1_realism", "table2_impulses", "cbg_control"):
         for ext in ("md", "csv", "tex"):
             text = (tmp_path / "tables" / f"{name}.{ext}").read_text()

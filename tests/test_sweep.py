@@ -1,15 +1,12 @@
 """Hydra sweeps: a 2-job joblib multirun grouped under one parent MLflow run; other launchers compose."""
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
-from fakes import write_fake_store
+from fakes import run_pipeline, write_fake_store
 from primal.tracking import flatten
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,12 +14,8 @@ pytestmark = pytest.mark.slow
 KINDS = ("incontext", "adaln")
 
 
-def run(args: list[str], timeout: int = 240) -> subprocess.CompletedProcess:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
-    out = subprocess.run([sys.executable, str(ROOT / "pipelines/pretrain.py"), *args], cwd=ROOT, env=env,
-                         capture_output=True, text=True, timeout=timeout)
-    assert out.returncode == 0, f"{' '.join(args)}\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
-    return out
+def run(args: list[str], timeout: int = 240) -> str:
+    return run_pipeline("pretrain.py", *args, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +69,7 @@ def test_jobs_are_children_of_the_sweep_parent_run_with_the_resolved_config(swee
 def test_submitit_local_launcher_composes_on_the_command_line():
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     out = run(["hydra/launcher=local", "--cfg", "hydra", "--package", "hydra.launcher"], timeout=120)
-    launcher = yaml.safe_load(out.stdout)  # the hydra.launcher node only
+    launcher = yaml.safe_load(out)  # the hydra.launcher node only
     assert launcher["_target_"] == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher"
     assert "n_jobs" not in launcher  # joblib's keys stay with the joblib launcher
 
