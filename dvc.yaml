@@ -112,6 +112,52 @@ stages:
         - reports/eval/${item}/speed.png: {cache: false}
         - reports/eval/${item}/metrics.png: {cache: false}
 
+  cbg_weights:  # CBG control errors vs guidance weight and K (same goals and states as evaluate@cbg)
+    cmd: python pipelines/cbg_weights.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/adaln_15f
+      - reports/data/data_report.json
+      - pipelines/cbg_weights.py
+      - pipelines/evaluate.py
+      - src/primal/eval
+      - src/primal/rollout
+      - src/primal/diffusion
+      - src/primal/report/tables.py
+      - conf/eval/default.yaml
+      - conf/profile/${profile}.yaml
+    outs:
+      - reports/studies/cbg_weights/cbg_weights.md: {cache: false}
+      - reports/studies/cbg_weights/cbg_weights.csv: {cache: false}
+      - reports/studies/cbg_weights/cbg_weights.tex: {cache: false}
+    metrics:
+      - reports/studies/cbg_weights/cbg_weights.json: {cache: false}
+
+  generate:  # the README's demo: 8 s from a test-split initial state with an impulse / a goal
+    foreach:
+      impulse: impulse=left_kick
+      goal: goal.speed=1.0 goal.direction=90
+    do:
+      cmd: >-
+        primal generate ${item} checkpoint=models/incontext_15f/model.ckpt init.split=data/prepared/test
+        num_frames=240 goal.w_move=${demo.w_move} goal.w_facing=${demo.w_facing} device=${device}
+        progress=false print_segments=false out=reports/generate/${key}.npz
+      params: [device, demo]
+      deps:
+        - models/incontext_15f
+        - data/prepared
+        - src/primal/cli.py
+        - src/primal/rollout
+        - src/primal/io
+        - conf/generate.yaml
+        - conf/control/impulses.yaml
+      outs:
+        - reports/generate/${key}.npz
+      metrics:
+        - reports/generate/${key}.json: {cache: false}
+
   tables:
     cmd: python pipelines/tables.py profile=${profile}
     params: [profile]

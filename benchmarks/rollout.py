@@ -13,6 +13,12 @@ post-processing (re-projection, ground snapping, inertialization) and the licenc
   throughput  batch 64 and 256: frames per second = B x 14 / segment seconds, with 1 and 2
               threads (``--throughput-threads``); the ratio to the batch-1 throughput (best thread
               count) has the target >= 30x.
+  roofline    what bounds that ratio on this machine: the denoiser's FLOPs per forward (counted
+              by ``torch.utils.flop_counter``) give the achieved GFLOP/s of every run; the peak is
+              the best of a few large float32 matmuls (1024^3) per thread count. A batch-256 run
+              can at best reach the peak, so ``ratio_bound = peak / batch-1 GFLOP/s`` is the
+              largest throughput ratio this CPU allows; the 30x target assumes batch 1 leaves
+              the hardware idle (a GPU), which on 2 CPU cores it does not.
 
 Implementations, measured side by side in the same run (segments of the different
 implementations are interleaved, so a change of machine load hits all of them alike):
@@ -113,6 +119,31 @@ def equivalence(model: nn.Module, bf16: nn.Module | None) -> dict:
         if bf16 is not None:
             out["bf16_max_abs_diff"] = float((bf16(x, t, s) - ref).abs().max())
     return out
+
+
+def forward_flops(model: nn.Module, b: int) -> int:
+    """FLOPs of one denoiser forward at batch ``b`` (matmuls and attention, as torch counts them)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    x = torch.zeros(b, model.horizon, model.dim_state)
+    with torch.no_grad(), FlopCounterMode(display=False) as counter:
+        model(x, torch.zeros(b, dtype=torch.long), x[:, 0])
+    return int(counter.get_total_flops())
+
+
+def matmul_peak_gflops(threads: int, n: int = 1024, repeats: int = 5) -> float:
+    """Best float32 GFLOP/s of an n x n x n matmul with ``threads`` torch threads."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = min(_timed(lambda: a @ b) for _ in range(repeats))
+    return 2 * n ** 3 / best / 1e9
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 # --- rollouts ------------------------------------------------------------------------------------
@@ -243,7 +274,9 @@ def main(argv=None) -> int:
         model = build(size, sizes)
         bf16 = Bf16Denoiser(model) if "bf16" in impls else None
         eq = equivalence(model, bf16)
-        report["models"][size] = {"parameters": num_parameters(model), **sizes[size], **eq}
+        flops = {b: forward_flops(model, b) for b in [1, *batches]}
+        report["models"][size] = {"parameters": num_parameters(model), **sizes[size], **eq,
+                                  "forward_flops": {str(b): f for b, f in flops.items()}}
         print(f"\n## {size}: {num_parameters(model):,} parameters; fast path max |diff| {eq['fast_max_abs_diff']:.2e}"
               + (f", bf16 max |diff| {eq['bf16_max_abs_diff']:.2e}" if bf16 is not None else "")
               + f" (outputs up to {eq['output_max_abs']:.2f})", flush=True)
@@ -256,6 +289,7 @@ def main(argv=None) -> int:
                 for r in runners:
                     s = summarize(r.records)
                     row = {"size": size, "K": k, "threads": nt, "impl": r.name, "batch": 1, **s,
+                           "gflops": k * flops[1] / s["denoise_s"] / 1e9,
                            "frames_per_s": s["frames_per_segment"] / s["total_s"],
                            "x_real_time": (s["frames_per_segment"] / FPS) / s["total_s"]}
                     report["latency"].append(row)
@@ -277,12 +311,15 @@ def main(argv=None) -> int:
                     for r in runners:
                         s = summarize(r.records)
                         row = {"size": size, "K": k, "threads": nt, "impl": r.name, "batch": b, **s,
+                               "gflops": k * flops[b] / s["denoise_s"] / 1e9,
                                "frames_per_s": b * s["frames_per_segment"] / s["total_s"],
                                "frames_per_cpu_s": b * s["frames_per_segment"] / s["cpu_s"]}
                         report["throughput"].append(row)
                         print(f"through  {size:5s} K={k:2d} threads={nt} {r.name:9s} B={b:3d}: segment "
                               f"{s['total_s']:7.2f} s = {row['frames_per_s']:8.1f} frames/s "
                               f"(cpu {s['cpu_s']:.2f} s)", flush=True)
+    peak = {nt: matmul_peak_gflops(nt) for nt in sorted(set(lat_threads + thr_threads))}
+    report["machine"]["matmul_peak_gflops"] = {str(nt): g for nt, g in peak.items()}
     torch.set_num_threads(max(lat_threads + thr_threads))
     report["machine"]["load_after"] = load()
 
@@ -299,7 +336,9 @@ def main(argv=None) -> int:
                                  "threads": r["threads"],
                                  "vs_best_batch1": r["frames_per_s"] / b1["frames_per_s"] if b1 else None,
                                  "best_batch1_threads": b1["threads"] if b1 else None,
-                                 "vs_batch1_same_threads": r["frames_per_s"] / same[0]["frames_per_s"] if same else None})
+                                 "vs_batch1_same_threads": r["frames_per_s"] / same[0]["frames_per_s"] if same else None,
+                                 "fraction_of_peak": r["gflops"] / max(peak.values()),
+                                 "ratio_bound": max(peak.values()) / b1["gflops"] if b1 else None})
     for (size, k), limit in TARGETS_S.items():
         for impl in impls:
             b1 = best_b1(size, k, impl)
@@ -311,7 +350,9 @@ def main(argv=None) -> int:
         if q["batch"] == 256 and q["vs_best_batch1"] is not None:
             report["targets"].append({"what": f"{q['size']} K={q['K']} batch-256 throughput >= {RATIO_TARGET:g}x batch 1",
                                       "impl": q["impl"], "measured_ratio": q["vs_best_batch1"],
-                                      "threads": q["threads"], "met": q["vs_best_batch1"] >= RATIO_TARGET})
+                                      "threads": q["threads"], "met": q["vs_best_batch1"] >= RATIO_TARGET,
+                                      "ratio_bound": q["ratio_bound"],
+                                      "attainable_here": q["ratio_bound"] >= RATIO_TARGET})
     write_json(a.out, report)
     print_tables(report)
     print(f"\nwrote {a.out}")
@@ -320,28 +361,34 @@ def main(argv=None) -> int:
 
 def print_tables(rep: dict) -> None:
     print("\n### Batch-1 latency per segment (14 frames), median, wall clock")
-    print("| size | K | threads | impl | canonicalize ms | denoise ms | post-process ms | total ms | CPU ms | x real time |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| size | K | threads | impl | canonicalize ms | denoise ms | post-process ms | total ms | CPU ms | x real time | GFLOP/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rep["latency"]:
         print(f"| {r['size']} | {r['K']} | {r['threads']} | {r['impl']} | {r['canonicalize_s'] * 1e3:.1f} | "
               f"{r['denoise_s'] * 1e3:.1f} | {r['postprocess_s'] * 1e3:.1f} | {r['total_s'] * 1e3:.1f} | "
-              f"{r['cpu_s'] * 1e3:.1f} | {r['x_real_time']:.2f} |")
+              f"{r['cpu_s'] * 1e3:.1f} | {r['x_real_time']:.2f} | {r['gflops']:.1f} |")
     if rep["throughput"]:
         print("\n### Throughput")
-        print("| size | K | batch | threads | impl | segment s | frames/s | x batch-1 (best) | x batch-1 (same threads) |")
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("| size | K | batch | threads | impl | segment s | frames/s | x batch-1 (best) | x batch-1 (same threads) "
+              "| GFLOP/s | of peak | bound x |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for r, q in zip(rep["throughput"], rep["ratios"]):
             same = f"{q['vs_batch1_same_threads']:.1f}" if q["vs_batch1_same_threads"] else "-"
             best = f"{q['vs_best_batch1']:.1f}" if q["vs_best_batch1"] else "-"
+            bound = f"{q['ratio_bound']:.1f}" if q["ratio_bound"] else "-"
             print(f"| {r['size']} | {r['K']} | {r['batch']} | {r['threads']} | {r['impl']} | {r['total_s']:.2f} | "
-                  f"{r['frames_per_s']:.1f} | {best} | {same} |")
+                  f"{r['frames_per_s']:.1f} | {best} | {same} | {r['gflops']:.1f} | {q['fraction_of_peak']:.0%} | {bound} |")
     if rep["targets"]:
         print("\n### Targets")
         for t in rep["targets"]:
             val = f"{t['measured_s']:.3f} s" if "measured_s" in t else f"{t['measured_ratio']:.1f}x"
-            print(f"- {t['what']} [{t['impl']}, {t['threads']} thread(s)]: {val} -> {'MET' if t['met'] else 'missed'}")
+            bound = "" if "ratio_bound" not in t else \
+                f" (this CPU allows at most {t['ratio_bound']:.1f}x: {'attainable' if t['attainable_here'] else 'not attainable'} here)"
+            print(f"- {t['what']} [{t['impl']}, {t['threads']} thread(s)]: {val} -> {'MET' if t['met'] else 'missed'}{bound}")
     m = rep["machine"]
-    print(f"\nload average before {m['load_before']}, after {m.get('load_after')} on {m['cores']} cores")
+    peaks = ", ".join(f"{g:.0f} GFLOP/s with {nt} thread(s)" for nt, g in m["matmul_peak_gflops"].items())
+    print(f"\nmatmul peak: {peaks}; load average before {m['load_before']}, after {m.get('load_after')} "
+          f"on {m['cores']} cores")
 
 
 if __name__ == "__main__":

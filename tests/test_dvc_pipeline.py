@@ -1,14 +1,19 @@
 """`dvc repro` end to end with profile=smoke on a temporary copy of the repository."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
+
+from primal.body.models import MannequinBody
+from primal.data.loading import load_motion
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -36,6 +41,7 @@ def repo(tmp_path_factory) -> Path:
         (dst / stale).unlink(missing_ok=True)
     params = yaml.safe_load((dst / "params.yaml").read_text())
     params["profile"] = "smoke"
+    params["demo"] = {"w_move": 5.0, "w_facing": 2.5}  # a 6-step smoke model diverges at the release weights
     (dst / "params.yaml").write_text(yaml.safe_dump(params))
     sh(["git", "init", "-q"], dst)
     return dst
@@ -50,6 +56,16 @@ def test_dvc_repro_smoke_then_noop(repo):
         assert (repo / f"models/{variant}/model.ckpt").exists()
         assert (repo / f"reports/pretrain/{variant}/metrics.json").exists()
     assert (repo / "mlflow.db").exists()
+    study = json.loads((repo / "reports/studies/cbg_weights/cbg_weights.json").read_text())
+    assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
+                                                                 for w in (0.0, 50.0)}
+    for demo in ("impulse", "goal"):  # the README's `primal generate` demos: 8 s, read back by our reader
+        motion = load_motion(repo / f"reports/generate/{demo}.npz", MannequinBody())
+        assert motion.transl.shape == (240, 3) and np.isfinite(motion.transl).all()
+        summary = json.loads((repo / f"reports/generate/{demo}.json").read_text())
+        assert summary["timing"]["frames"] == 240 and len(summary["motion"]) == 1
+    assert json.loads((repo / "reports/generate/impulse.json").read_text())["impulse"] == "left_kick"
+    assert json.loads((repo / "reports/generate/goal.json").read_text())["config"]["goal"]["speed"] == 1.0
     again = sh(["dvc", "repro"], repo)
     assert "Running stage" not in again, again
     metrics = sh(["dvc", "metrics", "show"], repo)

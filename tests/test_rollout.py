@@ -491,6 +491,42 @@ def test_nan_error_names_sequence_and_segment(body):
         ro.generate(transl, rot, betas, 100)
 
 
+class RunawayModel(MotionModel):
+    """A diverging model: from segment ``segment`` on, sequence ``seq`` is thrown ``jump`` m away
+    (``jump=None``: its body is rolled on its side, so the hips stand vertically)."""
+
+    def __init__(self, *a, seq=1, segment=2, steps=2, jump=None, **k):
+        super().__init__(*a, **k)
+        self.seq, self.segment, self.steps, self.jump, self.calls = seq, segment, steps, jump, 0
+
+    def __call__(self, x_t, t, seed):
+        x = super().__call__(x_t, t, seed)
+        if self.calls // self.steps >= self.segment - 1:
+            if self.jump is not None:
+                x[self.seq, :, LAYOUT.transl] += torch.tensor([self.jump, 0.0, 0.0])
+            else:  # the body on its side: a root rotation that puts the left hip right above the right one
+                rest = self.body.rest_joints(self.betas[self.seq:self.seq + 1])[0]
+                a = rest[1] - rest[2]
+                axis = torch.linalg.cross(a, torch.tensor([0.0, 1.0, 0.0]))
+                angle = torch.acos(a[1] / a.norm())
+                rot = sixd_to_mat(LAYOUT.get_rot6d(x[self.seq]))
+                rot[:, 0] = aa_to_mat(axis / axis.norm() * angle)
+                x[self.seq, :, LAYOUT.rot6d] = mat_to_6d(rot).flatten(1)
+        self.calls += 1
+        return x
+
+
+@pytest.mark.parametrize("jump", [1e6, None])
+def test_divergence_error_names_sequence_and_segment(body, jump):
+    """A runaway motion (pelvis 1000 km away, or hips stacked vertically) has no canonical frame:
+    a clear RolloutError names the sequence and segment instead of a wrong guidance error later."""
+    transl, rot, betas = initial_frames(body, 3)
+    model = RunawayModel(body, betas, seq=1, segment=2, steps=2, jump=jump)
+    ro = Rollout(model, FakeSampler(), body, RolloutConfig(num_steps=2, snap=False, inertialize=False))
+    with pytest.raises(RolloutError, match=r"diverged in sequence 1 at segment 2 .*affected sequences: \[1\]"):
+        ro.generate(transl, rot, betas, 100)
+
+
 def test_long_rollout_memory_is_bounded(body):
     transl, rot, betas = initial_frames(body, 1)
     ro = Rollout(GlideModel(), FakeSampler(), body, RolloutConfig(num_steps=1))

@@ -78,6 +78,13 @@ cbg:                         # classifier-based guidance: directions x speeds
   horizontal: false          # true: the movement loss ignores the vertical mean velocity
   unguided_reference: true   # also roll out each initial state without guidance (reference row)
 
+cbg_weights:                 # stage cbg_weights: CBG control errors vs weight and K (same goals as cbg)
+  models: [incontext_15f, adaln_15f]
+  num_steps: [10, 50]        # K
+  w_move: [0.0, 12.5, 25.0, 50.0, 100.0]   # 0 = unguided; 50 = the release
+  facing_ratio: 0.5          # w_facing = facing_ratio x w_move (the release: 25 / 50)
+  out_dir: reports/studies/cbg_weights
+
 tables:
   eval_dir: ${eval.out_dir}
   out_dir: reports/tables

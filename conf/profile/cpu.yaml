@@ -9,10 +9,12 @@ model:
   depth: 4
   heads: 4
   ff: 512
-train:
-  batch_size: 64
-  max_steps: 600
-  ckpt_every: 200
+train:                 # lr and EMA sized for a short run: at the paper's lr 1e-4 and EMA 0.999, 600
+  batch_size: 64       # steps left the EMA weights 57 % those of step 30 (0.999^570): models that stood
+  max_steps: 1500      # still and ignored x_t, so CBG could not steer them (notes in DESIGN.md)
+  lr: 1.0e-3
+  ema_decay: 0.99
+  ckpt_every: 250
   log_every_n_steps: 25
 sampler:
   num_steps: 10

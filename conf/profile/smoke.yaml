@@ -23,3 +23,4 @@ eval:                  # tiny protocols: seconds on CPU (counts are capped by wh
   realism: {subsets: {HumanEva: 2, SFU: 2}, num_frames: 30}
   impulses: {subsets: {SFU: 2}, names: [left_kick, run_forward], num_frames: 30}
   cbg: {subsets: {SFU: 1}, directions_deg: [0, 180], speeds: [1.0], num_frames: 36}
+  cbg_weights: {num_steps: [2], w_move: [0.0, 50.0]}

@@ -379,11 +379,34 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
         meta = {"generator": "primal generate", "sample": i, "settings": settings, "init_source": state.source,
                 "timing": {k: v for k, v in timing.items() if k != "per_segment"}}
         write_amass_npz(path, transl[i], rot[i], betas[i], body, joints=joints[i], fps=FPS, meta=meta)
+    motion = motion_summary(joints)
+    m0 = motion[0]
+    say(f"motion (sample 0, from frame {m0['from_frame']}): {m0['mean_speed_m_per_s']:.2f} m/s towards "
+        f"{m0['heading_deg']:.0f} deg, ASR {m0['asr']:.3f}, ANCR {m0['ancr']:.3f}")
     report = {"config": {k: v for k, v in cfg.items() if k != "control"}, "impulse": impulse.name if impulse else None,
-              "init_source": state.source, "outputs": [str(p) for p in paths], "timing": timing}
+              "init_source": state.source, "outputs": [str(p) for p in paths], "timing": timing, "motion": motion}
     write_json(paths[0].with_name(Path(cfg.get("out") or "generated.npz").stem + ".json"), report)
     say(f"wrote {', '.join(str(p) for p in paths)}")
     return GenerateOutput(paths=paths, transl=transl, rotations=rot, joints=joints, betas=betas, timing=timing)
+
+
+def motion_summary(joints: torch.Tensor, start_frame: int = 30) -> list[dict[str, Any]]:
+    """Per generated sequence (joints (B, T, 22, 3), world, Y-up): the mean horizontal pelvis
+    velocity (x, z) and speed in m/s from ``start_frame`` on (from 0 when shorter), the heading
+    of that velocity in degrees (0 = +z, 90 = +x, as ``goal.direction``), ASR, ANCR and the lowest
+    joint height, so a user can check what an impulse or a goal did without opening the file."""
+    from primal.eval.metrics import MetricConfig, ancr, asr
+
+    s = start_frame if joints.shape[1] >= start_frame + 2 else 0
+    pelvis = joints[:, s:, 0]
+    v = (pelvis[:, -1] - pelvis[:, 0])[:, [0, 2]] * FPS / max(pelvis.shape[1] - 1, 1)
+    cfg = MetricConfig()
+    skate, ground = asr(joints, cfg).values, ancr(joints, cfg).values
+    return [{"from_frame": s, "mean_velocity_xz_m_per_s": [float(v[i, 0]), float(v[i, 1])],
+             "mean_speed_m_per_s": float(v[i].norm()),
+             "heading_deg": float(math.degrees(math.atan2(float(v[i, 0]), float(v[i, 1]))) % 360.0),
+             "asr": float(skate[i]), "ancr": float(ground[i]),
+             "lowest_joint_m": float(joints[i, ..., 1].min())} for i in range(joints.shape[0])]
 
 
 # --- entry point -----------------------------------------------------------------------------

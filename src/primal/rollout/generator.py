@@ -53,11 +53,16 @@ import torch
 
 from primal.body.models import BodyModel
 from primal.body.rotations import mat_to_6d, mat_to_aa, sixd_to_mat
+from primal.body.skeleton import LEFT_HIP, PELVIS, RIGHT_HIP
 from primal.motion import canonical as cn
 from primal.motion.layout import FPS, LAYOUT, StateLayout
 from primal.rollout.guidance import Guidance, GuidanceTarget
 from primal.rollout.impulses import apply_impulse
 from primal.rollout.postprocess import inertialize, reproject_seed, snap_to_ground
+
+
+MIN_HIP_WIDTH = 1e-3   # m: a seed whose hips are closer horizontally defines no canonical frame
+MAX_DISTANCE = 1e5     # m: a pelvis farther from the world origin means the rollout diverged
 
 
 class RolloutError(RuntimeError):
@@ -197,6 +202,24 @@ class Rollout:
         return frame, hist
 
     @staticmethod
+    def _check_diverged(joints: torch.Tensor, segment: int, start: int, n: int) -> None:
+        """Raise when the seed pose (B, 22, 3) cannot define a canonical frame: the hips (>= 5 cm
+        apart on any body) closer than 1 mm horizontally, or the pelvis beyond 100 km (float32
+        resolution there is 8 mm). Both mean the motion diverged (e.g. guidance weights too large)."""
+        hips = joints[:, LEFT_HIP] - joints[:, RIGHT_HIP]
+        width = hips[:, [0, 2]].norm(dim=-1)  # (B,)
+        far = joints[:, PELVIS].norm(dim=-1)  # (B,)
+        bad = (width < MIN_HIP_WIDTH) | (far > MAX_DISTANCE)
+        if bool(bad.any()):
+            seqs = bad.nonzero().flatten().tolist()
+            i = seqs[0]
+            raise RolloutError(
+                f"motion diverged in sequence {i} at segment {segment} (frames {start}..{start + n - 1}): its seed has "
+                f"the hips {float(width[i]):.2g} m apart horizontally and the pelvis {float(far[i]):.3g} m from the "
+                f"origin, so no canonical frame exists; affected sequences: {seqs}. Lower the guidance weights "
+                f"(see reports/studies/cbg_weights) or check the checkpoint")
+
+    @staticmethod
     def _check_finite(x: torch.Tensor, what: str, segment: int, start: int, n: int) -> None:
         bad = ~torch.isfinite(x.flatten(1)).all(dim=1)
         if bool(bad.any()):
@@ -262,6 +285,7 @@ class Rollout:
                 timing = SegmentTiming()
                 _sync(device)
                 t0 = time.perf_counter()
+                self._check_diverged(h_joints[:, -1], index, start, n)
                 frame, hist = self._canonical_history(h_transl, h_rot, h_joints, h_vels, pelvis, betas)
                 if index == 0 and impulse is not None:
                     hist = torch.stack([apply_impulse(hist[:, k], impulse, cfg.vel_scale, lay, cfg.fps)
