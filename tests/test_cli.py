@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import subprocess
@@ -158,7 +159,14 @@ def test_generate_from_test_split_round_trips(trained, body):
     assert abs(float(out.transl[0, 0, 1]) - (float(seq["transl"][4, 1]) + lift)) < 1e-5
     meta = read_meta(out.paths[0])
     assert meta["settings"]["num_steps"] == 3 and "timing" in meta
-    assert (tmp / "split.json").is_file()
+    report = json.loads((tmp / "split.json").read_text())
+    (motion,) = report["motion"]  # what the motion did, recomputed here from the returned joints
+    pelvis = out.joints[0, :, 0].numpy()
+    v = (pelvis[-1, [0, 2]] - pelvis[30, [0, 2]]) * 30.0 / (33 - 1 - 30)
+    assert motion["from_frame"] == 30 and "motion (sample 0, from frame 30)" in log
+    np.testing.assert_allclose(motion["mean_velocity_xz_m_per_s"], v, rtol=1e-4, atol=1e-5)
+    assert motion["lowest_joint_m"] == pytest.approx(float(out.joints[0, ..., 1].min()), abs=1e-6)
+    assert 0.0 <= motion["asr"] <= 1.0 and 0.0 <= motion["ancr"] <= 1.0
 
 
 @pytest.mark.slow

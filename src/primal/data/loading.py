@@ -8,7 +8,7 @@ from primal.data.errors import MotionFileError
 from primal.data.readers import Motion, read_motion
 from primal.data.resample import resample
 
-MOTION_SUFFIXES = (".npz", ".smpl")
+MOTION_SUFFIXES = (".npz", ".smpl", ".bvh")
 # Default: 2 frames, the least that defines a velocity (a rollout seed is 2 frames). Callers that
 # cut training windows pass their window length (16) so short clips are rejected up front.
 MIN_FRAMES = 2
@@ -33,7 +33,7 @@ def load_motion(path: str | Path, body: Any, fps: float | None = 30.0, min_frame
 
 
 def iter_motion_files(root: str | Path) -> Iterator[Path]:
-    """``*.npz`` and ``*.smpl`` files under ``root`` (recursive), sorted; ``root`` may be one file."""
+    """``*.npz``, ``*.smpl`` and ``*.bvh`` files under ``root`` (recursive), sorted; ``root`` may be one file."""
     root = Path(root)
     if root.is_file():
         yield root

@@ -64,7 +64,7 @@ def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, trai
     train_set, test_set = set(train_subsets), set(test_subsets)
     files = list(iter_motion_files(root))
     if not files:
-        raise FileNotFoundError(f"{root}: no .npz or .smpl motion files below this folder")
+        raise FileNotFoundError(f"{root}: no .npz, .smpl or .bvh motion files below this folder")
     splits: dict[str, list[SequenceRecord]] = {"train": [], "test": []}
     rejected, excluded, notes = [], Counter(), Counter()
     for path in tqdm(files, desc="prepare", unit="file", disable=not progress):

@@ -1,4 +1,4 @@
-"""Motion-file readers: AMASS SMPL-X N / SMPL-H ``.npz`` and Meshcapade ``.smpl``, into one ``Motion``.
+"""Motion-file readers: AMASS SMPL-X N / SMPL-H ``.npz``, Meshcapade ``.smpl`` and BVH, into one ``Motion``.
 
 Every file is checked member by member (numpy returns raw bytes for a garbage member, and
 does not check shapes): any problem raises :class:`MotionFileError` naming the file and reason.
@@ -262,8 +262,13 @@ def _read_smpl(ar: _Archive) -> Motion:
 def read_motion(path: str | Path, body: Any) -> Motion:
     """Read and check any supported file -> Y-up ``Motion`` at its source rate.
 
-    ``body``: a ``BodyModel`` or a callable betas (K,) -> P(beta) (3,), for the Z-up conversion.
+    ``body``: a ``BodyModel`` or a callable betas (K,) -> P(beta) (3,), for the Z-up conversion
+    (a ``.bvh`` file needs the ``BodyModel``: it is retargeted onto it, :mod:`primal.data.bvh`).
     """
+    if Path(path).suffix.lower() == ".bvh":
+        from primal.data.bvh import read_bvh
+
+        return read_bvh(path, body)
     with _Archive(path) as ar:
         fmt = detect_format(ar.keys)
         if fmt == "smpl":
