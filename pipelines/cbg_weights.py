@@ -6,8 +6,9 @@
 For every model of ``eval.cbg_weights.models``, every K of ``num_steps`` and every movement weight
 of ``w_move`` (the facing weight is ``facing_ratio`` x w_move, the release's 25 / 50), the CBG
 protocol of ``eval.cbg`` (same initial states, goals, seed and metrics as stage evaluate@cbg) is
-rolled out; w_move = 0 is the unguided reference. Writes ``reports/studies/cbg_weights.{md,csv,tex,json}``
-at once and logs them to MLflow. The release weights (50 / 25) assume a model that listens to the
+rolled out; w_move = 0 is the unguided reference. A setting whose rollout runs away is kept as a
+row marked "diverged" (the rollout's error is in the JSON). Writes
+``reports/studies/cbg_weights/cbg_weights.{md,csv,tex,json}`` at once and logs them to MLflow. The release weights (50 / 25) assume a model that listens to the
 noisy input x_t: a weight that helps one checkpoint can blow up another, so rerun this study for
 every checkpoint you guide.
 """
@@ -33,11 +34,12 @@ from primal.report.tables import NOT_PAPER, Table, data_label, label  # noqa: E4
 
 def study_table(rows: list[dict], speeds: list[str], caption: str, notes: list[str]) -> Table:
     cols = (["Model", "K", "w_move", "w_facing"] + [f"Vel. err. @{s} m/s ↓" for s in speeds] +
-            ["Vel. err. (all) ↓", "Facing err. (deg) ↓", "ASR ↓", "ANCR ↑", "N"])
-    fmts = ["", "d", "g", "g"] + [".3f"] * len(speeds) + [".3f", ".1f", ".3f", ".3f", "d"]
+            ["Vel. err. (all) ↓", "Facing err. (deg) ↓", "ASR ↓", "ANCR ↑", "N", "Rollout"])
+    fmts = ["", "d", "g", "g"] + [".3f"] * len(speeds) + [".3f", ".1f", ".3f", ".3f", "d", ""]
     body = [[label(r["model"]), r["num_steps"], r["w_move"], r["w_facing"]] +
             [r["by_speed"].get(s) for s in speeds] +
-            [r["velocity_error"], r["facing_error_deg"], r["asr"], r["ancr"], r["num_sequences"]] for r in rows]
+            [r["velocity_error"], r["facing_error_deg"], r["asr"], r["ancr"], r["num_sequences"],
+             "diverged (stopped)" if r["diverged"] else "ok"] for r in rows]
     return Table("cbg_weights", "Classifier-based guidance: control error vs weight and denoising steps",
                  cols, body, fmts, caption, notes)
 
@@ -59,13 +61,18 @@ def main(cfg: DictConfig) -> None:
                 settings = replace(base, w_move=float(w), w_facing=float(w) * float(study.facing_ratio))
                 result = run_cbg(models, states, settings, metric_cfg)
                 for m in models:
-                    s = result.metrics["models"][m.name]
                     ckpts[m.name] = str(m.checkpoint).replace(str(ROOT) + "/", "")
+                    diverged = result.metrics["diverged"].get(m.name)
+                    s = result.metrics["models"].get(m.name, {})
                     row = {"model": m.name, "num_steps": int(k), "w_move": settings.w_move,
-                           "w_facing": settings.w_facing, "num_sequences": s["num_sequences"],
+                           "w_facing": settings.w_facing, "num_sequences": s.get("num_sequences"),
                            "by_speed": {sp: v["velocity_error"] for sp, v in s.get("by_speed", {}).items()},
-                           **{key: s.get(key) for key in ("velocity_error", "facing_error_deg", "asr", "ancr")}}
+                           **{key: s.get(key) for key in ("velocity_error", "facing_error_deg", "asr", "ancr")},
+                           "diverged": diverged}
                     rows.append(row)
+                    if diverged:
+                        print(f"{m.name:14s} K={k:2d} w_move={w:6g}: {diverged}", flush=True)
+                        continue
                     print(f"{m.name:14s} K={k:2d} w_move={w:6g}: velocity error {row['velocity_error']:.3f} m/s, "
                           f"facing {row['facing_error_deg']:.1f} deg, ASR {row['asr']:.3f}", flush=True)
                     run.log_metrics({f"{m.name}.K{k}.w{w:g}.velocity_error": row["velocity_error"],

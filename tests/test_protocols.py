@@ -22,6 +22,7 @@ from primal.data.store import MotionStore
 from primal.eval.metrics import MetricConfig, PoseManifold
 from primal.eval.protocols import (EvalModel, ProtocolSettings, build_pose_distance, cbg_goals, run_protocol,
                                    select_initial_states)
+from primal.rollout.generator import RolloutError
 from primal.rollout.guidance import GuidanceTarget
 from primal.rollout.impulses import Impulse, load_impulses
 
@@ -191,9 +192,18 @@ def test_cbg_goals_relative_to_initial_facing_and_errors(store):
                 raise NotImplementedError("no CBG here")
             return super().generate(*args, **kw)
 
-    res = run_protocol([EvalModel("m", gen), EvalModel("latent", NoGuidance(MannequinBody(), 3))], states, st,
-                       MetricConfig())
+    class Runaway(StandStill):
+        def generate(self, *args, guidance_schedule=None, **kw):
+            if guidance_schedule is not None:
+                raise RolloutError("motion diverged in sequence 0 at segment 3")
+            return super().generate(*args, **kw)
+
+    res = run_protocol([EvalModel("m", gen), EvalModel("latent", NoGuidance(MannequinBody(), 3)),
+                        EvalModel("wild", Runaway(MannequinBody(), 3))], states, st, MetricConfig())
     assert list(res.metrics["models"]) == ["m"] and res.metrics["unsupported"] == {"latent": "no CBG here"}
+    # a guided rollout that runs away is reported (with the rollout's error), not fatal to the protocol
+    assert res.metrics["diverged"] == {"wild": "motion diverged in sequence 0 at segment 3"}
+    assert "wild" in res.metrics["unguided"]
     with pytest.raises(ValueError, match="control_start_frame"):
         run_protocol([EvalModel("m", gen)], states, settings("cbg", num_frames=31, chunk_frames=40), MetricConfig())
 

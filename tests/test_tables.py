@@ -58,6 +58,7 @@ def metric_files() -> dict[str, dict]:
            "unguided": {"incontext_15f": {**_row(0.03, 1.0, 0.03, 64), "velocity_error": 2.4,
                                           "facing_error_deg": 90.0, "by_speed": by_speed(0.9, 3.9)}},
            "unsupported": {"dart": "classifier-based guidance is not supported"},
+           "diverged": {"adaln_15f": "motion diverged in sequence 2 at segment 4"},
            "skipped": {}, "ground_truth": {**_row(0.005, 1.0, 0.018, 8), "velocity_error": None,
                                            "facing_error_deg": None}}
     return {"realism": realism, "impulses": impulses, "cbg": cbg}
@@ -103,6 +104,9 @@ def test_all_three_tables_render_with_paper_gt_and_caption(tmp_path):
     assert cbg.loc[0, "Vel. err. @1 m/s ↓"] == pytest.approx(0.25) and cbg.loc[1, "Vel. err. @4 m/s ↓"] == pytest.approx(3.9)
     assert cbg.loc[0, "Paper"] == "n/a (Sup. Mat.)"
     assert cbg.set_index("Model").loc["DART-style", "Guidance"] == "not supported"
+    wild = cbg.set_index("Model").loc["AdaLN"]
+    assert wild["Guidance"] == "CBG: diverged" and pd.isna(wild["Vel. err. (all) ↓"])
+    assert "ran away and were stopped" in (tmp_path / "cbg_control.md").read_text()
     g = cbg[cbg["Model"] == GT_LABEL].iloc[0]
     assert pd.isna(g["Vel. err. (all) ↓"]) and g["ASR ↓"] == pytest.approx(0.005)
 

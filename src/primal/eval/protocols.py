@@ -555,7 +555,9 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
     """CBG: every (direction, speed, initial state), ``num_frames`` frames, errors from
     ``cfg.control_start_frame``; groups by speed and direction. With ``unguided_reference`` each
     model also rolls out every state once without guidance, scored against all the goals. A model
-    whose generator raises ``NotImplementedError`` for guidance is listed under ``unsupported``."""
+    whose generator raises ``NotImplementedError`` for guidance is listed under ``unsupported``, one
+    whose guided rollout runs away (``RolloutError``) under ``diverged``, with the error."""
+    from primal.rollout.generator import RolloutError
     from primal.rollout.guidance import GuidanceTarget
 
     _check(models, states, settings)
@@ -584,7 +586,7 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
     metrics = _header(settings, states, cfg, pose_distance, models, skipped)
     metrics["conditions"] = {"directions_deg": list(settings.directions_deg), "speeds": list(settings.speeds),
                              "start_frame": cfg.control_start_frame, "relative_to": "initial facing"}
-    metrics["unguided"], metrics["unsupported"] = {}, {}
+    metrics["unguided"], metrics["unsupported"], metrics["diverged"] = {}, {}, {}
     rows, curves = [], {}
     for m in models:
         try:
@@ -592,10 +594,15 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
         except NotImplementedError as err:  # e.g. the DART-style baseline: latent diffusion, no CBG
             metrics["unsupported"][m.name] = str(err)
             continue
-        vals = {**score_realism(gen.joints, gen.poses, cfg, pose_distance), **_control_errors(gen.joints, goals, cfg)}
-        metrics["models"][m.name] = {**_summary(vals, groups), **_model_info(m, gen, len(st), t)}
-        rows += _rows(m.name, info, vals, "guided")
-        curves[m.name] = {**traces(gen.joints, cfg), **_speed_by_goal(gen.joints, goals["speed"], cfg)}
+        except RolloutError as err:  # guidance too strong for this checkpoint: reported, not fatal
+            metrics["diverged"][m.name] = str(err)
+            gen = None
+        if gen is not None:
+            vals = {**score_realism(gen.joints, gen.poses, cfg, pose_distance),
+                    **_control_errors(gen.joints, goals, cfg)}
+            metrics["models"][m.name] = {**_summary(vals, groups), **_model_info(m, gen, len(st), t)}
+            rows += _rows(m.name, info, vals, "guided")
+            curves[m.name] = {**traces(gen.joints, cfg), **_speed_by_goal(gen.joints, goals["speed"], cfg)}
         if settings.unguided_reference:
             ref = generate_batched(m, states, np.arange(n), betas, t, settings, _new_generator(settings))
             rv = score_realism(ref.joints, ref.poses, cfg, pose_distance)

@@ -201,6 +201,9 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
         parts.append("not evaluated (no checkpoint): " + ", ".join(label(k) for k in m["skipped"]))
     if m.get("unsupported"):
         parts.append("no classifier-based guidance in: " + ", ".join(label(k) for k in m["unsupported"]))
+    if m.get("diverged"):
+        parts.append("guided rollouts that ran away and were stopped (no metrics): "
+                     + "; ".join(f"{label(k)}: {v}" for k, v in m["diverged"].items()))
     gt_frames = (m.get("ground_truth") or {}).get("num_frames", m.get("num_frames", "?"))
     parts.append(f"paper numbers: SPEC §8 (paper Tab. 1/2); ground truth: the same metrics on the first {gt_frames} "
                  f"frames of the same real chunks (their own betas)")
@@ -285,8 +288,11 @@ def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None
         rows.append(row(label(name), "CBG", s))
         if name in m.get("unguided", {}):
             rows.append(row(label(name), "none", m["unguided"][name]))
-    for name, why in m.get("unsupported", {}).items():
-        rows.append([label(name), "not supported"] + [None] * (len(cols) - 4) + ["n/a (Sup. Mat.)", None])
+    for kind, what in (("unsupported", "not supported"), ("diverged", "CBG: diverged")):
+        for name in m.get(kind, {}):
+            rows.append([label(name), what] + [None] * (len(cols) - 4) + ["n/a (Sup. Mat.)", None])
+            if name in m.get("unguided", {}) and name not in m.get("models", {}):
+                rows.append(row(label(name), "none", m["unguided"][name]))
     g = m.get("ground_truth", {})
     gt = row(GT_LABEL, "—", g)
     gt[-2] = None
