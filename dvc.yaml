@@ -142,7 +142,8 @@ stages:
     do:
       cmd: >-
         primal generate ${item} checkpoint=models/incontext_15f/model.ckpt init.split=data/prepared/test
-        num_frames=240 goal.w_move=${demo.w_move} goal.w_facing=${demo.w_facing} device=${device}
+        num_frames=240 num_steps=${demo.num_steps} goal.w_move=${demo.w_move} goal.w_facing=${demo.w_facing}
+        device=${device}
         progress=false print_segments=false out=reports/generate/${key}.npz
       params: [device, demo]
       deps:

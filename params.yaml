@@ -2,6 +2,7 @@
 profile: cpu        # smoke | cpu | paper (conf/profile/)
 amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS-layout SMPL-X N files
 device: cpu         # cpu | cuda
-demo:                  # stage generate@goal (the README's `primal generate` goal demo): CBG weights
-  w_move: 50.0         # SPEC §6's release values; reports/studies/cbg_weights shows what else works
-  w_facing: 25.0
+demo:                  # stages generate@{impulse,goal} (the README's `primal generate` demos)
+  num_steps: 10        # K and CBG weights: the best stable cpu-profile setting in
+  w_move: 100.0        # reports/studies/cbg_weights (SPEC §6's release values are K = 50, 50 / 25;
+  w_facing: 50.0       # on the short-trained cpu models they steer less)

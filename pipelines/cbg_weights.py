@@ -8,13 +8,14 @@ of ``w_move`` (the facing weight is ``facing_ratio`` x w_move, the release's 25 
 protocol of ``eval.cbg`` (same initial states, goals, seed and metrics as stage evaluate@cbg) is
 rolled out; w_move = 0 is the unguided reference. A setting whose rollout runs away is kept as a
 row marked "diverged" (the rollout's error is in the JSON). Writes
-``reports/studies/cbg_weights/cbg_weights.{md,csv,tex,json}`` at once and logs them to MLflow. The release weights (50 / 25) assume a model that listens to the
-noisy input x_t: a weight that helps one checkpoint can blow up another, so rerun this study for
-every checkpoint you guide.
+``reports/studies/cbg_weights/cbg_weights.{md,csv,tex,json}`` at once and logs them to MLflow.
+The release weights (50 / 25) assume a model that listens to the noisy input x_t: a weight that
+helps one checkpoint can blow up another, so rerun this study for every checkpoint you guide.
 """
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
@@ -22,7 +23,6 @@ from omegaconf import DictConfig, OmegaConf
 from common import ROOT, tracked
 
 import torch  # noqa: E402
-from dataclasses import replace  # noqa: E402
 
 from evaluate import settings_from_cfg  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402

@@ -22,6 +22,7 @@ def main(cfg: DictConfig) -> None:
                                fps=d.fps, min_frames=d.min_frames, on_error=d.on_error)
         report["profile"] = cfg.profile_name
         report["data"] = "AMASS" if d.amass_root else "embedded synthetic (not AMASS)"
+        report["root"] = str(d.amass_root or d.raw_dir)  # as configured: no machine-specific prefix
         write_json(report_dir / "data_report.json", report)
         write_text(report_dir / "data_report.md", report_markdown(report))
         save_config(cfg, report_dir / "prepare_config.yaml")

@@ -41,7 +41,7 @@ def repo(tmp_path_factory) -> Path:
         (dst / stale).unlink(missing_ok=True)
     params = yaml.safe_load((dst / "params.yaml").read_text())
     params["profile"] = "smoke"
-    params["demo"] = {"w_move": 5.0, "w_facing": 2.5}  # a 6-step smoke model diverges at the release weights
+    params["demo"] = {"num_steps": 10, "w_move": 5.0, "w_facing": 2.5}  # a 6-step smoke model diverges at the release weights
     (dst / "params.yaml").write_text(yaml.safe_dump(params))
     sh(["git", "init", "-q"], dst)
     return dst
@@ -51,7 +51,7 @@ def test_dvc_repro_smoke_then_noop(repo):
     sh(["dvc", "repro"], repo, timeout=1800)
     report = yaml.safe_load((repo / "reports/data/data_report.json").read_text())
     assert report["accepted"] > 0 and report["frames"]["test"] > 0 and report["rejected_count"] == 0
-    assert "synthetic" in report["data"]
+    assert "synthetic" in report["data"] and report["root"] == "data/raw/synthetic"  # no machine-specific path
     for variant in ("incontext_15f", "adaln_15f", "incontext_8f"):
         assert (repo / f"models/{variant}/model.ckpt").exists()
         assert (repo / f"reports/pretrain/{variant}/metrics.json").exists()

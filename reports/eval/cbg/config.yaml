@@ -42,15 +42,15 @@ diffusion:
   num_timesteps: 50
   beta_schedule: squaredcos_cap_v2
 train:
-  lr: 0.0001
+  lr: 0.001
   adam_betas:
   - 0.9
   - 0.999
   weight_decay: 0.01
   batch_size: 64
-  max_steps: 600
-  ckpt_every: 200
-  ema_decay: 0.999
+  max_steps: 1500
+  ckpt_every: 250
+  ema_decay: 0.99
   ema_start_frac: 0.05
   loss:
     fk: 1.0
@@ -158,6 +158,21 @@ eval:
     w_facing: 25.0
     horizontal: false
     unguided_reference: true
+  cbg_weights:
+    models:
+    - incontext_15f
+    - adaln_15f
+    num_steps:
+    - 10
+    - 50
+    w_move:
+    - 0.0
+    - 12.5
+    - 25.0
+    - 50.0
+    - 100.0
+    facing_ratio: 0.5
+    out_dir: reports/studies/cbg_weights
   tables:
     eval_dir: reports/eval
     out_dir: reports/tables
