@@ -152,7 +152,7 @@ def test_eval_is_deterministic_and_conditioned(kind):
         assert not torch.allclose(m(x, t, s), m(x, t, s))  # dropout is active in training
 
 
-@pytest.mark.parametrize("B", [1, 9])  # transposed-weight path (<= 128 tokens) and the F.linear path
+@pytest.mark.parametrize("B", [1, 9, 70])  # transposed weights (<= 128 tokens), F.linear, CPU chunks of 64
 def test_incontext_fast_inference_path_equals_module_path(B):
     m = small("incontext").eval()
     x, t, s = inputs(B=B)

@@ -26,7 +26,7 @@ without autograd (``torch.no_grad`` / ``torch.inference_mode``, as the sampler c
   h += W2^T SiLU(W1^T LN2(h) + b1) + b2
 as flat (B*(N+1), d) matrix products; for small batches (<= 128 tokens) with the weights
 transposed once into contiguous (in, out) copies (MKL's faster layout there: 30-50 % per matmul
-at batch 1). The copies are cached and rebuilt whenever a parameter is replaced, modified in
+at batch 1); on CPU, batches of more than 64 sequences in chunks of 64. The copies are cached and rebuilt whenever a parameter is replaced, modified in
 place or moved (checked by identity, version counter and data pointer on every call), so
 optimizer steps, EMA updates and ``load_state_dict`` are always seen. Outputs equal the module
 path up to float rounding (max abs difference ~2e-6 at paper size; checked on every run of
@@ -84,6 +84,9 @@ class InContextDenoiser(nn.Module):
     def forward_features(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
         h = self.embed(x_t, t, seed)  # (B, N+1, d)
         if self._use_fast_path(h):
+            chunk = self.FAST_CPU_CHUNK
+            if h.device.type == "cpu" and h.shape[0] > chunk:
+                return torch.cat([self._blocks_fast(c) for c in h.split(chunk)])
             return self._blocks_fast(h)
         for block in self.blocks:
             h = block(h)  # (B, N+1, d)
@@ -143,6 +146,9 @@ class InContextDenoiser(nn.Module):
     # than F.linear's (out, in) layout (30-50 % at batch 1 with MKL); above it they are on par
     # and F.linear is kept
     FAST_TRANSPOSED_MAX_TOKENS = 128
+    # on CPU, batches above this many sequences run in chunks of it, so that each chunk's
+    # activations stay in cache (paper size, batch 256, 2 threads: 0.89 s per forward instead of 1.11)
+    FAST_CPU_CHUNK = 64
 
     def _blocks_fast(self, h: torch.Tensor) -> torch.Tensor:
         """All pre-LN encoder blocks in eval mode, on flat (B*L, d) tokens; h (B, L, d) -> (B, L, d)."""
