@@ -26,9 +26,10 @@ without autograd (``torch.no_grad`` / ``torch.inference_mode``, as the sampler c
   h += W2^T SiLU(W1^T LN2(h) + b1) + b2
 as flat (B*(N+1), d) matrix products; for small batches (<= 128 tokens) with the weights
 transposed once into contiguous (in, out) copies (MKL's faster layout there: 30-50 % per matmul
-at batch 1); on CPU, batches of more than 64 sequences in chunks of 64. The copies are cached and rebuilt whenever a parameter is replaced, modified in
-place or moved (checked by identity, version counter and data pointer on every call), so
-optimizer steps, EMA updates and ``load_state_dict`` are always seen. Outputs equal the module
+at batch 1); on CPU, batches of more than 64 sequences run in chunks of 64. The copies are
+cached and rebuilt whenever a parameter is replaced, modified in place or moved (checked by
+identity, version counter and data pointer on every call), so optimizer steps, EMA updates and
+``load_state_dict`` are always seen. Outputs equal the module
 path up to float rounding (max abs difference ~2e-6 at paper size; checked on every run of
 benchmarks/rollout.py). The module path is kept in training mode, with autograd on, under
 autocast, when ``torch.backends.mha.get_fastpath_enabled()`` is False, when a block carries
