@@ -39,15 +39,16 @@ stages:
 
   pretrain:
     foreach:
-      incontext_15f: {model: incontext, horizon: 15}
-      adaln_15f: {model: adaln, horizon: 15}
-      incontext_8f: {model: incontext, horizon: 8}
-      dip: {model: dip, horizon: 15}      # baselines: window sizes come from conf/model/<model>.yaml
-      dart: {model: dart, horizon: 15}
+      incontext_15f: {model: incontext, horizon: 15, extra: ""}
+      adaln_15f: {model: adaln, horizon: 15, extra: ""}
+      incontext_8f: {model: incontext, horizon: 8, extra: ""}
+      dip: {model: dip, horizon: 15, extra: ""}      # baselines: window sizes come from conf/model/<model>.yaml
+      dart: {model: dart, horizon: 15, extra: ""}
+      incontext_15f_ms: {model: incontext, horizon: 15, extra: data.vel_unit=m/s train.keep_steps=true}  # fidelity study
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
-        data.horizon=${item.horizon} train.variant=${key} train.resume=true
+        data.horizon=${item.horizon} train.variant=${key} train.resume=true ${item.extra}
       params: [profile, device]
       deps:
         - data/prepared
@@ -134,6 +135,33 @@ stages:
       - reports/studies/cbg_weights/cbg_weights.tex: {cache: false}
     metrics:
       - reports/studies/cbg_weights/cbg_weights.json: {cache: false}
+
+  fidelity:  # why rollouts lose speed or jitter: one measured cause per row (pipelines/fidelity.py)
+    cmd: python pipelines/fidelity.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/incontext_15f_ms
+      - reports/data/data_report.json
+      - pipelines/fidelity.py
+      - src/primal/eval
+      - src/primal/rollout
+      - src/primal/models
+      - src/primal/diffusion
+      - src/primal/report/tables.py
+      - conf/eval/default.yaml
+      - conf/profile/${profile}.yaml
+    outs:
+      - reports/studies/fidelity/fidelity.md: {cache: false}
+      - reports/studies/fidelity/fidelity.csv: {cache: false}
+      - reports/studies/fidelity/fidelity.tex: {cache: false}
+      - reports/studies/fidelity/real_seeds.md: {cache: false}
+      - reports/studies/fidelity/real_seeds.csv: {cache: false}
+      - reports/studies/fidelity/real_seeds.tex: {cache: false}
+      - reports/studies/fidelity/speed.png: {cache: false}
+    metrics:
+      - reports/studies/fidelity/fidelity.json: {cache: false}
 
   generate:  # the README's demo: 8 s from a test-split initial state with an impulse / a goal
     foreach:

@@ -41,13 +41,15 @@ impulse: null                # null or a name under control.impulses (left_kick,
 
 goal:                        # classifier-based guidance (SPEC §6); all null = no guidance
   speed: null                # m/s; direction null -> along the initial facing direction
-  direction: null            # degrees, world yaw about +y: 0 = +z, 90 = +x (without a speed: facing only)
+  direction: null            # degrees, ABSOLUTE world yaw about +y: 0 = world +z, 90 = world +x (without a speed: facing only)
+  turn: null                 # degrees RELATIVE to the initial facing: +90 = the body's left, -90 its right (instead of direction)
   facing: null               # degrees; null -> face `direction` when face_movement
   face_movement: true        # also turn to face the movement direction
   horizontal: false          # true: only the xz part of the velocity counts (else also no vertical drift)
-  w_move: 50.0               # SPEC §6 (m/frame units, the release's scaling)
+  mode: gradient             # gradient: SPEC §6 (the release) | projection: x0 turned / sheared towards the goal
+  w_move: 50.0               # SPEC §6 (m/frame units, the release's scaling); projection: 50 = full correction
   w_facing: 25.0
-  schedule: []               # [{frame, speed, direction, facing}]: from `frame` on, these keys
+  schedule: []               # [{frame, speed, direction | turn, facing}]: from `frame` on, these keys
                              # override the ones above (the last entry at or before a segment's start counts)
 
 out: outputs/generated.npz   # written atomically; a .json with the resolved config and timing next to it

@@ -74,6 +74,10 @@ def main(cfg: DictConfig) -> float:
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()
             shutil.copy(last, tmp / "model.ckpt")
+            if t.keep_steps:  # the intermediate checkpoints, for the fidelity study's training-budget rows
+                (tmp / "steps").mkdir()
+                for p in ckpt_dir.glob("step=*.ckpt"):
+                    shutil.copy(p, tmp / "steps" / p.name)
             save_config(cfg, tmp / "config.yaml")
         metrics = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items()
                    if k.startswith("train/")}

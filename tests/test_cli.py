@@ -218,3 +218,17 @@ def test_console_script_process_is_deterministic(trained, body):
     assert_round_trip(tmp / "proc.npz", ref, body)
     other, _ = run_generate(tmp, ckpt, "seed6", "impulse=run_forward", "goal.speed=1.0", "seed=6")
     assert not math.isclose(float(other.transl.sum()), float(ref.transl.sum()), rel_tol=1e-6)
+
+
+def test_goal_turn_is_relative_to_the_initial_facing_and_direction_is_absolute():
+    from primal.cli import CLIError, guidance_schedule, yaw_direction
+
+    rel = guidance_schedule({"speed": 1.0, "turn": 90.0}, heading_deg=30.0)(0, 0)
+    absolute = guidance_schedule({"speed": 1.0, "direction": 120.0}, heading_deg=30.0)(0, 0)
+    torch.testing.assert_close(rel.velocity, yaw_direction(120.0))
+    torch.testing.assert_close(rel.facing, absolute.facing)
+    assert guidance_schedule({"speed": 1.0, "turn": 90.0, "mode": "projection"}, 0.0)(0, 0).mode == "projection"
+    with pytest.raises(CLIError, match="exclusive"):
+        guidance_schedule({"speed": 1.0, "turn": 90.0, "direction": 0.0}, 0.0)(0, 0)
+    with pytest.raises(CLIError, match="goal.mode"):
+        guidance_schedule({"speed": 1.0, "mode": "magic"}, 0.0)

@@ -130,3 +130,55 @@ def test_no_goal_is_exactly_unguided(setup):
     assert guidance_schedule({"speed": None, "direction": None}, 0.0) is None
     sched = guidance_schedule({"speed": SPEED, "direction": 0.0, "w_move": 0.0, "face_movement": False}, 0.0)
     torch.testing.assert_close(mean_velocity(setup, sched), mean_velocity(setup, None))
+
+
+def facing_after(setup, target) -> torch.Tensor:
+    """World facing yaw (B,) in degrees of the last frame, seed 0, with a guidance target."""
+    from primal.eval.metrics import facing_directions
+
+    rollout, init_transl, init_rot, betas = setup
+    res = rollout.generate(init_transl, init_rot, betas, FRAMES, generator=torch.Generator().manual_seed(0),
+                           guidance_schedule=target)
+    z = facing_directions(res.joints[:, -1:].double())[:, 0]  # (B, 2) x, z
+    return torch.rad2deg(torch.atan2(z[:, 0], z[:, 1]))
+
+
+@pytest.mark.parametrize("turn", [90.0, -90.0])
+def test_projection_facing_guidance_turns_the_body_towards_goals_on_both_sides(setup, turn):
+    """Facing-only projection guidance (CBG mode "projection"): after 3 s the body faces within 30 deg
+    of a goal 90 deg to its left or right, where the unguided body is about 90 deg away."""
+    from primal.rollout.guidance import GuidanceTarget
+
+    free = facing_after(setup, None)
+    goal = free + turn  # per sequence, relative to where it would face unguided
+    rad = torch.deg2rad(goal)
+    facing = torch.stack([torch.sin(rad), torch.zeros_like(rad), torch.cos(rad)], -1)
+    guided = facing_after(setup, GuidanceTarget(facing=facing, mode="projection"))
+    err = lambda a: (torch.remainder(a - goal + 180, 360) - 180).abs()  # noqa: E731
+    print(f"turn {turn:+.0f}: facing error {err(free).mean():.1f} -> {err(guided).mean():.1f} deg")
+    assert err(free).mean() > 60
+    assert err(guided).max() < 30, err(guided)
+
+
+@pytest.mark.parametrize("speed", [1.0, 3.0])
+def test_projection_speed_guidance_moves_mean_speed_towards_the_goal(setup, speed):
+    """Speed guidance along the initial facing halves the distance to a 1 or 3 m/s goal."""
+    from primal.rollout.guidance import GuidanceTarget
+
+    free = mean_velocity(setup, None).norm(dim=-1)
+    rollout, init_transl, init_rot, betas = setup
+    direction = torch.nn.functional.normalize(mean_velocity(setup, None), dim=-1)  # (B, 2) current heading
+    vel = torch.stack([direction[:, 0], torch.zeros(len(direction)), direction[:, 1]], -1) * speed
+    guided = mean_velocity(setup, GuidanceTarget(velocity=vel, mode="projection")).norm(dim=-1)
+    print(f"goal {speed} m/s: mean speed {free.mean():.2f} -> {guided.mean():.2f} m/s")
+    assert (guided - speed).abs().mean() < 0.5 * (free - speed).abs().mean()
+
+
+def test_a_trained_rollout_keeps_walking_for_240_frames(setup):
+    """Unguided, from walking states, the pelvis still moves at 0.2 m/s or more over the last 2 s."""
+    rollout, init_transl, init_rot, betas = setup
+    res = rollout.generate(init_transl, init_rot, betas, 240, generator=torch.Generator().manual_seed(0))
+    pelvis = res.joints[:, :, 0][..., [0, 2]]
+    speed = ((pelvis[:, 181:] - pelvis[:, 180:-1]).norm(dim=-1) * 30).mean(1)
+    print("speed over 6-8 s:", speed.numpy().round(2))
+    assert (speed > 0.2).all(), speed

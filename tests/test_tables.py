@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from primal.eval.metrics import MetricConfig
-from primal.report.tables import GT_LABEL, NOT_PAPER, PAPER_NUMBERS, build_table, render_tables
+from primal.report.tables import GT_LABEL, NOT_PAPER, gt_label, PAPER_NUMBERS, build_table, render_tables
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = "embedded synthetic (not AMASS)"
@@ -91,7 +91,8 @@ def test_all_three_tables_render_with_paper_gt_and_caption(tmp_path):
     t1 = _csv((tmp_path / "table1_realism.csv").read_text())
     row = t1.set_index("Model").loc["InContext"]
     assert row["ASR ↓"] == pytest.approx(0.031) and row["ASR (paper)"] == pytest.approx(0.024)
-    gt = t1.set_index("Model").loc[GT_LABEL]
+    assert gt_label(DATA) == "Ground truth (synthetic test chunks)" and "real test" not in md
+    gt = t1.set_index("Model").loc[gt_label(DATA)]
     assert gt["ASR ↓"] == pytest.approx(0.006) and pd.isna(gt["ASR (paper)"])
     t2 = _csv((tmp_path / "table2_impulses.csv").read_text()).set_index("Model")
     paper = PAPER_NUMBERS["impulses"]
@@ -107,7 +108,7 @@ def test_all_three_tables_render_with_paper_gt_and_caption(tmp_path):
     wild = cbg.set_index("Model").loc["AdaLN"]
     assert wild["Guidance"] == "CBG: diverged" and pd.isna(wild["Vel. err. (all) ↓"])
     assert "ran away and were stopped" in (tmp_path / "cbg_control.md").read_text()
-    g = cbg[cbg["Model"] == GT_LABEL].iloc[0]
+    g = cbg[cbg["Model"] == gt_label(DATA)].iloc[0]
     assert pd.isna(g["Vel. err. (all) ↓"]) and g["ASR ↓"] == pytest.approx(0.005)
 
     tex = (tmp_path / "table1_realism.tex").read_text()
@@ -118,6 +119,7 @@ def test_all_three_tables_render_with_paper_gt_and_caption(tmp_path):
 def test_amass_data_has_no_warning_and_paper_profile_no_profile_note():
     m = metric_files()["realism"]
     t = build_table("realism", {**m, "profile": "paper"}, data="AMASS", profile="paper")
+    assert t.rows[-1][0] == "Ground truth (real test chunks)"  # real data only
     assert NOT_PAPER not in t.notes and not any("Profile `" in n for n in t.notes)
     assert "data: AMASS" in t.caption
 

@@ -76,6 +76,11 @@ cbg:                         # classifier-based guidance: directions x speeds
   w_move: 50.0
   w_facing: 25.0
   horizontal: false          # true: the movement loss ignores the vertical mean velocity
+  guidance_mode: gradient    # gradient: SPEC §6 (the release) | projection: x0 turned / sheared towards the
+                             # goals, in x0's own units (primal.rollout.guidance.ProjectionGuidance)
+  max_dv: 1.0                # projection: m/s of speed change per segment at most
+  max_turn_deg: 45.0         # projection: degrees of turn per segment at most
+  guidance_final: true       # projection: also correct the sampler's last estimate
   unguided_reference: true   # also roll out each initial state without guidance (reference row)
 
 cbg_weights:                 # stage cbg_weights: CBG control errors vs weight and K (same goals as cbg)
@@ -84,6 +89,20 @@ cbg_weights:                 # stage cbg_weights: CBG control errors vs weight a
   w_move: [0.0, 12.5, 25.0, 50.0, 100.0]   # 0 = unguided; 50 = the release
   facing_ratio: 0.5          # w_facing = facing_ratio x w_move (the release: 25 / 50)
   out_dir: reports/studies/cbg_weights
+
+fidelity:                    # stage fidelity: why rollouts lose speed or jitter (pipelines/fidelity.py)
+  model: incontext_15f       # the pipeline's model (velocities in m/frame, the release's unit)
+  compare_models: [incontext_15f_ms]   # the same model with velocities in m/s (trained with keep_steps)
+  steps_model: incontext_15f_ms        # whose steps/ checkpoints give the training-budget rows
+  num_frames: 240            # 8 s from the realism protocol's initial states (eval.realism.subsets)
+  num_steps: ${sampler.num_steps}
+  sweep_steps: [5, 10, 20, 50]
+  num_betas: ${body.num_betas}
+  seed_dir: ../shared/data/mocap   # real clips to seed from (skipped, with the reason, when absent)
+  seed_files: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,
+               bvh/xia_neutral_01_000.bvh, bvh/xia_neutral_16_000.bvh, bvh/xia_angry_13_000.bvh]
+  seed_frame: 10             # first of the two seed frames (30 fps)
+  out_dir: reports/studies/fidelity
 
 tables:
   eval_dir: ${eval.out_dir}

@@ -24,3 +24,4 @@ eval:                  # tiny protocols: seconds on CPU (counts are capped by wh
   impulses: {subsets: {SFU: 2}, names: [left_kick, run_forward], num_frames: 30}
   cbg: {subsets: {SFU: 1}, directions_deg: [0, 180], speeds: [1.0], num_frames: 36}
   cbg_weights: {num_steps: [2], w_move: [0.0, 50.0]}
+  fidelity: {num_frames: 45, sweep_steps: [2], seed_files: [bvh/deep-motion-editing_example.bvh, missing.bvh]}

@@ -16,6 +16,7 @@ strategy: auto
 num_nodes: 1                 # > 1 under SLURM: Lightning reads the SLURM environment
 precision: 32-true
 log_every_n_steps: 10
+keep_steps: false            # also copy the intermediate checkpoints into <out_dir>/steps/
 resume: true                 # continue from checkpoints/<variant>/last.ckpt when it exists
 variant: ${model.kind}_${data.horizon}f
 ckpt_dir: checkpoints/${train.variant}

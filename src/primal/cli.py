@@ -176,13 +176,16 @@ def _number(v, what: str):
     return float(v)
 
 
-GOAL_KEYS = ("speed", "direction", "facing")
+GOAL_KEYS = ("speed", "direction", "turn", "facing")
 
 
 def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
     """``goal`` config -> a rollout guidance schedule ``(segment, start_frame) -> GuidanceTarget | None``.
 
     ``heading_deg``: the initial facing (world yaw), the movement direction when only a speed is set.
+    Directions: ``direction`` and ``facing`` are absolute world yaws about +Y (0 = world +z, 90 = world
+    +x); ``turn`` is relative to the initial facing (+90 = the body's left, -90 = its right) and
+    replaces ``direction`` (giving both is an error).
     """
     from primal.rollout.guidance import GuidanceTarget
 
@@ -207,6 +210,9 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
     face_movement = bool(goal.get("face_movement", True))
     w_move, w_facing = float(goal.get("w_move", 50.0)), float(goal.get("w_facing", 25.0))
     horizontal = bool(goal.get("horizontal", False))
+    mode = str(goal.get("mode", "gradient"))
+    if mode not in ("gradient", "projection"):
+        raise CLIError(f"goal.mode must be 'gradient' (SPEC §6, the release) or 'projection', got {mode!r}")
     cache: dict[tuple, GuidanceTarget | None] = {}
 
     def target_at(start: int) -> dict:
@@ -220,14 +226,19 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
         v = target_at(start)
         key = tuple(v[k] for k in GOAL_KEYS)
         if key not in cache:
-            speed, direction, facing = key
+            speed, direction, turn, facing = key
+            if turn is not None and direction is not None:
+                raise CLIError("goal.direction (absolute world yaw) and goal.turn (relative to the initial facing) "
+                               "are exclusive: give one")
+            if turn is not None:
+                direction = heading_deg + turn
             move_dir = direction if direction is not None else heading_deg
             velocity = None if speed is None else speed * yaw_direction(move_dir)
             if facing is None and face_movement and direction is not None:
                 facing = direction
             face = None if facing is None else yaw_direction(facing)
             cache[key] = None if velocity is None and face is None else GuidanceTarget(
-                velocity=velocity, facing=face, w_move=w_move, w_facing=w_facing, horizontal=horizontal)
+                velocity=velocity, facing=face, w_move=w_move, w_facing=w_facing, horizontal=horizontal, mode=mode)
         return cache[key]
 
     return schedule_fn

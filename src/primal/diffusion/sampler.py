@@ -15,7 +15,9 @@ Table 2), for T = 50:
 
 Guidance (SPEC §6): ``guidance(x0_hat, t)`` returns g (shaped like x0_hat, the negative loss
 gradient) or None; ``step`` adds sigma * g to the posterior mean, where sigma is that step's
-posterior std. It is only called for steps with t_prev >= 0 (sigma > 0; always t > 0).
+posterior std. It is only called for steps with t_prev >= 0 (sigma > 0; always t > 0). A guidance
+with a ``correct(x0_hat, t) -> x0_hat`` method (x0-space guidance) instead corrects the estimate
+before every step, and after the last one too when its ``final`` is true.
 """
 from __future__ import annotations
 
@@ -135,6 +137,11 @@ class DDPMSampler:
             t_batch = torch.full((B,), t, dtype=torch.long, device=seed.device)  # (B,)
             with torch.no_grad():
                 x0_hat = model(x, t_batch, seed)  # (B, N, D)
+            if hasattr(guidance, "correct"):  # x0-space guidance: correct the estimate itself
+                if t_prev >= 0 or guidance.final:
+                    x0_hat = guidance.correct(x0_hat, t)
+                x = self.step(x0_hat, t, t_prev, x, generator).prev_sample
+                continue
             g = guidance(x0_hat, t) if (guidance is not None and t_prev >= 0) else None
             x = self.step(x0_hat, t, t_prev, x, generator, guidance_mean_shift=g).prev_sample
         return x.detach()

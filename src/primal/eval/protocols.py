@@ -84,6 +84,10 @@ class ProtocolSettings:
     w_move: float = 50.0
     w_facing: float = 25.0
     horizontal: bool = False
+    guidance_mode: str = "gradient"      # gradient (SPEC §6, the release) | projection
+    max_dv: float = 1.0                  # projection: m/s of speed change per segment at most
+    max_turn_deg: float = 45.0           # projection: degrees of turn per segment at most
+    guidance_final: bool = True          # projection: also correct the sampler's last estimate
     unguided_reference: bool = True
 
     def __post_init__(self) -> None:
@@ -110,7 +114,7 @@ class ProtocolSettings:
             d.pop("impulse_names")
         if self.protocol != "cbg":
             for k in ("directions_deg", "speeds", "facing", "w_move", "w_facing", "horizontal",
-                      "unguided_reference"):
+                      "guidance_mode", "max_dv", "max_turn_deg", "guidance_final", "unguided_reference"):
                 d.pop(k)
         return d
 
@@ -575,7 +579,9 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
     def guidance(rows: np.ndarray) -> GuidanceTarget:
         return GuidanceTarget(velocity=torch.from_numpy(vel3[rows]).float().to(dev),
                               facing=torch.from_numpy(dir3[rows]).float().to(dev) if settings.facing else None,
-                              w_move=settings.w_move, w_facing=settings.w_facing, horizontal=settings.horizontal)
+                              w_move=settings.w_move, w_facing=settings.w_facing, horizontal=settings.horizontal,
+                              mode=settings.guidance_mode, max_dv=settings.max_dv,
+                              max_turn_deg=settings.max_turn_deg, final=settings.guidance_final)
 
     speed_lab = [f"{s:g}" for s in goals["speed"]]
     dir_lab = [f"{d:g}" for d in goals["direction_deg"]]

@@ -52,7 +52,13 @@ PAPER_NUMBERS: dict[str, dict[str, dict[str, Any]]] = {
 
 MODEL_LABELS = {"incontext_15f": "InContext", "adaln_15f": "AdaLN", "incontext_8f": "InContext-8f",
                 "dip": "DiP-style", "dart": "DART-style"}
-GT_LABEL = "Ground truth (real test chunks)"
+GT_LABEL = "Ground truth"
+
+
+def gt_label(data: str | None) -> str:
+    """The ground-truth row's name: "real" only when the data are (the embedded default is synthetic)."""
+    synthetic = data is None or "synthetic" in data.lower() or "not amass" in data.lower()
+    return f"{GT_LABEL} ({'synthetic' if synthetic else 'real'} test chunks)"
 TABLE_NAMES = {"realism": "table1_realism", "impulses": "table2_impulses", "cbg": "cbg_control"}
 TITLES = {"realism": "Motion realism (Tab. 1)", "impulses": "Reactions to induced impulses (Tab. 2)",
           "cbg": "Classifier-based guidance: speed and direction control"}
@@ -136,7 +142,7 @@ class Table:
         lines = ["\\begin{table}[t]", "\\centering", "\\small", f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
                  " & ".join(esc(c) for c in self.columns) + " \\\\", "\\midrule"]
         for r in self.text_rows():
-            if r[0] == GT_LABEL:
+            if r[0].startswith(GT_LABEL):
                 lines.append("\\midrule")
             lines.append(" & ".join(esc(c).replace("—", "--") for c in r) + " \\\\")
         lines += ["\\bottomrule", "\\end{tabular}"]
@@ -262,7 +268,7 @@ def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, 
             rows.append([f"{p['label']} (paper only)", None, p["asr"], None, p["ancr"], None, p["ard"], p["bpr"],
                          None, None])
     g = m.get("ground_truth", {})
-    rows.append([GT_LABEL, g.get("asr"), None, g.get("ancr"), None, _ard(g.get("ard"), ard_scale), None, None,
+    rows.append([gt_label(data), g.get("asr"), None, g.get("ancr"), None, _ard(g.get("ard"), ard_scale), None, None,
                  g.get("asr_gmd"), g.get("num_sequences")])
     return Table(TABLE_NAMES[protocol], TITLES[protocol], cols, rows, fmts, caption(protocol, m, data, profile),
                  notes(m, data, profile))
@@ -294,7 +300,7 @@ def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None
             if name in m.get("unguided", {}) and name not in m.get("models", {}):
                 rows.append(row(label(name), "none", m["unguided"][name]))
     g = m.get("ground_truth", {})
-    gt = row(GT_LABEL, "—", g)
+    gt = row(gt_label(data), "—", g)
     gt[-2] = None
     rows.append(gt)
     return Table(TABLE_NAMES["cbg"], TITLES["cbg"], cols, rows, fmts, caption("cbg", m, data, profile),

@@ -56,7 +56,7 @@ from primal.body.rotations import mat_to_6d, mat_to_aa, sixd_to_mat
 from primal.body.skeleton import LEFT_HIP, PELVIS, RIGHT_HIP
 from primal.motion import canonical as cn
 from primal.motion.layout import FPS, LAYOUT, StateLayout
-from primal.rollout.guidance import Guidance, GuidanceTarget
+from primal.rollout.guidance import Guidance, GuidanceTarget, ProjectionGuidance
 from primal.rollout.impulses import apply_impulse
 from primal.rollout.postprocess import inertialize, reproject_seed, snap_to_ground
 
@@ -80,7 +80,10 @@ class RolloutConfig:
     snap_height: float = 0.01        # lowest FK joint of a snapped segment (m)
     initial_height: float | None = 0.01  # lowest joint of the input frames (None: no shift)
     inertial_w: float = 10.0         # decay rate w of the inertialization (1/s)
+    inertial_velocity: bool = False  # also blend out the velocity offset at the seam (from the 2nd segment)
     vel_scale: float = 1.0           # state velocity unit: 1 = m/frame (released), 30 = m/s
+    seed_velocity: str = "predicted"  # next seed's velocity: "predicted" channel, or "fk" (backward
+                                      # difference of the FK joints of the last two states)
     fps: float = FPS
     rotations: str = "rotmat"        # output rotations: "rotmat" (22, 3, 3) or "aa" (22, 3)
     output_joints: str = "fk"        # "fk" (FK of the output params) or "predicted" (joint channel)
@@ -93,6 +96,8 @@ class RolloutConfig:
             raise ValueError(f"rotations must be 'rotmat' or 'aa', got {self.rotations!r}")
         if self.output_joints not in ("fk", "predicted"):
             raise ValueError(f"output_joints must be 'fk' or 'predicted', got {self.output_joints!r}")
+        if self.seed_velocity not in ("predicted", "fk"):
+            raise ValueError(f"seed_velocity must be 'predicted' or 'fk', got {self.seed_velocity!r}")
         if self.vel_scale <= 0:
             raise ValueError(f"vel_scale must be positive, got {self.vel_scale}")
 
@@ -188,10 +193,11 @@ class Rollout:
         b = betas.reshape(betas.shape[0], *([1] * (transl.dim() - 2)), betas.shape[-1])
         return self.body.joints_from_rotmats(b, transl, rotmats)
 
-    def _canonical_history(self, transl, rotmats, joints, vels, pelvis, betas):
-        """World history (B, H, ...) -> (frame of its last state, canonical history states (B, H, D))."""
+    def _canonical_history(self, transl, rotmats, joints, vels, pelvis, betas, frame: cn.Frame | None = None):
+        """World history (B, H, ...) -> (frame of its last state, or ``frame`` when given; canonical
+        history states (B, H, D))."""
         lay = self.layout
-        frame = cn.canonical_frame(joints[:, -1])
+        frame = cn.canonical_frame(joints[:, -1]) if frame is None else frame
         c_transl = cn.transl_to_canonical(transl, pelvis, frame)  # (B, H, 3)
         c_root = cn.rotations_to_canonical(rotmats[:, :, 0], frame)  # (B, H, 3, 3)
         c_rot = torch.cat([c_root[:, :, None], rotmats[:, :, 1:]], dim=2)  # (B, H, 22, 3, 3)
@@ -231,11 +237,11 @@ class Rollout:
     def _guidance(self, schedule, index: int, start: int, frame: cn.Frame):
         if schedule is None:
             return None
-        target = schedule(index, start) if callable(schedule) and not isinstance(schedule, (GuidanceTarget, Guidance)) \
-            else schedule
+        ready = (GuidanceTarget, Guidance, ProjectionGuidance)
+        target = schedule(index, start) if callable(schedule) and not isinstance(schedule, ready) else schedule
         if target is None:
             return None
-        if isinstance(target, Guidance):  # already canonical (e.g. a fixed canonical goal)
+        if isinstance(target, (Guidance, ProjectionGuidance)):  # already canonical (e.g. a fixed canonical goal)
             return target
         if isinstance(target, GuidanceTarget):
             return target.for_frame(frame, self.cfg.vel_scale, self.cfg.fps, self.layout)
@@ -278,6 +284,7 @@ class Rollout:
             h_transl, h_rot = transl[:, :h], init_rotmats[:, :h]
             h_joints, h_vels = joints[:, :h], (joints[:, 1:] - joints[:, :-1]) * cfg.vel_scale
             del transl, joints
+            before_seed = None  # world (transl, rot, joints, vels) of the state before the seed
 
             for index in range(self.num_segments(num_frames)):
                 start = index * per_seg
@@ -307,7 +314,11 @@ class Rollout:
                     # the canonical origin sits at the seed's pelvis height: snap to the world floor
                     x = snap_to_ground(x, self.body, betas, cfg.snap_height - frame.origin[:, 1], lay)
                 if cfg.inertialize and self.includes_seed:
-                    x = inertialize(x, seed, cfg.inertial_w, cfg.fps)
+                    rate = None
+                    if before_seed is not None:  # the timeline's state velocity at the seed (per frame)
+                        _, prev = self._canonical_history(*before_seed, pelvis, betas, frame=frame)
+                        rate = hist[:, -1] - prev[:, -1]
+                    x = inertialize(x, seed, cfg.inertial_w, cfg.fps, seed_rate=rate)
                 self._check_finite(x, "post-processed states", index, start, n)
                 x = x if self.includes_seed else torch.cat([seed[:, None], x], dim=1)  # (B, L, D), seed first
 
@@ -316,7 +327,8 @@ class Rollout:
                 rot = sixd_to_mat(lay.get_rot6d(x))  # (B, L, 22, 3, 3)
                 w_rot = torch.cat([cn.rotations_to_world(rot[:, :, :1], frame), rot[:, :, 1:]], dim=2)
                 pred_joints = cn.points_to_world(lay.get_joints(x), frame)  # (B, L, 22, 3)
-                fk_joints = self._fk(betas, w_transl, w_rot) if (cfg.output_joints == "fk" or cfg.reproject) else None
+                need_fk = cfg.output_joints == "fk" or cfg.reproject or cfg.seed_velocity == "fk"
+                fk_joints = self._fk(betas, w_transl, w_rot) if need_fk else None
                 out_joints = fk_joints if cfg.output_joints == "fk" else pred_joints
                 rot_out = w_rot[:, :n] if cfg.rotations == "rotmat" else mat_to_aa(w_rot[:, :n])
                 self._check_finite(torch.cat([w_transl.flatten(1), w_rot.flatten(1), out_joints.flatten(1)], 1),
@@ -326,12 +338,19 @@ class Rollout:
                 k = min(h, length - 1)  # of them from this segment, the rest carried over
                 tail = slice(length - k, length)
                 n_joints = fk_joints[:, tail] if cfg.reproject else pred_joints[:, tail]
-                n_vels = cn.vectors_to_world(lay.get_vels(x[:, tail]), frame)
+                if cfg.seed_velocity == "fk":  # J[i] - J[i-1]: the forward difference one frame earlier
+                    n_vels = (fk_joints[:, tail] - fk_joints[:, length - k - 1: length - 1]) * cfg.vel_scale
+                else:
+                    n_vels = cn.vectors_to_world(lay.get_vels(x[:, tail]), frame)
                 new = (w_transl[:, tail], w_rot[:, tail], n_joints, n_vels)
                 if k < h:
                     new = tuple(torch.cat([old[:, k - h:], nw], dim=1) for old, nw in
                                 zip((h_transl, h_rot, h_joints, h_vels), new))
                 h_transl, h_rot, h_joints, h_vels = new
+                if cfg.inertialize and cfg.inertial_velocity and self.includes_seed:
+                    j_prev = fk_joints if cfg.reproject else pred_joints
+                    before_seed = (w_transl[:, -2:-1], w_rot[:, -2:-1], j_prev[:, -2:-1],
+                                   cn.vectors_to_world(lay.get_vels(x[:, -2:-1]), frame))
                 _sync(device)
                 t3 = time.perf_counter()
                 timing.canonicalize, timing.denoise, timing.postprocess = t1 - t0, t2 - t1, t3 - t2

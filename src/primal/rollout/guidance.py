@@ -22,19 +22,30 @@ The guidance returned to the sampler is g = -(w_facing dL_facing + w_move dL_mov
 sampler adds to the posterior mean as sigma_t * g for t > 0. Targets are canonical; use
 :func:`goal_to_canonical` (or :class:`GuidanceTarget`) to re-express world targets in m/s in each
 segment's frame.
+
+A second, well-scaled formulation, :class:`ProjectionGuidance` (``GuidanceTarget(mode="projection")``),
+corrects x0_hat itself, in its own units, before each reverse step (and after the last one):
+the segment is turned about its first state's pelvis by a yaw that grows linearly along the
+segment, towards the facing goal (at most ``max_turn_deg`` per segment), and its pelvis track is
+sheared towards the goal velocity (at most ``max_dv`` m/s per segment). Both act on the
+parameters the next segment is built from (translation, root orientation) and move the joint and
+velocity channels with them, so reprojection keeps the push.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 
-from primal.body.skeleton import LEFT_HIP, RIGHT_HIP
+from primal.body.rotations import mat_to_6d, sixd_to_mat
+from primal.body.skeleton import LEFT_HIP, PELVIS, RIGHT_HIP
 from primal.motion.canonical import Frame, vectors_to_canonical
 from primal.motion.layout import FPS, LAYOUT, StateLayout
 
 W_MOVE = 50.0
 W_FACING = 25.0
+MODES = ("gradient", "projection")
 
 
 def _as_batch(v: torch.Tensor, dim: int) -> torch.Tensor:
@@ -166,6 +177,95 @@ class Guidance:
         return g
 
 
+def _yaw(angle: torch.Tensor) -> torch.Tensor:
+    """Rotations (..., 3, 3) about +Y by ``angle`` (...) radians (x towards -z for positive angles)."""
+    c, s = torch.cos(angle), torch.sin(angle)
+    o, z = torch.ones_like(c), torch.zeros_like(c)
+    return torch.stack([torch.stack([c, z, s], -1), torch.stack([z, o, z], -1),
+                        torch.stack([-s, z, c], -1)], -2)
+
+
+def heading_angle(v: torch.Tensor) -> torch.Tensor:
+    """Yaw (...) of a horizontal direction v (..., 3) about +Y, 0 along +z, +90 deg along +x."""
+    return torch.atan2(v[..., 0], v[..., 2])
+
+
+class ProjectionGuidance:
+    """Well-scaled CBG: corrects x0_hat (B, N, D) towards the goals in x0's own units (module docstring).
+
+    move_goal: (B, 3) canonical mean velocity in state units (only x and z are used); facing_goal:
+    (B, 3) canonical direction. ``rate`` is the fraction of the remaining error corrected per call
+    (scaled by the weights' ratio to the defaults, so 0 switches a goal off), within the caps.
+    """
+
+    def __init__(self, move_goal: torch.Tensor | None = None, facing_goal: torch.Tensor | None = None,
+                 w_move=W_MOVE, w_facing=W_FACING, vel_scale: float = 1.0, fps: float = FPS,
+                 max_dv: float = 1.0, max_turn_deg: float = 45.0, rate: float = 1.0, final: bool = True,
+                 layout: StateLayout = LAYOUT) -> None:
+        self.layout, self.vel_scale, self.fps = layout, float(vel_scale), float(fps)
+        self.final = final  # also correct the sampler's last estimate (the segment that is returned)
+        self.move_goal = None if move_goal is None else _as_batch(move_goal, 3) / self.vel_scale  # m/frame
+        self.facing_goal = None if facing_goal is None else _as_batch(facing_goal, 3)
+        self.move_rate = rate * torch.as_tensor(w_move, dtype=torch.float32).reshape(-1, 1) / W_MOVE
+        self.face_rate = rate * torch.as_tensor(w_facing, dtype=torch.float32).reshape(-1) / W_FACING
+        self.max_step = max_dv / self.fps       # m/frame per segment
+        self.max_turn = math.radians(max_turn_deg)
+
+    @property
+    def active(self) -> bool:
+        return self.move_goal is not None or self.facing_goal is not None
+
+    def _turn(self, x: torch.Tensor) -> torch.Tensor:
+        lay = self.layout
+        b, n = x.shape[:2]
+        j = lay.get_joints(x)  # (B, N, 22, 3)
+        hips = j[:, -1, LEFT_HIP] - j[:, -1, RIGHT_HIP]
+        facing = torch.stack([-hips[:, 2], torch.zeros_like(hips[:, 0]), hips[:, 0]], -1)  # hips x up
+        err = heading_angle(self.facing_goal.to(x)) - heading_angle(facing)
+        err = torch.remainder(err + math.pi, 2 * math.pi) - math.pi  # (-pi, pi]
+        phi = (self.face_rate.to(x) * err).clamp(-self.max_turn, self.max_turn)  # (B,)
+        u = (torch.arange(n + 1, device=x.device, dtype=x.dtype) / max(n - 1, 1)).clamp(max=1.0)
+        ease = u * u * (3 - 2 * u)  # smoothstep: the turn adds no angular velocity at the seed or the end
+        rot = _yaw(phi[:, None] * ease)  # (B, N + 1, 3, 3): state i turned by phi s(i / (N - 1))
+        pivot = (j[:, :1, PELVIS] * torch.tensor([1.0, 0.0, 1.0], dtype=x.dtype, device=x.device))[:, :, None]
+        v = lay.get_vels(x)  # (B, N, 22, 3): v_i = (J_{i+1} - J_i) x vel_scale
+        ext = torch.cat([j, (j[:, -1] + v[:, -1] / self.vel_scale)[:, None]], 1)  # J_0 .. J_N
+        new_ext = torch.einsum("bnij,bnkj->bnki", rot, ext - pivot) + pivot
+        new_j = new_ext[:, :n]
+        out = x.clone()
+        out[..., lay.transl] = lay.get_transl(x) + (new_j[:, :, PELVIS] - j[:, :, PELVIS])
+        root = sixd_to_mat(x[..., lay.root6d])  # (B, N, 3, 3)
+        out[..., lay.root6d] = mat_to_6d(rot[:, :n] @ root)
+        out[..., lay.joints] = new_j.reshape(b, n, -1)
+        out[..., lay.vels] = ((new_ext[:, 1:] - new_ext[:, :-1]) * self.vel_scale).reshape(b, n, -1)
+        return out
+
+    def _move(self, x: torch.Tensor) -> torch.Tensor:
+        lay = self.layout
+        b, n = x.shape[:2]
+        tr = lay.get_transl(x)
+        u = (tr[:, -1] - tr[:, 0]) / max(n - 1, 1)  # (B, 3) mean pelvis displacement per frame
+        mask = torch.tensor([1.0, 0.0, 1.0], dtype=x.dtype, device=x.device)
+        d = self.move_rate.to(x) * (self.move_goal.to(x) - u) * mask
+        norm = d.norm(dim=-1, keepdim=True)
+        d = d * (self.max_step / norm.clamp_min(1e-12)).clamp(max=1.0)  # (B, 3) at most max_dv
+        ramp = torch.arange(n, device=x.device, dtype=x.dtype)[None, :, None] * d[:, None]  # (B, N, 3)
+        out = x.clone()
+        out[..., lay.transl] = tr + ramp
+        out[..., lay.joints] = (lay.get_joints(x) + ramp[:, :, None]).reshape(b, n, -1)
+        out[..., lay.vels] = (lay.get_vels(x) + d[:, None, None] * self.vel_scale).reshape(b, n, -1)
+        return out
+
+    def correct(self, x0_hat: torch.Tensor, t: int | None = None) -> torch.Tensor:
+        """x0_hat (B, N, D) turned towards the facing goal, then sheared towards the velocity goal."""
+        x = x0_hat
+        if self.facing_goal is not None:
+            x = self._turn(x)
+        if self.move_goal is not None:
+            x = self._move(x)
+        return x
+
+
 def goal_to_canonical(goal: torch.Tensor, frame: Frame, vel_scale: float = 1.0, kind: str = "velocity",
                       fps: float = FPS) -> torch.Tensor:
     """World target (B, 3) or (3,) -> the segment's canonical frame (B, 3).
@@ -203,10 +303,21 @@ class GuidanceTarget:
     w_facing: float | torch.Tensor = W_FACING
     exact_mean_gradient: bool = False
     horizontal: bool = False
+    mode: str = "gradient"           # "gradient" (SPEC §6, the release) | "projection" (ProjectionGuidance)
+    max_dv: float = 1.0              # projection: m/s of speed change per segment at most
+    max_turn_deg: float = 45.0       # projection: degrees of turn per segment at most
+    final: bool = True               # projection: also correct the last estimate (else the model has the last word)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"unknown guidance mode {self.mode!r}; expected one of {MODES}")
 
     def for_frame(self, frame: Frame, vel_scale: float = 1.0, fps: float = FPS,
-                  layout: StateLayout = LAYOUT) -> Guidance:
+                  layout: StateLayout = LAYOUT):
         move = None if self.velocity is None else goal_to_canonical(self.velocity, frame, vel_scale, "velocity", fps)
         face = None if self.facing is None else goal_to_canonical(self.facing, frame, kind="direction")
+        if self.mode == "projection":
+            return ProjectionGuidance(move, face, self.w_move, self.w_facing, vel_scale, fps, self.max_dv,
+                                      self.max_turn_deg, final=self.final, layout=layout)
         return Guidance(move, face, w_move=self.w_move, w_facing=self.w_facing,
                         exact_mean_gradient=self.exact_mean_gradient, horizontal=self.horizontal, layout=layout)

@@ -70,16 +70,27 @@ def inertialization_weights(num_states: int, w: float = 10.0, fps: float = FPS,
     return ((1.0 + w * t) * torch.exp(-w * t)).to(device=device, dtype=dtype)
 
 
-def inertialize(x_hat: torch.Tensor, seed: torch.Tensor, w: float = 10.0, fps: float = FPS) -> torch.Tensor:
+def inertialize(x_hat: torch.Tensor, seed: torch.Tensor, w: float = 10.0, fps: float = FPS,
+                seed_rate: torch.Tensor | None = None) -> torch.Tensor:
     """Blend a segment (B, N, D) into its seed (B, D): x_i -= d0 (1 + w t_i) exp(-w t_i).
 
     d0 = x_hat[:, 0] - seed over all dims, so the first state becomes exactly the seed and the
-    correction fades out (about 5 % left after half a second with w = 10).
+    correction fades out (about 5 % left after half a second with w = 10). With ``seed_rate``
+    (B, D), the timeline's change per frame at the seed (seed minus the state before it), the
+    velocity offset v0 = (x_hat[1] - x_hat[0]) - seed_rate is blended out too (inertialization with
+    a velocity term): x_i -= (d0 + (v0 + w d0) t_i) exp(-w t_i), t_i = i / fps, v0 per second, so
+    the segment leaves the seed at the rate the timeline arrived with.
     """
     if not math.isfinite(w) or w < 0:
         raise ValueError(f"inertialization rate w must be a finite non-negative number, got {w}")
     d0 = x_hat[:, 0] - seed  # (B, D)
-    f = inertialization_weights(x_hat.shape[1], w, fps, x_hat.device, x_hat.dtype)  # (N,)
-    out = x_hat - d0[:, None, :] * f[None, :, None]
+    if seed_rate is None or x_hat.shape[1] < 2:
+        f = inertialization_weights(x_hat.shape[1], w, fps, x_hat.device, x_hat.dtype)  # (N,)
+        out = x_hat - d0[:, None, :] * f[None, :, None]
+    else:
+        t = (torch.arange(x_hat.shape[1], dtype=torch.float64) / fps).to(x_hat.device, x_hat.dtype)  # (N,)
+        v0 = ((x_hat[:, 1] - x_hat[:, 0]) - seed_rate) * fps  # (B, D) per second
+        decay = torch.exp(-w * t)[None, :, None]
+        out = x_hat - (d0[:, None] + (v0 + w * d0)[:, None] * t[None, :, None]) * decay
     out[:, 0] = seed  # exact (the formula gives it up to rounding)
     return out

@@ -30,10 +30,12 @@ def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor
 
     L_simple: MSE over all channels; L_FK: FK of the predicted params vs the GT joint channel
     (all N states); L_FKV: forward differences of those FK joints (N-1) vs the first N-1 GT
-    velocities (``vel_scale`` converts m/frame differences to the velocity unit).
+    velocities, in m/frame (the GT velocities are divided by ``vel_scale``).
     """
     simple = F.mse_loss(x0_hat, x0)
     joints_hat = fk_of_states(body, betas, x0_hat, layout)
     fk = F.mse_loss(joints_hat, layout.get_joints(x0))
-    fkv = F.mse_loss((joints_hat[:, 1:] - joints_hat[:, :-1]) * vel_scale, layout.get_vels(x0)[:, :-1])
+    # in m/frame whatever the state's unit, so that the unit changes the velocity channel's weight
+    # in L_simple only (an m/s L_FKV is 900x larger and swamps L_FK: the root yaw then goes astray)
+    fkv = F.mse_loss(joints_hat[:, 1:] - joints_hat[:, :-1], layout.get_vels(x0)[:, :-1] / vel_scale)
     return {"loss": simple + weights.fk * fk + weights.fkv * fkv, "simple": simple, "fk": fk, "fkv": fkv}

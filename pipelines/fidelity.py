@@ -1,0 +1,246 @@
+"""DVC stage `fidelity`: why rollouts lose speed or jitter, one measured cause per row.
+
+    python pipelines/fidelity.py profile=cpu
+
+From the realism protocol's initial states (test split, random betas, seed 0), InContext rolls out
+``eval.fidelity.num_frames`` frames under one change per row, grouped by cause:
+
+- velocity unit: the same model trained with velocities in m/frame (the release) vs m/s;
+- training budget: the checkpoints saved during pretraining, EMA vs raw weights;
+- sampler: K and the timestep spacing;
+- post-processing: reprojection, snapping, inertialization (and its velocity term) switched off;
+- seed velocity: the next seed's velocity from the predicted channel vs from FK differences;
+- exposure: every segment seeded from the real data (teacher forcing) instead of from the model.
+
+Each row gives the pelvis speed over seconds 0-2 and 6-8 against the test chunks', the jitter of
+pelvis and feet against the data's, ASR, ANCR and whether the targets hold
+(:func:`primal.eval.fidelity.meets_targets`). Real clips (``eval.fidelity.seed_dir``; skipped with
+the reason when absent) seed continuations that are compared with the clip's own speed. Writes
+``reports/studies/fidelity/fidelity.{md,csv,tex,json}`` and ``speed.png`` at once; logs to MLflow.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from common import ROOT, body_from_cfg, tracked
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from primal.data.errors import MotionFileError  # noqa: E402
+from primal.data.loading import load_motion  # noqa: E402
+from primal.data.store import MotionStore  # noqa: E402
+from primal.eval.fidelity import WINDOWS_S, fidelity_stats, meets_targets, summarize_fidelity, window_key  # noqa: E402
+from primal.eval.metrics import MetricConfig  # noqa: E402
+from primal.eval.protocols import finite_or_none, random_betas, select_initial_states  # noqa: E402
+from primal.io_utils import atomic_path  # noqa: E402
+from primal.motion.layout import FPS  # noqa: E402
+from primal.body.rotations import aa_to_mat  # noqa: E402
+from primal.report.tables import NOT_PAPER, Table, data_label, plot_traces  # noqa: E402
+from primal.rollout.factory import load_generator  # noqa: E402
+
+
+def settings(f: DictConfig, model_dir: Path) -> list[dict]:
+    """The study's rows: {group, setting, checkpoint, num_steps, spacing, ema, overrides, teacher}."""
+    main = model_dir / f.model / "model.ckpt"
+    k = int(f.num_steps)
+    row = lambda group, name, **kw: {"group": group, "setting": name, "checkpoint": kw.pop("checkpoint", main),  # noqa: E731
+                                     "num_steps": kw.pop("num_steps", k), "spacing": kw.pop("spacing", "trailing"),
+                                     "ema": kw.pop("ema", True), "teacher": kw.pop("teacher", False), "overrides": kw}
+    rows = [row("pipeline", f"{f.model} as evaluated (K={k})")]
+    for name in f.compare_models:
+        rows.append(row("velocity unit / model", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
+    steps = sorted((model_dir / f.steps_model / "steps").glob("step=*.ckpt"), key=lambda p: int(p.stem.split("=")[1]))
+    rows += [row("training budget", f"{f.steps_model} after {p.stem.split('=')[1]} steps", checkpoint=p) for p in steps]
+    rows.append(row("training budget", "raw weights (no EMA)", ema=False))
+    rows += [row("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
+    rows.append(row("sampler", f"K={k}, linspace spacing", spacing="linspace"))
+    rows += [row("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
+    rows.append(row("post-processing", "inertialization with its velocity term", inertial_velocity=True))
+    rows.append(row("seed velocity", "next seed's velocity from FK differences", seed_velocity="fk"))
+    rows.append(row("exposure", "teacher forcing: every segment seeded from the data", teacher=True))
+    return rows
+
+
+def _teacher_forced(gen, states, betas, num_frames: int, generator) -> torch.Tensor:
+    """Joints (B, T, 22, 3): segment s starts from the real frames at s x 14 (no self-feeding);
+    the seams between segments are breaks (:func:`fidelity_stats`)."""
+    per = gen.frames_per_segment
+    h = gen.required_frames
+    out = []
+    for start in range(0, num_frames, per):
+        n = min(per, num_frames - start)
+        if start + h > states.chunk_frames:
+            break
+        tr = torch.from_numpy(np.ascontiguousarray(states.transl[:, start:start + h])).float()
+        rot = aa_to_mat(torch.from_numpy(np.ascontiguousarray(states.pose[:, start:start + h])).float())
+        out.append(gen.generate(tr, rot, betas, n, generator).joints)
+    return torch.cat(out, 1)
+
+
+def _rollout(spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple]:
+    """World joints (B, T, 22, 3) of one study row, and the frames where the motion restarts."""
+    gen = load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
+                         spacing=spec["spacing"], **spec["overrides"])
+    g = torch.Generator().manual_seed(seed)
+    if spec["teacher"]:
+        return _teacher_forced(gen, states, betas, num_frames, g), range(0, num_frames, gen.frames_per_segment)
+    tr, rot = states.init_frames(gen.required_frames)
+    parts = [gen.generate(tr[i:i + batch], rot[i:i + batch], betas[i:i + batch], num_frames, g).joints
+             for i in range(0, len(tr), batch)]
+    return torch.cat(parts), ()
+
+
+def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, seed: int) -> tuple[list[dict], str]:
+    """Continuations of real clips: the clip's own speed vs the continuation's (0-2 s, 6-8 s)."""
+    root = (ROOT / f.seed_dir).resolve()
+    if not root.is_dir():
+        return [], f"real seeds skipped: {f.seed_dir} not found"
+    gen = load_generator(str(checkpoint), "cpu", num_steps=int(f.num_steps))
+    rows = []
+    for name in f.seed_files:
+        path = root / name
+        try:
+            m = load_motion(path, body, fps=FPS)
+        except (MotionFileError, FileNotFoundError) as err:
+            rows.append({"clip": name, "error": str(err)})
+            continue
+        a = int(f.seed_frame)
+        tr = torch.from_numpy(np.asarray(m.transl[a:a + 2], np.float32))[None]
+        aa = np.concatenate([m.root_orient[:, None], m.body_pose], 1)[a:a + 2]
+        rot = aa_to_mat(torch.from_numpy(np.asarray(aa, np.float32)))[None]
+        b = torch.zeros(1, int(f.num_betas))
+        src = np.asarray(m.betas, np.float32).reshape(-1)[: b.shape[1]]
+        b[0, : src.size] = torch.from_numpy(src)
+        with torch.no_grad():
+            clip_j = body.joints_from_rotmats(b[:, None, : body.num_betas], torch.from_numpy(np.asarray(m.transl, np.float32))[None],
+                                              aa_to_mat(torch.from_numpy(np.concatenate([m.root_orient[:, None], m.body_pose], 1).astype(np.float32)))[None])
+        pel = clip_j[0, :, 0][:, [0, 2]].double()
+        clip_speed = float(((pel[1:] - pel[:-1]).norm(dim=-1) * cfg.fps).mean())
+        joints = gen.generate(tr, rot, b, int(f.num_frames), torch.Generator().manual_seed(seed)).joints
+        st = summarize_fidelity(fidelity_stats(joints, cfg))
+        rows.append({"clip": name, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
+                     "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
+                     and st[window_key(WINDOWS_S[-1])] >= 0.5 * clip_speed})
+    return rows, ""
+
+
+def _fmt(v, spec: str) -> str:
+    return "—" if v is None else format(v, spec)
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    e, f = cfg.eval, cfg.eval.fidelity
+    torch.manual_seed(int(e.seed))
+    metric_cfg = MetricConfig(**OmegaConf.to_container(e.metrics, resolve=True))
+    test = MotionStore(ROOT / e.store_dir / "test")
+    subsets = OmegaConf.to_container(e.realism.subsets)
+    states = select_initial_states(test, subsets, int(f.num_frames), int(e.seed), e.selection)
+    betas = random_betas(len(states), int(f.num_betas), float(e.betas_std), int(e.seed))
+    ref_stats = fidelity_stats(states.joints[:, : int(f.num_frames)], metric_cfg)
+    ref = summarize_fidelity(ref_stats)
+    rows, curves = [], {"data (test chunks)": {"speed": _speed_curve(states.joints[:, : int(f.num_frames)], metric_cfg)}}
+    with tracked(cfg, "fidelity") as run:
+        for spec in settings(f, ROOT / e.model_dir):
+            if not Path(spec["checkpoint"]).is_file():
+                rows.append({**_public(spec), "missing": f"{_rel(spec['checkpoint'])} not found"})
+                print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
+                continue
+            joints, breaks = _rollout(spec, states, betas, int(f.num_frames), int(e.seed), int(e.batch_size))
+            s = summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref)
+            ok = meets_targets(s, ref)
+            rows.append({**_public(spec), **s, "targets": ok})
+            if spec["group"] in ("pipeline", "velocity unit / model"):
+                curves[spec["setting"]] = {"speed": _speed_curve(joints, metric_cfg)}
+            print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {_fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
+                  f"(x{_fmt(s['speed_ratio'], '.2f')}), jitter feet x{_fmt(s['jitter_ratio_feet'], '.2f')}, "
+                  f"ASR {_fmt(s['asr'], '.3f')}", flush=True)
+        seeds, seed_note = real_seed_rows(f, body_from_cfg(cfg), ROOT / e.model_dir / f.model / "model.ckpt",
+                                          metric_cfg, int(e.seed))
+        data = data_label(ROOT / e.data_report)
+        report = finite_or_none({"profile": cfg.profile_name, "data": data, "reference": ref, "rows": rows,
+                                 "real_seeds": seeds, "real_seeds_note": seed_note,
+                                 "states": len(states), "num_frames": int(f.num_frames), "seed": int(e.seed)})
+        tables = [study_table(rows, ref, cfg.profile_name, data, len(states), int(f.num_frames)),
+                  seeds_table(seeds, seed_note, cfg.profile_name, f)]
+        out_dir = ROOT / f.out_dir
+        with atomic_path(out_dir) as tmp:
+            tmp.mkdir()
+            for t in tables:
+                t.write(tmp)
+            (tmp / "fidelity.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+            plot_traces(curves, "speed", tmp / "speed.png", f"rollout fidelity ({cfg.profile_name} profile, {data})",
+                        metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)")
+        for r in rows:
+            if r.get("speed_ratio") is not None:
+                run.log_metrics({f"{r['group']}.{r['setting']}.speed_ratio".replace(" ", "_")[:240]: r["speed_ratio"]})
+        for name in ("fidelity.md", "fidelity.json", "real_seeds.md", "speed.png"):
+            run.log_artifact(out_dir / name, "studies/fidelity")
+    print(f"wrote {out_dir}/fidelity.md")
+
+
+def _speed_curve(joints, cfg: MetricConfig) -> np.ndarray:
+    j = torch.as_tensor(np.asarray(joints), dtype=torch.float64)
+    pel = j[:, :, cfg.pelvis_joint][..., list(cfg.horizontal_axes)]
+    s = (pel[:, 1:] - pel[:, :-1]).norm(dim=-1).mean(0) * cfg.fps
+    return np.concatenate([[np.nan], s.numpy()])
+
+
+def _rel(p) -> str:
+    p = Path(p)
+    return str(p.relative_to(ROOT)) if p.is_absolute() and p.is_relative_to(ROOT) else str(p)
+
+
+def _public(spec: dict) -> dict:
+    return {"group": spec["group"], "setting": spec["setting"], "checkpoint": _rel(spec["checkpoint"]),
+            "num_steps": spec["num_steps"], "spacing": spec["spacing"], "ema": spec["ema"],
+            "overrides": dict(spec["overrides"]), "teacher_forcing": spec["teacher"]}
+
+
+def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, frames: int) -> Table:
+    a, b = (window_key(w) for w in WINDOWS_S)
+    cols = ["Cause", "Setting", "Speed 0-2 s (m/s)", "Speed 6-8 s (m/s)", "6-8 s / data", "Stopped",
+            "Jitter pelvis / data", "Jitter feet / data", "Turn rate (deg/s)", "ASR", "ANCR",
+            "Targets (speed, jitter, ASR)"]
+    fm = ["", "", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f", ".0f", ".3f", ".3f", ""]
+    mark = lambda ok: " ".join("✓" if ok[k] else "✗" for k in ("speed", "jitter", "asr"))  # noqa: E731
+    body = [["data", "test chunks", ref[a], ref[b], 1.0, ref["stopped"], 1.0, 1.0, ref["turn_rate"], ref["asr"],
+             ref["ancr"], ""]]
+    for r in rows:
+        if "missing" in r:
+            body.append([r["group"], r["setting"], *[None] * 9, r["missing"]])
+            continue
+        bad = f" ({r['non_finite']} non-finite)" if r.get("non_finite") else ""
+        body.append([r["group"], r["setting"], r[a], r[b], r["speed_ratio"], r["stopped"], r["jitter_ratio_pelvis"],
+                     r["jitter_ratio_feet"], r["turn_rate"], r["asr"], r["ancr"], mark(r["targets"]) + bad])
+    caption = (f"Profile: {profile}; data: {data}; {n} initial states of the realism protocol (first two frames of "
+               f"test chunks, random betas N(0, I), seed 0), {frames} frames. Data jitter (mean |acceleration|): "
+               f"pelvis {ref['jitter_pelvis']:.1f} m/s², feet {ref['jitter_feet']:.1f} m/s². 'Stopped': share of "
+               f"sequences slower than 0.2 m/s over seconds 6-8. Targets: speed 6-8 s within 25 % of the data's, "
+               f"jitter within 1.5x, ASR <= max(2x the data's, 0.05). Every row changes one thing against the first "
+               f"model row; checkpoints as named in fidelity.json.")
+    notes = [NOT_PAPER] if "amass" not in data.lower() or "not amass" in data.lower() else []
+    return Table("fidelity", "Rollout fidelity: speed, jitter and skating by cause", cols, body, fm, caption, notes)
+
+
+def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig) -> Table:
+    a, b = (window_key(w) for w in WINDOWS_S)
+    cols = ["Clip", "Clip speed (m/s)", "Speed 0-2 s", "Speed 6-8 s", "Jitter pelvis (m/s²)", "Jitter feet (m/s²)",
+            "Turn rate (deg/s)", "ASR", "Keeps moving (6-8 s >= half the clip's)"]
+    fm = ["", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", ""]
+    body = [[r["clip"], *[None] * 7, r["error"]] if "error" in r else
+            [r["clip"], r["clip_speed"], r[a], r[b], r["jitter_pelvis"], r["jitter_feet"], r["turn_rate"], r["asr"],
+             "yes" if r["keeps_moving"] else "no"] for r in rows]
+    caption = (f"Profile: {profile}; model {f.model}, K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
+               f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames. "
+               + (note or "Clip speed: its mean pelvis speed over the whole clip."))
+    return Table("real_seeds", "Continuations of real motion the model never saw", cols, body, fm, caption, [])
+
+
+if __name__ == "__main__":
+    main()

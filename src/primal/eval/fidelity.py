@@ -1,0 +1,122 @@
+"""Rollout fidelity: does generated motion keep moving like its data? (issue: speed loss and jitter)
+
+Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
+
+- ``speed_<a>_<b>s``: mean horizontal pelvis speed (m/s) over seconds [a, b) (frame differences);
+- ``jitter_pelvis`` / ``jitter_feet``: mean |second difference| x fps^2 (m/s^2) of the pelvis and of
+  the two foot joints (mean of both): the frame-to-frame acceleration the motion carries;
+- ``turn_rate``: mean |change of the facing yaw| (deg/s, facing from the hips): a body that spins
+  in place scores high where its pelvis speed looks fine;
+- ``stopped``: 1 when the pelvis moves slower than ``STOPPED_SPEED`` over the last window;
+- ASR and ANCR of :mod:`primal.eval.metrics`.
+
+:func:`fidelity_stats` computes them; :func:`summarize_fidelity` gives their means and, against a
+reference (the data's own rows), the ratios the study's targets are stated in.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import torch
+
+from primal.eval.metrics import MetricConfig, ancr, asr
+
+WINDOWS_S: tuple[tuple[float, float], ...] = ((0.0, 2.0), (6.0, 8.0))
+STOPPED_SPEED = 0.2  # m/s
+
+
+def window_key(window: tuple[float, float]) -> str:
+    a, b = window
+    return f"speed_{a:g}_{b:g}s"
+
+
+def _accel(p: torch.Tensor, fps: float, keep: torch.Tensor) -> torch.Tensor:
+    """(B, T, 3) -> (B,) mean |p[t+1] - 2 p[t] + p[t-1]| fps^2 over the frames t where ``keep`` (T-2,)."""
+    return (p[:, 2:] - 2 * p[:, 1:-1] + p[:, :-2]).norm(dim=-1)[:, keep].mean(1) * fps ** 2
+
+
+def fidelity_stats(joints, cfg: MetricConfig | None = None,
+                   windows: Sequence[tuple[float, float]] = WINDOWS_S,
+                   breaks: Sequence[int] = ()) -> dict[str, np.ndarray]:
+    """Per-sequence fidelity figures (module docstring) of joints (B, T, 22, 3) -> {name: (B,)}.
+
+    ``breaks``: frames where the motion restarts (e.g. every segment of a teacher-forced rollout):
+    differences across a break are left out of the speeds and the jitter."""
+    cfg = cfg or MetricConfig()
+    j = torch.as_tensor(np.asarray(joints), dtype=torch.float64)
+    if j.dim() != 4 or j.shape[1] < 3:
+        raise ValueError(f"expected joints (B, T >= 3, J, 3), got {tuple(j.shape)}")
+    t = j.shape[1]
+    step_ok = torch.ones(t - 1, dtype=torch.bool)  # difference t -> t+1
+    for k in breaks:
+        if 0 < k < t:
+            step_ok[k - 1] = False
+    acc_ok = step_ok[1:] & step_ok[:-1]
+    hor = list(cfg.horizontal_axes)
+    pel = j[:, :, cfg.pelvis_joint]
+    speed = (pel[:, 1:, hor] - pel[:, :-1, hor]).norm(dim=-1) * cfg.fps  # (B, T-1)
+    out: dict[str, np.ndarray] = {}
+    for w in windows:
+        a, b = (int(round(s * cfg.fps)) for s in w)
+        b = min(b, speed.shape[1])
+        if a >= b or not step_ok[a:b].any():
+            out[window_key(w)] = np.full(j.shape[0], np.nan)
+            continue
+        out[window_key(w)] = speed[:, a:b][:, step_ok[a:b]].mean(1).numpy()
+    feet = list(cfg.foot_joints)
+    out["jitter_pelvis"] = _accel(pel, cfg.fps, acc_ok).numpy()
+    out["jitter_feet"] = torch.stack([_accel(j[:, :, f], cfg.fps, acc_ok) for f in feet]).mean(0).numpy()
+    hips = j[:, :, cfg.left_hip] - j[:, :, cfg.right_hip]
+    yaw = torch.atan2(-hips[..., 2], hips[..., 0])  # (B, T) heading of hips x up
+    dyaw = torch.remainder(yaw[:, 1:] - yaw[:, :-1] + math.pi, 2 * math.pi) - math.pi
+    out["turn_rate"] = (dyaw.abs()[:, step_ok].mean(1) * cfg.fps * 180 / math.pi).numpy()
+    out["stopped"] = (out[window_key(windows[-1])] < STOPPED_SPEED).astype(np.float64)
+    out["asr"] = asr(j, cfg).values.numpy()
+    out["ancr"] = ancr(j, cfg).values.numpy()
+    return out
+
+
+def _finite_mean(x: np.ndarray) -> float | None:
+    x = np.asarray(x, np.float64)
+    ok = np.isfinite(x)
+    return float(x[ok].mean()) if ok.any() else None
+
+
+def summarize_fidelity(stats: Mapping[str, np.ndarray], reference: Mapping[str, float] | None = None,
+                       windows: Sequence[tuple[float, float]] = WINDOWS_S) -> dict[str, float | int | None]:
+    """Means of :func:`fidelity_stats` (plus ``non_finite``: sequences with a NaN/inf figure) and,
+    given the reference means, ``speed_ratio`` (last window), ``jitter_ratio_pelvis`` /
+    ``jitter_ratio_feet`` (generated / reference)."""
+    arr = {k: np.asarray(v, np.float64) for k, v in stats.items()}
+    n = len(next(iter(arr.values())))
+    bad = np.zeros(n, bool)
+    for v in arr.values():
+        bad |= ~np.isfinite(v)
+    out: dict[str, float | int | None] = {k: _finite_mean(v) for k, v in arr.items()}
+    out.update(num_sequences=int(n), non_finite=int(bad.sum()))
+    if reference:
+        last = window_key(windows[-1])
+
+        def ratio(a, b):
+            return None if out.get(a) is None or not reference.get(b) else out[a] / reference[b]
+        out["speed_ratio"] = ratio(last, last)
+        out["jitter_ratio_pelvis"] = ratio("jitter_pelvis", "jitter_pelvis")
+        out["jitter_ratio_feet"] = ratio("jitter_feet", "jitter_feet")
+        out["turn_ratio"] = ratio("turn_rate", "turn_rate")
+    return out
+
+
+def meets_targets(summary: Mapping[str, float | None], reference: Mapping[str, float | None],
+                  speed_tolerance: float = 0.25, jitter_factor: float = 1.5,
+                  asr_floor: float = 0.05) -> dict[str, bool]:
+    """The study's targets: speed over the last window within ``speed_tolerance`` of the data's,
+    jitter (pelvis and feet) within ``jitter_factor`` x the data's, ASR <= max(2 x the data's, floor)."""
+    def ok(x):
+        return x is not None and np.isfinite(x)
+    sr, jp, jf = (summary.get(k) for k in ("speed_ratio", "jitter_ratio_pelvis", "jitter_ratio_feet"))
+    a, ra = summary.get("asr"), reference.get("asr") or 0.0
+    return {"speed": ok(sr) and abs(sr - 1.0) <= speed_tolerance,
+            "jitter": ok(jp) and ok(jf) and jp <= jitter_factor and jf <= jitter_factor,
+            "asr": ok(a) and a <= max(2 * ra, asr_floor)}

@@ -1,0 +1,69 @@
+"""Rollout fidelity figures (primal.eval.fidelity) and the velocity-aware inertialization."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from primal.eval.fidelity import fidelity_stats, meets_targets, summarize_fidelity, window_key
+from primal.rollout.postprocess import inertialize
+
+
+def walk(frames: int, speed: float, wobble: float = 0.0) -> np.ndarray:
+    """(1, T, 22, 3): every joint moves along +z at ``speed`` m/s; ``wobble`` adds a 1 cm, 5 Hz shake."""
+    t = np.arange(frames) / 30.0
+    j = np.zeros((1, frames, 22, 3))
+    j[..., 2] = (speed * t)[None, :, None]
+    j[..., 1] = 0.5
+    j[..., 0] += wobble * 0.01 * np.sin(2 * math.pi * 5 * t)[None, :, None]
+    return j
+
+
+def test_speed_windows_and_zero_jitter_for_uniform_motion():
+    s = fidelity_stats(walk(240, 1.2))
+    assert s[window_key((0.0, 2.0))][0] == pytest.approx(1.2)
+    assert s[window_key((6.0, 8.0))][0] == pytest.approx(1.2)
+    assert s["jitter_pelvis"][0] == pytest.approx(0.0, abs=1e-9)
+    assert s["stopped"][0] == 0.0
+
+
+def test_jitter_grows_with_a_shake_and_breaks_remove_seams():
+    calm, shaky = fidelity_stats(walk(240, 1.0)), fidelity_stats(walk(240, 1.0, wobble=1.0))
+    assert shaky["jitter_feet"][0] > 5.0 > calm["jitter_feet"][0]
+    jumpy = walk(240, 1.0)
+    for k in range(14, 240, 14):
+        jumpy[:, k:, :, 2] += 0.3  # a 30 cm jump at every seam
+    assert fidelity_stats(jumpy)["jitter_pelvis"][0] > 10
+    cut = fidelity_stats(jumpy, breaks=range(0, 240, 14))
+    assert cut["jitter_pelvis"][0] == pytest.approx(0.0, abs=1e-9)
+    assert cut[window_key((6.0, 8.0))][0] == pytest.approx(1.0)
+
+
+def test_short_motions_give_nan_windows_counted_as_non_finite():
+    s = fidelity_stats(walk(60, 1.0))
+    assert np.isnan(s[window_key((6.0, 8.0))][0])
+    summary = summarize_fidelity(s)
+    assert summary["non_finite"] == 1 and summary[window_key((6.0, 8.0))] is None
+
+
+def test_targets_against_a_reference():
+    ref = summarize_fidelity(fidelity_stats(walk(240, 1.2, wobble=1.0)))
+    slow = summarize_fidelity(fidelity_stats(walk(240, 0.5, wobble=1.0)), ref)
+    same = summarize_fidelity(fidelity_stats(walk(240, 1.2, wobble=1.0)), ref)
+    assert slow["speed_ratio"] == pytest.approx(0.5 / 1.2, rel=0.15)
+    assert meets_targets(slow, ref)["speed"] is False
+    assert meets_targets(same, ref) == {"speed": True, "jitter": True, "asr": True}
+
+
+def test_velocity_aware_inertialization_matches_the_arrival_rate():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(4, 15, 267, generator=g).cumsum(1) * 0.01
+    seed = torch.randn(4, 267, generator=g) * 0.01
+    rate = torch.randn(4, 267, generator=g) * 0.01
+    plain, aware = inertialize(x, seed), inertialize(x, seed, seed_rate=rate)
+    torch.testing.assert_close(aware[:, 0], seed)
+    err = lambda y: ((y[:, 1] - y[:, 0]) - rate).abs().mean()  # noqa: E731
+    assert err(aware) < 0.4 * err(plain)  # (exact in continuous time; one frame of discretisation)
+    torch.testing.assert_close(aware[:, -1], x[:, -1], atol=0.02, rtol=0)  # the correction has faded
