@@ -5,7 +5,7 @@ Inputs are the ``reports/eval/<protocol>/metrics.json`` files written by ``pipel
 
 - one row per evaluated model, the paper's numbers for that model in the column right after ours
   (``PAPER_NUMBERS``, SPEC §8, the one place they live), paper-only rows for the off-the-shelf
-  baselines we do not run, and a ground-truth row (the same metrics on the real test chunks);
+  baselines we do not run, and a ground-truth row (the same metrics on the test chunks, labelled real only for real data);
 - a caption stating the profile, the data (from the data report), the checkpoints, the sampler
   steps and the initial-state counts, the ARD unit (ours is NOT the paper's NRDF unit), and, for
   anything but AMASS, a visible note that the numbers are not a reproduction of the paper.
@@ -212,7 +212,7 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
                      + "; ".join(f"{label(k)}: {v}" for k, v in m["diverged"].items()))
     gt_frames = (m.get("ground_truth") or {}).get("num_frames", m.get("num_frames", "?"))
     parts.append(f"paper numbers: SPEC §8 (paper Tab. 1/2); ground truth: the same metrics on the first {gt_frames} "
-                 f"frames of the same real chunks (their own betas)")
+                 f"frames of the same test chunks (their own betas; real only when the data are)")
     return "; ".join(parts) + "."
 
 
