@@ -36,7 +36,8 @@ from primal.data.loading import load_motion  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
 from primal.eval.fidelity import WINDOWS_S, fidelity_stats, meets_targets, summarize_fidelity, window_key  # noqa: E402
 from primal.eval.metrics import MetricConfig  # noqa: E402
-from primal.eval.protocols import finite_or_none, random_betas, select_initial_states  # noqa: E402
+from evaluate import _relative  # noqa: E402
+from primal.eval.protocols import finite_or_none, random_betas, select_initial_states, traces  # noqa: E402
 from primal.io_utils import atomic_path  # noqa: E402
 from primal.motion.layout import FPS  # noqa: E402
 from primal.body.rotations import aa_to_mat  # noqa: E402
@@ -109,19 +110,17 @@ def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, see
         except (MotionFileError, FileNotFoundError) as err:
             rows.append({"clip": name, "error": str(err)})
             continue
+        t = lambda a: torch.from_numpy(np.asarray(a, np.float32))  # noqa: E731
+        betas = torch.zeros(1, int(f.num_betas))
+        src = t(m.betas).reshape(-1)[: betas.shape[1]]
+        betas[0, : src.numel()] = src
+        with torch.no_grad():  # the whole clip's joints, for its own speed
+            clip_j = body.joints(betas[:, : body.num_betas], t(m.transl), t(m.root_orient), t(m.body_pose))
+        clip_speed = float(traces(clip_j[None].double(), cfg)["speed"][1:].mean())
         a = int(f.seed_frame)
-        tr = torch.from_numpy(np.asarray(m.transl[a:a + 2], np.float32))[None]
-        aa = np.concatenate([m.root_orient[:, None], m.body_pose], 1)[a:a + 2]
-        rot = aa_to_mat(torch.from_numpy(np.asarray(aa, np.float32)))[None]
-        b = torch.zeros(1, int(f.num_betas))
-        src = np.asarray(m.betas, np.float32).reshape(-1)[: b.shape[1]]
-        b[0, : src.size] = torch.from_numpy(src)
-        with torch.no_grad():
-            clip_j = body.joints_from_rotmats(b[:, None, : body.num_betas], torch.from_numpy(np.asarray(m.transl, np.float32))[None],
-                                              aa_to_mat(torch.from_numpy(np.concatenate([m.root_orient[:, None], m.body_pose], 1).astype(np.float32)))[None])
-        pel = clip_j[0, :, 0][:, [0, 2]].double()
-        clip_speed = float(((pel[1:] - pel[:-1]).norm(dim=-1) * cfg.fps).mean())
-        joints = gen.generate(tr, rot, b, int(f.num_frames), torch.Generator().manual_seed(seed)).joints
+        aa = np.concatenate([m.root_orient[:, None], m.body_pose], 1)[a:a + gen.required_frames]
+        tr, rot = t(m.transl[a:a + gen.required_frames])[None], aa_to_mat(t(aa))[None]
+        joints = gen.generate(tr, rot, betas, int(f.num_frames), torch.Generator().manual_seed(seed)).joints
         st = summarize_fidelity(fidelity_stats(joints, cfg))
         rows.append({"clip": name, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
                      "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
@@ -142,13 +141,13 @@ def main(cfg: DictConfig) -> None:
     subsets = OmegaConf.to_container(e.realism.subsets)
     states = select_initial_states(test, subsets, int(f.num_frames), int(e.seed), e.selection)
     betas = random_betas(len(states), int(f.num_betas), float(e.betas_std), int(e.seed))
-    ref_stats = fidelity_stats(states.joints[:, : int(f.num_frames)], metric_cfg)
-    ref = summarize_fidelity(ref_stats)
-    rows, curves = [], {"data (test chunks)": {"speed": _speed_curve(states.joints[:, : int(f.num_frames)], metric_cfg)}}
+    ref = summarize_fidelity(fidelity_stats(states.joints[:, : int(f.num_frames)], metric_cfg))
+    data_joints = torch.from_numpy(states.joints[:, : int(f.num_frames)]).double()
+    rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
     with tracked(cfg, "fidelity") as run:
         for spec in settings(f, ROOT / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
-                rows.append({**_public(spec), "missing": f"{_rel(spec['checkpoint'])} not found"})
+                rows.append({**_public(spec), "missing": f"{_relative(spec['checkpoint'])} not found"})
                 print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
                 continue
             joints, breaks = _rollout(spec, states, betas, int(f.num_frames), int(e.seed), int(e.batch_size))
@@ -156,7 +155,7 @@ def main(cfg: DictConfig) -> None:
             ok = meets_targets(s, ref)
             rows.append({**_public(spec), **s, "targets": ok})
             if spec["group"] in ("pipeline", "velocity unit / model"):
-                curves[spec["setting"]] = {"speed": _speed_curve(joints, metric_cfg)}
+                curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
             print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {_fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
                   f"(x{_fmt(s['speed_ratio'], '.2f')}), jitter feet x{_fmt(s['jitter_ratio_feet'], '.2f')}, "
                   f"ASR {_fmt(s['asr'], '.3f')}", flush=True)
@@ -184,20 +183,8 @@ def main(cfg: DictConfig) -> None:
     print(f"wrote {out_dir}/fidelity.md")
 
 
-def _speed_curve(joints, cfg: MetricConfig) -> np.ndarray:
-    j = torch.as_tensor(np.asarray(joints), dtype=torch.float64)
-    pel = j[:, :, cfg.pelvis_joint][..., list(cfg.horizontal_axes)]
-    s = (pel[:, 1:] - pel[:, :-1]).norm(dim=-1).mean(0) * cfg.fps
-    return np.concatenate([[np.nan], s.numpy()])
-
-
-def _rel(p) -> str:
-    p = Path(p)
-    return str(p.relative_to(ROOT)) if p.is_absolute() and p.is_relative_to(ROOT) else str(p)
-
-
 def _public(spec: dict) -> dict:
-    return {"group": spec["group"], "setting": spec["setting"], "checkpoint": _rel(spec["checkpoint"]),
+    return {"group": spec["group"], "setting": spec["setting"], "checkpoint": _relative(spec["checkpoint"]),
             "num_steps": spec["num_steps"], "spacing": spec["spacing"], "ema": spec["ema"],
             "overrides": dict(spec["overrides"]), "teacher_forcing": spec["teacher"]}
 

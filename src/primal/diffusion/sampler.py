@@ -137,11 +137,11 @@ class DDPMSampler:
             t_batch = torch.full((B,), t, dtype=torch.long, device=seed.device)  # (B,)
             with torch.no_grad():
                 x0_hat = model(x, t_batch, seed)  # (B, N, D)
+            g = None
             if hasattr(guidance, "correct"):  # x0-space guidance: correct the estimate itself
                 if t_prev >= 0 or guidance.final:
                     x0_hat = guidance.correct(x0_hat, t)
-                x = self.step(x0_hat, t, t_prev, x, generator).prev_sample
-                continue
-            g = guidance(x0_hat, t) if (guidance is not None and t_prev >= 0) else None
+            elif guidance is not None and t_prev >= 0:
+                g = guidance(x0_hat, t)
             x = self.step(x0_hat, t, t_prev, x, generator, guidance_mean_shift=g).prev_sample
         return x.detach()

@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
-from primal.eval.metrics import MetricConfig, ancr, asr
+from primal.eval.metrics import MetricConfig, ancr, asr, facing_directions
 
 WINDOWS_S: tuple[tuple[float, float], ...] = ((0.0, 2.0), (6.0, 8.0))
 STOPPED_SPEED = 0.2  # m/s
@@ -68,8 +68,8 @@ def fidelity_stats(joints, cfg: MetricConfig | None = None,
     feet = list(cfg.foot_joints)
     out["jitter_pelvis"] = _accel(pel, cfg.fps, acc_ok).numpy()
     out["jitter_feet"] = torch.stack([_accel(j[:, :, f], cfg.fps, acc_ok) for f in feet]).mean(0).numpy()
-    hips = j[:, :, cfg.left_hip] - j[:, :, cfg.right_hip]
-    yaw = torch.atan2(-hips[..., 2], hips[..., 0])  # (B, T) heading of hips x up
+    face = facing_directions(j, cfg)  # (B, T, 2) ground facing (x, z)
+    yaw = torch.atan2(face[..., 0], face[..., 1])
     dyaw = torch.remainder(yaw[:, 1:] - yaw[:, :-1] + math.pi, 2 * math.pi) - math.pi
     out["turn_rate"] = (dyaw.abs()[:, step_ok].mean(1) * cfg.fps * 180 / math.pi).numpy()
     out["stopped"] = (out[window_key(windows[-1])] < STOPPED_SPEED).astype(np.float64)

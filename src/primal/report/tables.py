@@ -59,6 +59,8 @@ def gt_label(data: str | None) -> str:
     """The ground-truth row's name: "real" only when the data are (the embedded default is synthetic)."""
     synthetic = data is None or "synthetic" in data.lower() or "not amass" in data.lower()
     return f"{GT_LABEL} ({'synthetic' if synthetic else 'real'} test chunks)"
+
+
 TABLE_NAMES = {"realism": "table1_realism", "impulses": "table2_impulses", "cbg": "cbg_control"}
 TITLES = {"realism": "Motion realism (Tab. 1)", "impulses": "Reactions to induced impulses (Tab. 2)",
           "cbg": "Classifier-based guidance: speed and direction control"}

@@ -57,6 +57,16 @@ def _as_batch(v: torch.Tensor, dim: int) -> torch.Tensor:
     return v.reshape(-1, dim)
 
 
+def hip_facing(joints: torch.Tensor, eps: float = 1e-8):
+    """Facing of bodies (B, 22, 3) from the hips: (z (B, 3), n (B, 2), |h| (B, 1)), where h is the
+    horizontal (x, z) part of left hip - right hip, n = h / |h| and z = n x up = (-n_z, 0, n_x)."""
+    d = joints[:, LEFT_HIP] - joints[:, RIGHT_HIP]
+    h = torch.stack([d[:, 0], d[:, 2]], -1)
+    hn = h.norm(dim=-1, keepdim=True).clamp_min(eps)
+    n = h / hn
+    return torch.stack([-n[:, 1], torch.zeros_like(n[:, 0]), n[:, 0]], -1), n, hn
+
+
 def _weight(w, like: torch.Tensor) -> torch.Tensor:
     """Scalar or per-sequence (B,) weight -> broadcastable (B or 1, 1, 1)."""
     return torch.as_tensor(w, dtype=like.dtype, device=like.device).reshape(-1, 1, 1)
@@ -116,13 +126,7 @@ class Guidance:
         return (r * r).sum(-1)
 
     def _facing(self, x0: torch.Tensor):
-        j = self.layout.get_joints(x0[:, -1])  # (B, 22, 3) last state
-        d = j[:, LEFT_HIP] - j[:, RIGHT_HIP]
-        h = torch.stack([d[:, 0], d[:, 2]], -1)  # (B, 2) horizontal part (x, z)
-        hn = h.norm(dim=-1, keepdim=True).clamp_min(self.eps)
-        n = h / hn
-        z = torch.stack([-n[:, 1], torch.zeros_like(n[:, 0]), n[:, 0]], -1)  # n x up
-        return z, n, hn
+        return hip_facing(self.layout.get_joints(x0[:, -1]), self.eps)
 
     def facing_loss(self, x0: torch.Tensor) -> torch.Tensor:
         """L_facing (B,)."""
@@ -219,8 +223,7 @@ class ProjectionGuidance:
         lay = self.layout
         b, n = x.shape[:2]
         j = lay.get_joints(x)  # (B, N, 22, 3)
-        hips = j[:, -1, LEFT_HIP] - j[:, -1, RIGHT_HIP]
-        facing = torch.stack([-hips[:, 2], torch.zeros_like(hips[:, 0]), hips[:, 0]], -1)  # hips x up
+        facing = hip_facing(j[:, -1])[0]
         err = heading_angle(self.facing_goal.to(x)) - heading_angle(facing)
         err = torch.remainder(err + math.pi, 2 * math.pi) - math.pi  # (-pi, pi]
         phi = (self.face_rate.to(x) * err).clamp(-self.max_turn, self.max_turn)  # (B,)
