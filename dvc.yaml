@@ -44,7 +44,7 @@ stages:
       incontext_8f: {model: incontext, horizon: 8, extra: ""}
       dip: {model: dip, horizon: 15, extra: ""}      # baselines: window sizes come from conf/model/<model>.yaml
       dart: {model: dart, horizon: 15, extra: ""}
-      incontext_15f_ms: {model: incontext, horizon: 15, extra: data.vel_unit=m/s train.keep_steps=true}  # fidelity study
+      incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false train.keep_steps=true}  # fidelity study: the release's recipe
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
@@ -136,13 +136,36 @@ stages:
     metrics:
       - reports/studies/cbg_weights/cbg_weights.json: {cache: false}
 
+  cbg_long:  # CBG over 8 s with both guidance modes, errors at the end (pipelines/cbg_long.py)
+    cmd: python pipelines/cbg_long.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/adaln_15f
+      - reports/data/data_report.json
+      - pipelines/cbg_long.py
+      - pipelines/evaluate.py
+      - src/primal/eval
+      - src/primal/rollout
+      - src/primal/diffusion
+      - src/primal/report/tables.py
+      - conf/eval/default.yaml
+      - conf/profile/${profile}.yaml
+    outs:
+      - reports/studies/cbg_long/cbg_long.md: {cache: false}
+      - reports/studies/cbg_long/cbg_long.csv: {cache: false}
+      - reports/studies/cbg_long/cbg_long.tex: {cache: false}
+    metrics:
+      - reports/studies/cbg_long/cbg_long.json: {cache: false}
+
   fidelity:  # why rollouts lose speed or jitter: one measured cause per row (pipelines/fidelity.py)
     cmd: python pipelines/fidelity.py profile=${profile} device=${device}
     params: [profile, device]
     deps:
       - data/prepared
       - models/incontext_15f
-      - models/incontext_15f_ms
+      - models/incontext_15f_release
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/eval

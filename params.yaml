@@ -4,5 +4,5 @@ amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS
 device: cpu         # cpu | cuda
 demo:                  # stages generate@{impulse,goal} (the README's `primal generate` demos)
   num_steps: 10        # K and CBG weights: the best stable cpu-profile setting in
-  w_move: 100.0        # reports/studies/cbg_weights (SPEC §6's release values are K = 50, 50 / 25;
+  w_move: 100.0        # reports/studies/cbg_weights (the release values of docs/control.md are K = 50, 50 / 25;
   w_facing: 50.0       # on the short-trained cpu models they steer less)

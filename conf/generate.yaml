@@ -14,7 +14,7 @@ defaults:
   - _self_
 
 checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)
-ema: true                    # sample with the EMA weights (SPEC §4)
+ema: true                    # sample with the EMA weights (docs/diffusion.md)
 device: cpu                  # cpu | cuda | cuda:N
 threads: auto                # torch threads: auto = 1 for one sample on the CPU (faster than 2), else torch's
                              # default; null = torch's default; or a number
@@ -32,22 +32,22 @@ init:
 
 betas: null                  # null: the initial state's betas | random: N(0, I) per sample (seeded)
 
-postprocess:                 # SPEC §5, each switchable
+postprocess:                 # docs/rollout.md, each switchable
   reproject: true            # next seed's joints = FK of its parameters
   snap: true                 # ground snapping of every segment (lowest joint 1 cm above the floor)
   inertialize: true          # blend each segment into its seed
 
 impulse: null                # null or a name under control.impulses (left_kick, right_kick, run_forward, flip_back, roll_forward)
 
-goal:                        # classifier-based guidance (SPEC §6); all null = no guidance
+goal:                        # classifier-based guidance (docs/control.md); all null = no guidance
   speed: null                # m/s; direction null -> along the initial facing direction
   direction: null            # degrees, ABSOLUTE world yaw about +y: 0 = world +z, 90 = world +x (without a speed: facing only)
   turn: null                 # degrees RELATIVE to the initial facing: +90 = the body's left, -90 its right (instead of direction)
   facing: null               # degrees; null -> face `direction` when face_movement
   face_movement: true        # also turn to face the movement direction
   horizontal: false          # true: only the xz part of the velocity counts (else also no vertical drift)
-  mode: gradient             # gradient: SPEC §6 (the release) | projection: x0 turned / sheared towards the goal
-  w_move: 50.0               # SPEC §6 (m/frame units, the release's scaling); projection: 50 = full correction
+  mode: gradient             # gradient: docs/control.md (the release) | projection: x0 turned / sheared towards the goal
+  w_move: 50.0               # docs/control.md (m/frame units, the release's scaling); projection: 50 = full correction
   w_facing: 25.0
   schedule: []               # [{frame, speed, direction | turn, facing}]: from `frame` on, these keys
                              # override the ones above (the last entry at or before a segment's start counts)

@@ -85,7 +85,7 @@ def main(cfg: DictConfig) -> None:
                    f"x speeds {list(base.speeds)} m/s, {base.num_frames} frames, errors from frame "
                    f"{metric_cfg.control_start_frame}, seed {base.seed}; w_facing = {study.facing_ratio:g} x w_move; "
                    f"w_move = 0 is the unguided model; guidance g = -(w_f dL_f + w_m dL_m) added to the "
-                   f"posterior mean scaled by sigma_t (SPEC §6), velocities in m/frame.")
+                   f"posterior mean scaled by sigma_t (docs/control.md), velocities in m/frame.")
         notes = [NOT_PAPER] if "amass" not in data.lower() or "not amass" in data.lower() else []
         table = study_table(rows, speeds, caption, notes)
         out_dir = ROOT / study.out_dir

@@ -1,4 +1,4 @@
-"""DVC stage `evaluate@<protocol>` (realism | impulses | cbg): SPEC §8 protocols on every trained model.
+"""DVC stage `evaluate@<protocol>` (realism | impulses | cbg): docs/evaluation.md protocols on every trained model.
 
     python pipelines/evaluate.py profile=cpu eval.protocol=realism
 

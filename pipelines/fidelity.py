@@ -5,8 +5,9 @@
 From the realism protocol's initial states (test split, random betas, seed 0), InContext rolls out
 ``eval.fidelity.num_frames`` frames under one change per row, grouped by cause:
 
-- velocity unit: the same model trained with velocities in m/frame (the release) vs m/s;
-- training budget: the checkpoints saved during pretraining, EMA vs raw weights;
+- training recipe: the same network trained as released (raw states) vs the profile's recipe
+  (``train.normalize``: standardised states);
+- training budget: the checkpoints saved during the released recipe's pretraining, EMA vs raw weights;
 - sampler: K and the timestep spacing;
 - post-processing: reprojection, snapping, inertialization (and its velocity term) switched off;
 - seed velocity: the next seed's velocity from the predicted channel vs from FK differences;
@@ -54,12 +55,13 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
                                      "ema": kw.pop("ema", True), "teacher": kw.pop("teacher", False), "overrides": kw}
     rows = [row("pipeline", f"{f.model} as evaluated (K={k})")]
     for name in f.compare_models:
-        rows.append(row("velocity unit / model", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
+        rows.append(row("training recipe", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
     steps = sorted((model_dir / f.steps_model / "steps").glob("step=*.ckpt"), key=lambda p: int(p.stem.split("=")[1]))
     rows += [row("training budget", f"{f.steps_model} after {p.stem.split('=')[1]} steps", checkpoint=p) for p in steps]
     rows.append(row("training budget", "raw weights (no EMA)", ema=False))
     rows += [row("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
-    rows.append(row("sampler", f"K={k}, linspace spacing", spacing="linspace"))
+    rows.append(row("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
+                    spacing="linspace"))
     rows += [row("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
     rows.append(row("post-processing", "inertialization with its velocity term", inertial_velocity=True))
     rows.append(row("seed velocity", "next seed's velocity from FK differences", seed_velocity="fk"))
@@ -83,17 +85,30 @@ def _teacher_forced(gen, states, betas, num_frames: int, generator) -> torch.Ten
     return torch.cat(out, 1)
 
 
-def _rollout(spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple]:
-    """World joints (B, T, 22, 3) of one study row, and the frames where the motion restarts."""
+def _rollout(spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple, float]:
+    """World joints (B, T, 22, 3) of one study row, the frames where the motion restarts, and the
+    spread of one segment over noise draws (:func:`_spread`)."""
     gen = load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
                          spacing=spec["spacing"], **spec["overrides"])
+    spread = _spread(gen, states, betas, seed)
     g = torch.Generator().manual_seed(seed)
     if spec["teacher"]:
-        return _teacher_forced(gen, states, betas, num_frames, g), range(0, num_frames, gen.frames_per_segment)
+        return (_teacher_forced(gen, states, betas, num_frames, g), range(0, num_frames, gen.frames_per_segment),
+                spread)
     tr, rot = states.init_frames(gen.required_frames)
     parts = [gen.generate(tr[i:i + batch], rot[i:i + batch], betas[i:i + batch], num_frames, g).joints
              for i in range(0, len(tr), batch)]
-    return torch.cat(parts), ()
+    return torch.cat(parts), (), spread
+
+
+def _spread(gen, states, betas, seed: int, draws: int = 8) -> float:
+    """Mean spread (m, std over ``draws`` noise draws) of the pelvis at the end of the first segment
+    from the same real seed: 0 means the model ignores its noise and returns one (mean) future."""
+    tr, rot = states.init_frames(gen.required_frames)
+    ends = torch.stack([gen.generate(tr, rot, betas, gen.frames_per_segment,
+                                     torch.Generator().manual_seed(seed + d)).joints[:, -1, 0][:, [0, 2]]
+                        for d in range(draws)])  # (draws, B, 2)
+    return float(ends.std(0).norm(dim=-1).mean())
 
 
 def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, seed: int) -> tuple[list[dict], str]:
@@ -150,11 +165,11 @@ def main(cfg: DictConfig) -> None:
                 rows.append({**_public(spec), "missing": f"{_relative(spec['checkpoint'])} not found"})
                 print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
                 continue
-            joints, breaks = _rollout(spec, states, betas, int(f.num_frames), int(e.seed), int(e.batch_size))
-            s = summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref)
+            joints, breaks, spread = _rollout(spec, states, betas, int(f.num_frames), int(e.seed), int(e.batch_size))
+            s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
             ok = meets_targets(s, ref)
             rows.append({**_public(spec), **s, "targets": ok})
-            if spec["group"] in ("pipeline", "velocity unit / model"):
+            if spec["group"] in ("pipeline", "training recipe"):
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
             print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {_fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
                   f"(x{_fmt(s['speed_ratio'], '.2f')}), jitter feet x{_fmt(s['jitter_ratio_feet'], '.2f')}, "
@@ -192,23 +207,25 @@ def _public(spec: dict) -> dict:
 def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, frames: int) -> Table:
     a, b = (window_key(w) for w in WINDOWS_S)
     cols = ["Cause", "Setting", "Speed 0-2 s (m/s)", "Speed 6-8 s (m/s)", "6-8 s / data", "Stopped",
-            "Jitter pelvis / data", "Jitter feet / data", "Turn rate (deg/s)", "ASR", "ANCR",
+            "Jitter pelvis / data", "Jitter feet / data", "Turn rate (deg/s)", "Turn bias (deg/s, + left)",
+            "Spread (cm)", "ASR", "ANCR",
             "Targets (speed, jitter, ASR)"]
-    fm = ["", "", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f", ".0f", ".3f", ".3f", ""]
+    fm = ["", "", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f", ".0f", "+.1f", ".1f", ".3f", ".3f", ""]
     mark = lambda ok: " ".join("✓" if ok[k] else "✗" for k in ("speed", "jitter", "asr"))  # noqa: E731
-    body = [["data", "test chunks", ref[a], ref[b], 1.0, ref["stopped"], 1.0, 1.0, ref["turn_rate"], ref["asr"],
+    body = [["data", "test chunks", ref[a], ref[b], 1.0, ref["stopped"], 1.0, 1.0, ref["turn_rate"], ref["turn_bias"], None, ref["asr"],
              ref["ancr"], ""]]
     for r in rows:
         if "missing" in r:
-            body.append([r["group"], r["setting"], *[None] * 9, r["missing"]])
+            body.append([r["group"], r["setting"], *[None] * 11, r["missing"]])
             continue
         bad = f" ({r['non_finite']} non-finite)" if r.get("non_finite") else ""
         body.append([r["group"], r["setting"], r[a], r[b], r["speed_ratio"], r["stopped"], r["jitter_ratio_pelvis"],
-                     r["jitter_ratio_feet"], r["turn_rate"], r["asr"], r["ancr"], mark(r["targets"]) + bad])
+                     r["jitter_ratio_feet"], r["turn_rate"], r["turn_bias"], 100 * r["spread_m"], r["asr"], r["ancr"],
+                     mark(r["targets"]) + bad])
     caption = (f"Profile: {profile}; data: {data}; {n} initial states of the realism protocol (first two frames of "
                f"test chunks, random betas N(0, I), seed 0), {frames} frames. Data jitter (mean |acceleration|): "
                f"pelvis {ref['jitter_pelvis']:.1f} m/s², feet {ref['jitter_feet']:.1f} m/s². 'Stopped': share of "
-               f"sequences slower than 0.2 m/s over seconds 6-8. Targets: speed 6-8 s within 25 % of the data's, "
+               f"sequences slower than 0.2 m/s over seconds 6-8. Spread: how far the pelvis at the end of the first segment varies over 8 noise draws from the same seed (std, mean over states; near 0: the model ignores its noise and returns one mean future, which slows down segment after segment). Turn bias: signed yaw rate (the data's own bias comes from its finite number of left and right turns). Targets: speed 6-8 s within 25 % of the data's, "
                f"jitter within 1.5x, ASR <= max(2x the data's, 0.05). Every row changes one thing against the first "
                f"model row; checkpoints as named in fidelity.json.")
     notes = [NOT_PAPER] if "amass" not in data.lower() or "not amass" in data.lower() else []

@@ -1,7 +1,7 @@
-"""DVC stage `pretrain@<variant>`: train a denoiser on the prepared store (SPEC §4).
+"""DVC stage `pretrain@<variant>`: train a denoiser on the prepared store (docs/diffusion.md).
 
 Also the sweep entry point: `python pipelines/pretrain.py -m model=incontext,adaln data.horizon=8,15`.
-The baselines of SPEC §9 train here too (`model=dip`, `model=dart`): their windows come from the
+The baselines of docs/models.md#baselines train here too (`model=dip`, `model=dart`): their windows come from the
 model's `history` + `future` (conf/model/{dip,dart}.yaml), not from `data.horizon`.
 """
 from __future__ import annotations
@@ -18,7 +18,10 @@ import lightning as L  # noqa: E402
 from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
 from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 
+from primal.data.dataset import window_statistics  # noqa: E402
+from primal.data.store import MotionStore  # noqa: E402
 from primal.io_utils import atomic_path, write_json  # noqa: E402
+from primal.motion.normalization import normalizer_of  # noqa: E402
 from primal.report.curves import plot_loss_curve  # noqa: E402
 from primal.models.baselines import BASELINE_KINDS  # noqa: E402
 from primal.train.data_module import WindowDataModule  # noqa: E402
@@ -35,7 +38,9 @@ def module_kwargs(cfg: DictConfig) -> dict:
     model["num_timesteps"] = model.get("num_timesteps", cfg.diffusion.num_timesteps)
     train = {"lr": t.lr, "adam_betas": list(t.adam_betas), "weight_decay": t.weight_decay,
              "max_steps": t.max_steps, "ema_decay": t.ema_decay, "ema_start_frac": t.ema_start_frac,
-             "shape_noise": cfg.data.shape_noise, "loss": dict(t.loss), "seed": cfg.seed,
+             "shape_noise": cfg.data.shape_noise, "loss": dict(t.loss), "self_seed": dict(t.self_seed),
+             "normalize": bool(t.normalize),
+             "seed": cfg.seed,
              "vel_scale": 30.0 if cfg.data.vel_unit == "m/s" else 1.0,
              "num_timesteps": model["num_timesteps"]}
     body = {"kind": cfg.body.kind, "model_path": cfg.body.model_path, "num_betas": cfg.body.num_betas}
@@ -66,7 +71,11 @@ def main(cfg: DictConfig) -> float:
             max_epochs=-1, callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.ckpt_every,
                                                      save_last=True, save_top_k=-1, filename="{step}")])
         module = module_class(cfg.model.kind)(**module_kwargs(cfg))
-        data = WindowDataModule(str(ROOT / cfg.data.store_dir), module.window_states, t.batch_size,
+        if resume is None and normalizer_of(module.model) is not None:  # a resumed run restores its statistics
+            module.fit_normalizer(*window_statistics(MotionStore(ROOT / cfg.data.store_dir / "train"), module.window_states,
+                                                     module.body, cfg.data.shape_noise, module.cfg.vel_scale,
+                                                     seed=cfg.seed))
+        data = WindowDataModule(str(ROOT / cfg.data.store_dir), module.loaded_states, t.batch_size,
                                 t.max_steps, cfg.seed, t.num_workers)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
         if trainer.global_rank != 0:

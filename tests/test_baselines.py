@@ -1,4 +1,4 @@
-"""Baselines (SPEC §9): DiP- and DART-style models, their training steps, and the shared rollout."""
+"""Baselines (docs/models.md#baselines): DiP- and DART-style models, their training steps, and the shared rollout."""
 from __future__ import annotations
 
 import math

@@ -1,4 +1,4 @@
-"""Canonical frame of a window (SPEC §1) and the Z-up -> Y-up conversion of raw AMASS (SPEC §2)."""
+"""Canonical frame of a window (docs/state.md) and the Z-up -> Y-up conversion of raw AMASS (docs/data.md)."""
 from __future__ import annotations
 
 import math

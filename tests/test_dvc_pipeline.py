@@ -59,8 +59,11 @@ def test_dvc_repro_smoke_then_noop(repo):
     study = json.loads((repo / "reports/studies/cbg_weights/cbg_weights.json").read_text())
     assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
                                                                  for w in (0.0, 50.0)}
+    long = json.loads((repo / "reports/studies/cbg_long/cbg_long.json").read_text())
+    assert set(long) == {"gradient", "projection"}
+    assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
     fid = json.loads((repo / "reports/studies/fidelity/fidelity.json").read_text())
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "velocity unit / model", "training budget", "sampler",
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe", "training budget", "sampler",
                                                  "post-processing", "seed velocity", "exposure"}
     assert sum(r["group"] == "training budget" for r in fid["rows"]) == 4  # steps 2, 4, 6 of a 6-step run + raw
     assert all(r["num_sequences"] > 0 for r in fid["rows"]) and "not found" in fid["real_seeds_note"]

@@ -1,4 +1,4 @@
-"""Movement guidance (CBG, SPEC §6) steers a trained model: with the same seed, the generated mean
+"""Movement guidance (CBG, docs/control.md) steers a trained model: with the same seed, the generated mean
 horizontal velocity gets closer to a speed/direction goal than without guidance.
 
 The model is small and trained here for a few hundred steps on synthetic walkers (random speed,
@@ -30,7 +30,7 @@ pytestmark = pytest.mark.slow
 SPEED = 1.5
 DIRECTIONS = (0.0, 90.0, 180.0, 270.0)
 STEPS, BATCH, LR = 200, 32, 2e-3
-FRAMES, FROM = 90, 30  # generate 3 s, measure from frame 30 on (as the CBG protocol, SPEC §8)
+FRAMES, FROM = 90, 30  # generate 3 s, measure from frame 30 on (as the CBG protocol, docs/evaluation.md)
 
 
 def walker(body, rng: np.random.Generator, frames: int = 90) -> SequenceRecord:

@@ -1,4 +1,4 @@
-"""Metrics (SPEC §8) on hand-made motions with hand-computed answers."""
+"""Metrics (docs/evaluation.md) on hand-made motions with hand-computed answers."""
 from __future__ import annotations
 
 import math

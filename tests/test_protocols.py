@@ -1,4 +1,4 @@
-"""Evaluation protocols (SPEC §8): initial states, batching, counts and keys of the metric files.
+"""Evaluation protocols (docs/evaluation.md): initial states, batching, counts and keys of the metric files.
 
 Fast tests drive the protocols in-process with a fake generator (any history length, like the
 DiP/DART-style baselines); the slow test trains a tiny smoke checkpoint and runs

@@ -7,10 +7,10 @@ clip's lowest joint over all frames (min over frames of the lowest of the 22 joi
 the SMPL-H fits ride about 4-6 cm low on the SMPL-X skeleton and the .smpl clips about 7-8 cm
 high, so without this the contact threshold (5 cm) would be measured against the wrong floor.
 
-Measured (PRIMAL ASR, SPEC §8 thresholds): the quiet standing and static clips score 0; the real
+Measured (PRIMAL ASR, docs/evaluation.md thresholds): the quiet standing and static clips score 0; the real
 walking clip (``human_body_prior_amass_sample``, walking with a turn, the last 2 s backwards)
 scores about 0.25: its terminal-swing foot passes 3-5 cm over the floor at 1-3 m/s while the
-stance foot pivots at 0.15-0.3 m/s during the turn. SPEC §8 states this range for real walking
+stance foot pivots at 0.15-0.3 m/s during the turn. docs/evaluation.md states this range for real walking
 ("0.0-0.26 with joint-based contact"), so the bound for walking is 0.3, not 0.1.
 """
 from __future__ import annotations
@@ -59,7 +59,7 @@ def test_ancr_sees_a_floor_that_is_too_high(clips):
 
 def test_walking_clip_skates_little_and_still_clips_not_at_all(clips):
     walk = asr(clips[WALK]).mean
-    assert 0.0 < walk < 0.3  # SPEC §8: real walking 0.0-0.26 with joint-based contact
+    assert 0.0 < walk < 0.3  # docs/evaluation.md: real walking 0.0-0.26 with joint-based contact
     for name in STILL:
         assert asr(clips[name]).mean < 0.1, name
         assert asr_gmd(clips[name]).mean < 0.1, name

@@ -188,7 +188,7 @@ def test_inertialize(body):
 
 
 # --- impulses -----------------------------------------------------------------------------------
-SPEC_IMPULSES = {
+RELEASE_IMPULSES = {
     "left_kick": ([4, 7], (0.0, 0.0, 0.5)),
     "right_kick": ([5, 8], (0.0, 0.0, 0.5)),
     "run_forward": ([0, 12, 16, 17], (0.0, 0.0, 0.5)),
@@ -199,19 +199,19 @@ SPEC_IMPULSES = {
 
 def test_impulse_config_matches_spec():
     lib = load_impulses(ROOT / "conf/control/impulses.yaml")
-    assert set(lib) == set(SPEC_IMPULSES)
-    for name, (joints, vel) in SPEC_IMPULSES.items():
+    assert set(lib) == set(RELEASE_IMPULSES)
+    for name, (joints, vel) in RELEASE_IMPULSES.items():
         (term,) = lib[name].terms
         assert list(term.joints) == joints and term.velocity == vel and term.unit == "m/frame"
 
 
-@pytest.mark.parametrize("name", list(SPEC_IMPULSES))
+@pytest.mark.parametrize("name", list(RELEASE_IMPULSES))
 @pytest.mark.parametrize("vel_scale", [1.0, 30.0])
 def test_apply_impulse_exact_joints(name, vel_scale):
     lib = load_impulses(ROOT / "conf/control/impulses.yaml")
     seed = torch.randn(4, D)
     out = apply_impulse(seed, lib[name], vel_unit_scale=vel_scale)
-    joints, vel = SPEC_IMPULSES[name]
+    joints, vel = RELEASE_IMPULSES[name]
     expect = seed.clone()
     for j in joints:
         expect[:, LAYOUT.vels.start + 3 * j: LAYOUT.vels.start + 3 * j + 3] += torch.tensor(vel) * vel_scale

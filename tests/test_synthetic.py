@@ -62,7 +62,7 @@ def _mask(t: np.ndarray, segments: list[dict], types: tuple[str, ...], margin: f
 
 
 def skating_fraction(joints: np.ndarray, fps: float) -> float:
-    """SPEC §8 ASR: frames where both feet are below 5 cm and both move faster than 0.15 m/s."""
+    """docs/evaluation.md ASR: frames where both feet are below 5 cm and both move faster than 0.15 m/s."""
     feet = joints[:, FEET]                                                  # (T, 2, 3)
     speed = np.linalg.norm(np.diff(feet[..., [0, 2]], axis=0), axis=-1) * fps   # (T-1, 2)
     low = feet[1:, :, 1] < 0.05

@@ -71,3 +71,36 @@ def test_tiny_model_overfits_fixed_batch():
         opt.step()
         first = first if first is not None else loss.item()
     assert loss.item() < first / 10, (first, loss.item())
+
+
+def test_self_seeded_windows_follow_the_models_own_seed():
+    """prob = 1: every window is the next segment of the loaded 2N frames, conditioned on the seed
+    the model's own rollout of the first segment hands on (the rollout's next seed, exactly)."""
+    from primal.rollout.generator import Rollout, RolloutConfig
+
+    torch.manual_seed(0)
+    module = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10, "self_seed": {"prob": 1.0, "start_frac": 0.0,
+                                                                                 "num_steps": 2}}, BODY)
+    assert module.self_seeding and module.loaded_states == 15
+    batch = fake_batch(b=3, frames=16)
+    betas = batch["betas"]
+    x0 = make_windows(module.body, betas, batch["transl"][:, :9], aa_to_mat(batch["pose"][:, :9]))
+    g = torch.Generator().manual_seed(1)
+    windows, seeds, share = module.self_seeded(batch, x0, betas, g, torch.Generator().manual_seed(2))
+    assert float(share) == 1.0 and module.model.training  # training mode restored
+    assert torch.allclose(windows, make_windows(module.body, betas, batch["transl"][:, 7:], aa_to_mat(batch["pose"][:, 7:])))
+    rollout = Rollout(module.model.eval(), module.make_sampler(), module.body,
+                      RolloutConfig(num_steps=2, initial_height=None))
+    segs = rollout.segments(batch["transl"][:, :2], aa_to_mat(batch["pose"][:, :2]), betas, 8,
+                            generator=torch.Generator().manual_seed(2))
+    first, second = next(segs), next(segs)
+    assert torch.allclose(seeds, rollout.next_seed(first, betas)) and torch.allclose(seeds, second.seed, atol=1e-6)
+    assert not torch.allclose(seeds, windows[:, 0], atol=1e-3)  # the model's seed, not the data's
+    module.train()
+    loss = module.training_step(batch, 0)
+    assert torch.isfinite(loss)
+
+
+def test_self_seeding_off_loads_one_window():
+    module = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10}, BODY)
+    assert not module.self_seeding and module.loaded_states == 8

@@ -1,4 +1,4 @@
-"""Training windows (SPEC §1): W loaded frames -> W-1 canonical 267-d states."""
+"""Training windows (docs/state.md): W loaded frames -> W-1 canonical 267-d states."""
 from __future__ import annotations
 
 import math

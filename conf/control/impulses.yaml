@@ -1,4 +1,4 @@
-# Induced impulses (SPEC §6): velocity perturbations added to the seed's joint velocities in the
+# Induced impulses (docs/control.md): velocity perturbations added to the seed's joint velocities in the
 # canonical frame of the first segment (x left, y up, z forward), first segment only.
 # Each impulse is a list of terms {joints, velocity, unit}; joints are indices 0..21 or SMPL-X
 # joint names (primal.body.skeleton.JOINT_NAMES); unit is m/frame (the release) or m/s.

@@ -1,4 +1,4 @@
-# Data preparation and windows (SPEC §1-2).
+# Data preparation and windows (docs/state.md, docs/data.md).
 amass_root: ""                 # empty: the embedded synthetic dataset; else an AMASS-layout root
 raw_dir: data/raw/synthetic    # where `synthesize` writes the embedded dataset
 store_dir: data/prepared       # the prepared store (train/ and test/)

@@ -1,3 +1,3 @@
-# DDPM with the cosine schedule, x0-prediction (SPEC §4).
+# DDPM with the cosine schedule, x0-prediction (docs/diffusion.md).
 num_timesteps: 50
 beta_schedule: squaredcos_cap_v2

@@ -1,4 +1,4 @@
-# Evaluation protocols and metrics (SPEC §8). The values here are the paper's (profile=paper
+# Evaluation protocols and metrics (docs/evaluation.md). The values here are the paper's (profile=paper
 # changes nothing); conf/profile/{smoke,cpu}.yaml shrink counts, lengths and steps under `eval:`.
 # Used by pipelines/evaluate.py (stage evaluate@<protocol>) and pipelines/tables.py (stage tables).
 protocol: realism            # the protocol one evaluate run computes: realism | impulses | cbg
@@ -55,7 +55,7 @@ realism:                     # Tab. 1
   subsets: {HumanEva: 80, SFU: 160}   # initial states per test subset
   num_frames: 240            # 8 s
   chunk_frames: null         # non-overlapping chunk length; null = num_frames (GT row = the chunk).
-                             # SPEC §8 does not give it. AMASS HumanEva/SFU (~8.5/15 min) may hold
+                             # docs/evaluation.md does not give it. AMASS HumanEva/SFU (~8.5/15 min) may hold
                              # fewer than 80/160 240-frame chunks: the counts are recorded; e.g.
                              # chunk_frames=150 reaches them (the GT row is then 150 frames long)
 
@@ -67,7 +67,7 @@ impulses:                    # Tab. 2
   chunk_frames: null
 
 cbg:                         # classifier-based guidance: directions x speeds
-  subsets: {SFU: 45}         # not stated in SPEC §8: we reuse Tab. 2's 45 SFU initial states
+  subsets: {SFU: 45}         # not stated in docs/evaluation.md: we reuse Tab. 2's 45 SFU initial states
   directions_deg: [0, 90, 180, 270]   # relative to each initial state's facing; 90 = its left
   speeds: [1.0, 4.0]         # m/s
   num_frames: 90
@@ -76,7 +76,7 @@ cbg:                         # classifier-based guidance: directions x speeds
   w_move: 50.0
   w_facing: 25.0
   horizontal: false          # true: the movement loss ignores the vertical mean velocity
-  guidance_mode: gradient    # gradient: SPEC §6 (the release) | projection: x0 turned / sheared towards the
+  guidance_mode: gradient    # gradient: docs/control.md (the release) | projection: x0 turned / sheared towards the
                              # goals, in x0's own units (primal.rollout.guidance.ProjectionGuidance)
   max_dv: 1.0                # projection: m/s of speed change per segment at most
   max_turn_deg: 45.0         # projection: degrees of turn per segment at most
@@ -90,13 +90,22 @@ cbg_weights:                 # stage cbg_weights: CBG control errors vs weight a
   facing_ratio: 0.5          # w_facing = facing_ratio x w_move (the release: 25 / 50)
   out_dir: reports/studies/cbg_weights
 
+cbg_long:                    # stage cbg_long: CBG over 8 s, errors at the end (pipelines/cbg_long.py)
+  models: [incontext_15f, adaln_15f]
+  num_frames: 240
+  window_frames: 30          # control errors over the last second
+  directions_deg: [90, 180, 270]
+  modes: [gradient, projection]
+  out_dir: reports/studies/cbg_long
+
 fidelity:                    # stage fidelity: why rollouts lose speed or jitter (pipelines/fidelity.py)
-  model: incontext_15f       # the pipeline's model (velocities in m/frame, the release's unit)
-  compare_models: [incontext_15f_ms]   # the same model with velocities in m/s (trained with keep_steps)
-  steps_model: incontext_15f_ms        # whose steps/ checkpoints give the training-budget rows
+  model: incontext_15f       # the pipeline's model (the profile's training recipe)
+  compare_models: [incontext_15f_release]   # the same network trained as released: raw states, real seeds only
+  steps_model: incontext_15f_release        # whose steps/ checkpoints give the training-budget rows
   num_frames: 240            # 8 s from the realism protocol's initial states (eval.realism.subsets)
   num_steps: ${sampler.num_steps}
   sweep_steps: [5, 10, 20, 50]
+  spacing_steps: 10          # the spacing row: trailing vs linspace differ only for K < T
   num_betas: ${body.num_betas}
   seed_dir: ../shared/data/mocap   # real clips to seed from (skipped, with the reason, when absent)
   seed_files: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,

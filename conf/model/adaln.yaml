@@ -1,4 +1,4 @@
-# AdaLN (DiT-style) ablation (SPEC §3).
+# AdaLN (DiT-style) ablation (docs/models.md).
 kind: adaln
 d_model: 256
 depth: 10

@@ -1,4 +1,4 @@
-# DART-style baseline (SPEC §9): a VAE over primitives of 2 history + 8 future states and a
+# DART-style baseline (docs/models.md#baselines): a VAE over primitives of 2 history + 8 future states and a
 # 10-step latent diffusion model (residual MLP), trained jointly in one
 # `pipelines/pretrain.py model=dart` run on PRIMAL's data and 267-d states. Windows hold
 # history + future states (+1 loaded frame); data.horizon does not apply.

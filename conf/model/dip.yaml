@@ -1,4 +1,4 @@
-# DiP-style baseline (SPEC §9): M past states -> N future states, a 10-step diffusion transformer,
+# DiP-style baseline (docs/models.md#baselines): M past states -> N future states, a 10-step diffusion transformer,
 # trained by `pipelines/pretrain.py model=dip` on PRIMAL's data and 267-d states. Windows hold
 # history + future states (+1 loaded frame); data.horizon does not apply.
 # Sizes are the paper profile's (InContext-sized blocks); profiles set d_model/depth/heads/ff as

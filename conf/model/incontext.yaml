@@ -1,4 +1,4 @@
-# InContext denoiser (the paper's model, SPEC §3). Sizes here are the paper's; profiles shrink them.
+# InContext denoiser (the paper's model, docs/models.md). Sizes here are the paper's; profiles shrink them.
 kind: incontext
 d_model: 256
 depth: 10

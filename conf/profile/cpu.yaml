@@ -16,8 +16,10 @@ train:                 # lr and EMA sized for a short run: at the paper's lr 1e-
   ema_decay: 0.99
   ckpt_every: 250
   log_every_n_steps: 25
+  normalize: true      # standardised states: on raw ones these short-trained models ignore their noise and
+                       # stall (pelvis 6-8 s at 0.37x the data's; reports/studies/fidelity, docs/state.md)
 sampler:
-  num_steps: 10
+  num_steps: 50        # the paper's K for evaluation (at K = 10 the same models keep 0.7x the data's speed)
 eval:                  # moderate protocols: all models x 3 protocols in a few minutes on 2 cores
   batch_size: 64       # (steps: sampler.num_steps above)
   ard: {max_poses: 20000}

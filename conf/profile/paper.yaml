@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's sizes and schedules (SPEC §3-4, §8) for AMASS on a GPU.
+# The paper's sizes and schedules (docs/models.md, docs/diffusion.md, §8) for AMASS on a GPU.
 profile_name: paper
 data:
   synthetic:
@@ -12,7 +12,7 @@ train:
   precision: 32-true
 sampler:
   num_steps: 50
-eval:                  # SPEC §8 exactly (the defaults of conf/eval/default.yaml, stated here)
+eval:                  # docs/evaluation.md exactly (the defaults of conf/eval/default.yaml, stated here)
   num_steps: 50
   batch_size: 256
   ard: {max_poses: 200000}

@@ -10,6 +10,7 @@ model:
   heads: 2
   ff: 64
 train:
+  normalize: true      # as the cpu profile
   batch_size: 8
   max_steps: 6
   ckpt_every: 2
@@ -24,4 +25,5 @@ eval:                  # tiny protocols: seconds on CPU (counts are capped by wh
   impulses: {subsets: {SFU: 2}, names: [left_kick, run_forward], num_frames: 30}
   cbg: {subsets: {SFU: 1}, directions_deg: [0, 180], speeds: [1.0], num_frames: 36}
   cbg_weights: {num_steps: [2], w_move: [0.0, 50.0]}
-  fidelity: {num_frames: 45, sweep_steps: [2], seed_files: [bvh/deep-motion-editing_example.bvh, missing.bvh]}
+  cbg_long: {num_frames: 45, window_frames: 10}
+  fidelity: {num_frames: 45, sweep_steps: [2], spacing_steps: 2, seed_files: [bvh/deep-motion-editing_example.bvh, missing.bvh]}

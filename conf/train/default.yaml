@@ -1,4 +1,4 @@
-# Pretraining (SPEC §4). Profiles set the sizes; hardware keys go straight to Lightning's Trainer.
+# Pretraining (docs/diffusion.md). Profiles set the sizes; hardware keys go straight to Lightning's Trainer.
 lr: 1.0e-4
 adam_betas: [0.9, 0.999]
 weight_decay: 0.01
@@ -8,6 +8,11 @@ ckpt_every: 5000             # steps between checkpoints (each an exact resume p
 ema_decay: 0.999
 ema_start_frac: 0.05
 loss: {fk: 1.0, fkv: 1.0}
+normalize: false             # diffuse per-channel standardised states (primal.motion.normalization); the paper: raw
+self_seed:                   # exposure training (primal.train.module.SelfSeedConfig); PRIMAL's models only
+  prob: 0.0                  # share of each batch seeded by the model's own rollout (0: teacher forcing, the paper)
+  start_frac: 0.2            # from this fraction of max_steps on
+  num_steps: 5               # K of that rollout
 gradient_clip_val: null
 num_workers: 0
 accelerator: auto            # cpu | gpu | auto

@@ -63,6 +63,7 @@ train:
   num_nodes: 1
   precision: 32-true
   log_every_n_steps: 25
+  keep_steps: false
   resume: true
   variant: incontext_15f
   ckpt_dir: checkpoints/incontext_15f
@@ -157,6 +158,10 @@ eval:
     w_move: 50.0
     w_facing: 25.0
     horizontal: false
+    guidance_mode: gradient
+    max_dv: 1.0
+    max_turn_deg: 45.0
+    guidance_final: true
     unguided_reference: true
   cbg_weights:
     models:
@@ -173,6 +178,42 @@ eval:
     - 100.0
     facing_ratio: 0.5
     out_dir: reports/studies/cbg_weights
+  cbg_long:
+    models:
+    - incontext_15f
+    - adaln_15f
+    num_frames: 240
+    window_frames: 30
+    directions_deg:
+    - 90
+    - 180
+    - 270
+    modes:
+    - gradient
+    - projection
+    out_dir: reports/studies/cbg_long
+  fidelity:
+    model: incontext_15f
+    compare_models:
+    - incontext_15f_ms
+    steps_model: incontext_15f_ms
+    num_frames: 240
+    num_steps: 10
+    sweep_steps:
+    - 5
+    - 10
+    - 20
+    - 50
+    num_betas: 16
+    seed_dir: ../shared/data/mocap
+    seed_files:
+    - amass-smplh/human_body_prior_amass_sample.npz
+    - bvh/deep-motion-editing_example.bvh
+    - bvh/xia_neutral_01_000.bvh
+    - bvh/xia_neutral_16_000.bvh
+    - bvh/xia_angry_13_000.bvh
+    seed_frame: 10
+    out_dir: reports/studies/fidelity
   tables:
     eval_dir: reports/eval
     out_dir: reports/tables

@@ -212,7 +212,7 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
     horizontal = bool(goal.get("horizontal", False))
     mode = str(goal.get("mode", "gradient"))
     if mode not in ("gradient", "projection"):
-        raise CLIError(f"goal.mode must be 'gradient' (SPEC §6, the release) or 'projection', got {mode!r}")
+        raise CLIError(f"goal.mode must be 'gradient' (docs/control.md, the release) or 'projection', got {mode!r}")
     cache: dict[tuple, GuidanceTarget | None] = {}
 
     def target_at(start: int) -> dict:

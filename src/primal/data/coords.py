@@ -1,4 +1,4 @@
-"""Up-axis conversion between raw AMASS (Z-up) and the project's Y-up world (SPEC §2).
+"""Up-axis conversion between raw AMASS (Z-up) and the project's Y-up world (docs/data.md).
 
 The point map is (x, y, z) -> (x, z, -y), i.e. the rotation ``ZUP_TO_YUP`` below. It is applied
 to the root orientation (left-multiplied) and to the translation pelvis-aware, because the root

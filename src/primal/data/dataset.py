@@ -54,3 +54,22 @@ def canonical_batch(batch: dict[str, torch.Tensor], body: BodyModel, shape_noise
         betas = betas + shape_noise * noise
     states = make_windows(body, betas, batch["transl"], aa_to_mat(batch["pose"]), layout, vel_scale)
     return states, betas
+
+
+def window_statistics(store: MotionStore, horizon: int, body: BodyModel, shape_noise: float = 0.0,
+                      vel_scale: float = 1.0, num_windows: int = 8192, seed: int = 0,
+                      batch_size: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-channel mean and std (D,) of the canonical states of ``num_windows`` random training
+    windows, built exactly as training builds them (shape noise included); deterministic for a seed."""
+    from torch.utils.data import default_collate
+
+    from primal.motion.normalization import running_statistics
+
+    ds = WindowDataset(store, horizon, seed, length=num_windows)
+    g = torch.Generator().manual_seed(seed)
+
+    def batches():
+        for i in range(0, num_windows, batch_size):
+            items = default_collate([ds[k] for k in range(i, min(i + batch_size, num_windows))])
+            yield canonical_batch(items, body, shape_noise, g, vel_scale=vel_scale)[0]
+    return running_statistics(batches())

@@ -1,4 +1,4 @@
-"""Exact resampling of a ``Motion`` to a target frame rate (SPEC §2: not an integer stride).
+"""Exact resampling of a ``Motion`` to a target frame rate (docs/data.md: not an integer stride).
 
 Output frame k is at time k / fps for k = 0 .. floor(duration * fps), so the first frame and the
 duration are kept (the last frame too when the duration is a multiple of 1 / fps). Rotations are

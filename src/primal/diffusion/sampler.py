@@ -1,4 +1,4 @@
-"""Ancestral DDPM sampling for an x0-predicting denoiser, with strided steps (SPEC §4-6).
+"""Ancestral DDPM sampling for an x0-predicting denoiser, with strided steps (docs/diffusion.md#sampling).
 
 A K-step chain visits timesteps t_0 > t_1 > ... > t_{K-1} >= 0 and then the clean end t_K = -1.
 Each step draws x_{t_{i+1}} ~ q(x_{t_{i+1}} | x_{t_i}, x0_hat) (``NoiseSchedule.posterior``); the
@@ -13,11 +13,15 @@ Table 2), for T = 50:
                       K=1 -> [0], K=7 -> 42, K=10 -> 45, and t = K-1 for 25 < K < 50, so the chain
                       never sees the noise level it is initialised with. Do not use it.
 
-Guidance (SPEC §6): ``guidance(x0_hat, t)`` returns g (shaped like x0_hat, the negative loss
+Guidance (docs/control.md): ``guidance(x0_hat, t)`` returns g (shaped like x0_hat, the negative loss
 gradient) or None; ``step`` adds sigma * g to the posterior mean, where sigma is that step's
 posterior std. It is only called for steps with t_prev >= 0 (sigma > 0; always t > 0). A guidance
 with a ``correct(x0_hat, t) -> x0_hat`` method (x0-space guidance) instead corrects the estimate
 before every step, and after the last one too when its ``final`` is true.
+
+A model with a ``normalizer`` (:mod:`primal.motion.normalization`) is sampled on z = (x - mean) / std:
+its condition is normalised, each x0_hat is mapped back to raw states for guidance (a gradient g
+becomes std * g in z) and the result is returned in raw states.
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ import numpy as np
 import torch
 
 from primal.diffusion.schedule import NoiseSchedule
+from primal.motion.normalization import normalizer_of
 
 SPACINGS = ("trailing", "linspace", "leading")
 
@@ -111,7 +116,7 @@ class DDPMSampler:
         std = var ** 0.5
         mean = c_x0 * x0_hat + c_xt * x_t  # DDPM eq. 7 (strided)
         if guidance_mean_shift is not None:
-            mean = mean + std * guidance_mean_shift  # SPEC §6: shift scaled by sigma_t
+            mean = mean + std * guidance_mean_shift  # docs/control.md: shift scaled by sigma_t
         noise = randn(tuple(x_t.shape), generator, x_t.device, x_t.dtype)
         return StepOutput(prev_sample=mean + std * noise, pred_original_sample=x0_hat, mean=mean, std=std)
 
@@ -131,17 +136,24 @@ class DDPMSampler:
         shape = tuple(shape) if shape is not None else (B, model.horizon, model.dim_state)
         if shape[0] != B:
             raise ValueError(f"shape {shape} does not match the seed batch size {B}")
+        norm = normalizer_of(model)  # the chain runs on z = (x - mean) / std when the model has one
+        condition = seed if norm is None else norm(seed)
         x = randn(shape, generator, seed.device, seed.dtype)  # (B, N, D) x_{T-1} ~ N(0, I)
         for i, t in enumerate(timesteps.tolist()):
             t_prev = self.previous_timestep(i)
             t_batch = torch.full((B,), t, dtype=torch.long, device=seed.device)  # (B,)
             with torch.no_grad():
-                x0_hat = model(x, t_batch, seed)  # (B, N, D)
+                x0_hat = model(x, t_batch, condition)  # (B, N, D)
+            if norm is not None:
+                x0_hat = norm.inverse(x0_hat)  # guidance sees raw states
             g = None
             if hasattr(guidance, "correct"):  # x0-space guidance: correct the estimate itself
                 if t_prev >= 0 or guidance.final:
                     x0_hat = guidance.correct(x0_hat, t)
             elif guidance is not None and t_prev >= 0:
                 g = guidance(x0_hat, t)
+            if norm is not None:
+                x0_hat = norm(x0_hat)
+                g = None if g is None else g * norm.std  # d/dz = std d/dx
             x = self.step(x0_hat, t, t_prev, x, generator, guidance_mean_shift=g).prev_sample
-        return x.detach()
+        return (x if norm is None else norm.inverse(x)).detach()

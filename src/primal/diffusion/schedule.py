@@ -1,4 +1,4 @@
-"""Noise schedule of the x0-predicting DDPM (SPEC §4).
+"""Noise schedule of the x0-predicting DDPM (docs/diffusion.md).
 
 Symbols (Ho et al. 2020, "DDPM"; Nichol & Dhariwal 2021 for the cosine schedule):
   T           number of diffusion steps (50); t in {0, ..., T-1} indexes them, t = -1 is "clean".

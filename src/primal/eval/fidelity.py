@@ -7,6 +7,8 @@ Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
   the two foot joints (mean of both): the frame-to-frame acceleration the motion carries;
 - ``turn_rate``: mean |change of the facing yaw| (deg/s, facing from the hips): a body that spins
   in place scores high where its pelvis speed looks fine;
+- ``turn_bias``: the same change of yaw with its sign (deg/s; + = turning left, about +y): a
+  model that drifts to one side unguided shows it here, the data's own bias beside it;
 - ``stopped``: 1 when the pelvis moves slower than ``STOPPED_SPEED`` over the last window;
 - ASR and ANCR of :mod:`primal.eval.metrics`.
 
@@ -72,6 +74,7 @@ def fidelity_stats(joints, cfg: MetricConfig | None = None,
     yaw = torch.atan2(face[..., 0], face[..., 1])
     dyaw = torch.remainder(yaw[:, 1:] - yaw[:, :-1] + math.pi, 2 * math.pi) - math.pi
     out["turn_rate"] = (dyaw.abs()[:, step_ok].mean(1) * cfg.fps * 180 / math.pi).numpy()
+    out["turn_bias"] = (dyaw[:, step_ok].mean(1) * cfg.fps * 180 / math.pi).numpy()
     out["stopped"] = (out[window_key(windows[-1])] < STOPPED_SPEED).astype(np.float64)
     out["asr"] = asr(j, cfg).values.numpy()
     out["ancr"] = ancr(j, cfg).values.numpy()

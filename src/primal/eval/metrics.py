@@ -1,4 +1,4 @@
-"""Motion metrics (SPEC §8) on world-frame joint sequences, Y-up, metres, 30 fps.
+"""Motion metrics (docs/evaluation.md) on world-frame joint sequences, Y-up, metres, 30 fps.
 
 Every threshold and joint index lives in :class:`MetricConfig`; every metric returns a
 :class:`MetricResult` (one value per sequence plus their mean), so numbers can always be reported
@@ -71,7 +71,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class MetricConfig:
-    """Every threshold and index used by the metrics (SPEC §8 defaults)."""
+    """Every threshold and index used by the metrics (docs/evaluation.md defaults)."""
 
     fps: float = 30.0
     up_axis: int = 1                      # Y-up world

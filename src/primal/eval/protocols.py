@@ -1,4 +1,4 @@
-"""Evaluation protocols (SPEC §8): realism (Tab. 1), responsiveness to impulses (Tab. 2), CBG control.
+"""Evaluation protocols (docs/evaluation.md): realism (Tab. 1), responsiveness to impulses (Tab. 2), CBG control.
 
 Every protocol follows the same steps, batched (a protocol is a few ``generate`` calls of up to
 ``batch_size`` sequences per model):
@@ -84,7 +84,7 @@ class ProtocolSettings:
     w_move: float = 50.0
     w_facing: float = 25.0
     horizontal: bool = False
-    guidance_mode: str = "gradient"      # gradient (SPEC §6, the release) | projection
+    guidance_mode: str = "gradient"      # gradient (docs/control.md, the release) | projection
     max_dv: float = 1.0                  # projection: m/s of speed change per segment at most
     max_turn_deg: float = 45.0           # projection: degrees of turn per segment at most
     guidance_final: bool = True          # projection: also correct the sampler's last estimate

@@ -1,4 +1,4 @@
-"""AdaLN denoiser (DiT-style ablation of SPEC §3): the condition modulates every block.
+"""AdaLN denoiser (DiT-style ablation of docs/models.md): the condition modulates every block.
 
   c   = TimestepEmbedding(t) + SeedEmbedding(seed)                    (B, d)  not a token
   h   = PE(Linear(267 -> d)(x_t))                                      (B, N, d)

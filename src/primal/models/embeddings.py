@@ -1,4 +1,4 @@
-"""Embeddings shared by the denoisers (SPEC §3).
+"""Embeddings shared by the denoisers (docs/models.md).
 
 Sinusoidal table (Vaswani et al. 2017): row p = [sin(p w_0), cos(p w_0), sin(p w_1), cos(p w_1), ...]
 with w_k = 10000^(-2k/d) (sin on even channels, cos on odd ones). Used twice:

@@ -1,4 +1,4 @@
-"""Build a denoiser from a config (SPEC §3).
+"""Build a denoiser from a config (docs/models.md).
 
 Every denoiser has ``horizon``, ``dim_state`` and ``model(x_t (B, N, D), t (B,) long, seed (B, D))
 -> x0_hat (B, N, D)``. Paper sizes (the defaults): InContext 13,488,139 and AdaLN 17,557,003

@@ -1,4 +1,4 @@
-"""InContext denoiser, the main PRIMAL model: x0_hat = G(x_t, t, seed) (SPEC §3).
+"""InContext denoiser, the main PRIMAL model: x0_hat = G(x_t, t, seed) (docs/models.md).
 
   h   = Linear(267 -> d)(x_t)                                   (B, N, d)   N = 15 noisy states
   c   = TimestepEmbedding(t) + SeedEmbedding(seed)              (B, d)      one condition token
@@ -14,7 +14,7 @@ Design choices, pinned by the paper's 13.49 M parameters (d = 256, 10 layers, 8 
   - the timestep and positional tables are fixed sinusoids (buffers), no final LayerNorm.
   Total: 68,608 (in) + 131,584 (time) + 68,608 (seed) + 10 x 1,315,072 + 68,619 (out) = 13,488,139.
 
-Block-by-block use (ControlNet adaptors, SPEC §7): ``embed`` -> each of ``blocks`` -> ``head``
+Block-by-block use (ControlNet adaptors, docs/control.md#adaptation): ``embed`` -> each of ``blocks`` -> ``head``
 equals ``forward``; ``forward_features`` returns the token features before ``head``.
 
 Inference fast path (sampling speed, benchmarks/rollout.py): PyTorch's fused encoder-layer kernel

@@ -1,4 +1,4 @@
-"""World <-> canonical frame of a window (SPEC §1), for params, joints and velocities.
+"""World <-> canonical frame of a window (docs/state.md), for params, joints and velocities.
 
 The canonical frame of a window is fixed by frame 0: origin t_c = pelvis (joint 0) in 3-D;
 x = left hip - right hip with the vertical part removed, normalised; y = world up; z = x cross y

@@ -1,4 +1,4 @@
-"""The 267-d motion state: the one object that owns its slices (SPEC §1).
+"""The 267-d motion state: the one object that owns its slices (docs/state.md).
 
 Order: transl (3) | root orientation 6D (6) | 21 body rotations 6D (126) |
 22 joint positions (66, joint-major) | 22 joint velocities (66, same layout).

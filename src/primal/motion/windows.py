@@ -1,4 +1,4 @@
-"""Training windows: W loaded frames -> W-1 canonical states (SPEC §1)."""
+"""Training windows: W loaded frames -> W-1 canonical states (docs/state.md)."""
 from __future__ import annotations
 
 import torch

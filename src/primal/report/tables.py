@@ -4,7 +4,7 @@ Inputs are the ``reports/eval/<protocol>/metrics.json`` files written by ``pipel
 (see :mod:`primal.eval.protocols`). Every table has
 
 - one row per evaluated model, the paper's numbers for that model in the column right after ours
-  (``PAPER_NUMBERS``, SPEC §8, the one place they live), paper-only rows for the off-the-shelf
+  (``PAPER_NUMBERS``, docs/evaluation.md, the one place they live), paper-only rows for the off-the-shelf
   baselines we do not run, and a ground-truth row (the same metrics on the test chunks, labelled real only for real data);
 - a caption stating the profile, the data (from the data report), the checkpoints, the sampler
   steps and the initial-state counts, the ARD unit (ours is NOT the paper's NRDF unit), and, for
@@ -26,7 +26,7 @@ import numpy as np
 from primal.io_utils import atomic_path, write_text
 
 # ----------------------------------------------------------------------------------------------
-# the paper's numbers (SPEC §8; paper Tab. 1 and 2). ARD is x1e-3 in NRDF units; BPR in percent.
+# the paper's numbers (docs/evaluation.md; paper Tab. 1 and 2). ARD is x1e-3 in NRDF units; BPR in percent.
 # ----------------------------------------------------------------------------------------------
 
 PAPER_NUMBERS: dict[str, dict[str, dict[str, Any]]] = {
@@ -213,7 +213,7 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
         parts.append("guided rollouts that ran away and were stopped (no metrics): "
                      + "; ".join(f"{label(k)}: {v}" for k, v in m["diverged"].items()))
     gt_frames = (m.get("ground_truth") or {}).get("num_frames", m.get("num_frames", "?"))
-    parts.append(f"paper numbers: SPEC §8 (paper Tab. 1/2); ground truth: the same metrics on the first {gt_frames} "
+    parts.append(f"paper numbers: docs/evaluation.md (paper Tab. 1/2); ground truth: the same metrics on the first {gt_frames} "
                  f"frames of the same test chunks (their own betas; real only when the data are)")
     return "; ".join(parts) + "."
 
@@ -233,7 +233,7 @@ def notes(m: Mapping[str, Any], data: str | None, profile: str | None) -> list[s
     p = profile or m.get("profile")
     if p != "paper":
         out.append(f"Profile `{p}`: smaller models, fewer initial states and fewer sampler steps than the paper "
-                   "(profile=paper runs SPEC §8 exactly).")
+                   "(profile=paper runs docs/evaluation.md exactly).")
     out.append("ARD here is a nearest-training-pose distance, not the paper's NRDF unit: compare ARD only "
                "within a column.")
     return out

@@ -15,7 +15,7 @@ def load_generator(checkpoint: str, device: str = "cpu", num_steps: int | None =
 
     ``rollout_overrides`` set :class:`RolloutConfig` fields (``snap=False``, ...). The rollout needs
     ``generator.required_frames`` initial world frames per sequence: 2 for PRIMAL's models,
-    history + 1 for the baselines (SPEC §9). ``num_steps`` defaults to the model's T; the
+    history + 1 for the baselines (docs/models.md#baselines). ``num_steps`` defaults to the model's T; the
     baselines are defined by their own short chains (T = 10), so a larger ``num_steps`` (e.g. the
     50 steps of PRIMAL's evaluation) is capped at their T with a warning.
     """

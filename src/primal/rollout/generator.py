@@ -1,4 +1,4 @@
-"""The one batched autoregressive rollout (SPEC §5, §9): every use case (evaluation, impulses, CBG,
+"""The one batched autoregressive rollout (docs/rollout.md, §9): every use case (evaluation, impulses, CBG,
 adaptors through ``conditioner``, the DiP- and DART-style baselines) goes through
 :meth:`Rollout.segments`.
 
@@ -23,7 +23,7 @@ Procedure, per batch of B sequences:
 1. Per segment: the canonical frame is set by the seed's world joints; the history states =
    (canonical params, joints, velocities); their joint channel is FK of their params when
    ``reproject``. The impulse is added on the first segment only, to every history state (for
-   PRIMAL: the seed; for the baselines: all H frames, SPEC §8); the guidance target of this
+   PRIMAL: the seed; for the baselines: all H frames, docs/evaluation.md); the guidance target of this
    segment (``guidance_schedule``) is re-expressed in this frame.
 2. K denoising steps: ``sampler.sample(model, condition, K, generator=, guidance=)`` -> (B, N, D).
 3. Post-process (each switchable): snap the N returned states to the ground (1 cm above the world
@@ -71,7 +71,7 @@ class RolloutError(RuntimeError):
 
 @dataclass
 class RolloutConfig:
-    """Switches and numbers of the rollout (SPEC §5); defaults are the paper's."""
+    """Switches and numbers of the rollout (docs/rollout.md); defaults are the paper's."""
 
     num_steps: int = 50              # K denoising steps per segment
     reproject: bool = True           # next seed's joints = FK of its params (else predicted joints)
@@ -134,6 +134,7 @@ class Segment:
     frame: cn.Frame           # the segment's canonical frame (rot (B, 3, 3), origin (B, 3))
     timing: SegmentTiming
     history: torch.Tensor | None = None  # (B, H, D) canonical history given to the sampler
+    next_history: tuple | None = None    # world (transl, rotations, joints, vels) (B, H, ...) of the next segment
 
     @property
     def num_frames(self) -> int:
@@ -206,6 +207,11 @@ class Rollout:
         if self.cfg.reproject:
             hist = reproject_seed(hist, self.body, betas, lay)
         return frame, hist
+
+    def next_seed(self, segment: Segment, betas: torch.Tensor) -> torch.Tensor:
+        """The canonical seed (B, D) that the segment after ``segment`` is conditioned on (no impulse)."""
+        _, hist = self._canonical_history(*segment.next_history, self.body.pelvis_rest(betas), betas)
+        return hist[:, -1]
 
     @staticmethod
     def _check_diverged(joints: torch.Tensor, segment: int, start: int, n: int) -> None:
@@ -356,7 +362,7 @@ class Rollout:
                 timing.canonicalize, timing.denoise, timing.postprocess = t1 - t0, t2 - t1, t3 - t2
                 yield Segment(index=index, start=start, transl=w_transl[:, :n], rotations=rot_out,
                               joints=out_joints[:, :n], states=x, seed=seed, frame=frame, timing=timing,
-                              history=hist)
+                              history=hist, next_history=new)
 
     def generate(self, init_transl: torch.Tensor, init_rotmats: torch.Tensor, betas: torch.Tensor,
                  num_frames: int, generator: torch.Generator | None = None, impulse=None,

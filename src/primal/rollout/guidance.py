@@ -1,4 +1,4 @@
-"""Classifier-based guidance (CBG, SPEC §6, paper Eq. 7-8) with analytic gradients.
+"""Classifier-based guidance (CBG, docs/control.md, paper Eq. 7-8) with analytic gradients.
 
 Both losses read only the joint and velocity channels of the current clean estimate x0_hat
 (B, N, D), in the canonical frame of the current segment and in the state's velocity units
@@ -7,7 +7,7 @@ Both losses read only the joint and velocity channels of the current clean estim
 - Movement, Eq. 7:  L_move = || m * (mean_{i<N, j<22} V[i, j] - v_goal) ||^2, where V is the
   velocity channel and m a per-axis mask: all three axes by default (the paper's v_goal in R^3),
   or only x and z when ``horizontal=True`` or when v_goal is given as its xz part (2 numbers).
-  The evaluation's velocity error is horizontal (SPEC §8); a 3-D goal with y = 0 additionally
+  The evaluation's velocity error is horizontal (docs/evaluation.md); a 3-D goal with y = 0 additionally
   asks for no mean vertical drift.
   Exact gradient: dL/dV[i, j] = 2 m * (u - v_goal) / (22 N). The release drops the 1 / (22 N)
   factor and absorbs it into w_move; that is the default here (``exact_mean_gradient=False``),
@@ -306,7 +306,7 @@ class GuidanceTarget:
     w_facing: float | torch.Tensor = W_FACING
     exact_mean_gradient: bool = False
     horizontal: bool = False
-    mode: str = "gradient"           # "gradient" (SPEC §6, the release) | "projection" (ProjectionGuidance)
+    mode: str = "gradient"           # "gradient" (docs/control.md, the release) | "projection" (ProjectionGuidance)
     max_dv: float = 1.0              # projection: m/s of speed change per segment at most
     max_turn_deg: float = 45.0       # projection: degrees of turn per segment at most
     final: bool = True               # projection: also correct the last estimate (else the model has the last word)

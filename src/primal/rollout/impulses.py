@@ -1,4 +1,4 @@
-"""Induced impulses as data (SPEC §6): velocity kicks added to the seed's joint velocities.
+"""Induced impulses as data (docs/control.md): velocity kicks added to the seed's joint velocities.
 
 An impulse is a named list of terms ``{joints: [...], velocity: [x, y, z], unit: m/frame | m/s}``
 in the canonical frame of the first segment (x left, y up, z forward). Joints are indices 0..21

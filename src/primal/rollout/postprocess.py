@@ -1,4 +1,4 @@
-"""Test-time post-processing of generated segments (SPEC §5), all batched and canonical-frame.
+"""Test-time post-processing of generated segments (docs/rollout.md), all batched and canonical-frame.
 
 Three independent steps, each switchable from :class:`primal.rollout.generator.RolloutConfig`:
 

@@ -1,4 +1,4 @@
-"""Lightning modules of the baselines (SPEC §9), trained by the same pretraining stage.
+"""Lightning modules of the baselines (docs/models.md#baselines), trained by the same pretraining stage.
 
 They reuse :class:`primal.train.module.MotorModule` (data, canonicalization, EMA, optimiser,
 per-step seeding, checkpoints) and override its hooks. A training window holds
@@ -55,6 +55,10 @@ class BaselineModule(MotorModule):
     def build_model(self, model: dict) -> torch.nn.Module:
         self.model_cfg = baseline_config(model)
         return build_baseline(self.model_cfg)
+
+    @property
+    def self_seeding(self) -> bool:
+        return False  # the baselines train as published: on real seeds only
 
     @property
     def history(self) -> int:

@@ -1,4 +1,4 @@
-"""Exponential moving average of model weights (SPEC §4: decay 0.999, from 5% of training)."""
+"""Exponential moving average of model weights (docs/diffusion.md: decay 0.999, from 5% of training)."""
 from __future__ import annotations
 
 import copy

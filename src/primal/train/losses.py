@@ -1,4 +1,4 @@
-"""Training losses (SPEC §4): L = L_simple + w_fk L_FK + w_fkv L_FKV."""
+"""Training losses (docs/diffusion.md): L = L_simple + w_fk L_FK + w_fkv L_FKV."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,14 +25,15 @@ def fk_of_states(body: BodyModel, betas: torch.Tensor, x: torch.Tensor, layout: 
 
 def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor, body: BodyModel,
                      weights: LossWeights = LossWeights(), layout: StateLayout = LAYOUT,
-                     vel_scale: float = 1.0) -> dict[str, torch.Tensor]:
+                     vel_scale: float = 1.0, channel_std: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Per-term losses and their weighted sum ``loss``.
 
     L_simple: MSE over all channels; L_FK: FK of the predicted params vs the GT joint channel
     (all N states); L_FKV: forward differences of those FK joints (N-1) vs the first N-1 GT
-    velocities, in m/frame (the GT velocities are divided by ``vel_scale``).
+    velocities, in m/frame (the GT velocities are divided by ``vel_scale``). ``channel_std`` (D,):
+    L_simple on standardised states (error / std), as a model that normalises sees them.
     """
-    simple = F.mse_loss(x0_hat, x0)
+    simple = F.mse_loss(x0_hat, x0) if channel_std is None else ((x0_hat - x0) / channel_std).square().mean()
     joints_hat = fk_of_states(body, betas, x0_hat, layout)
     fk = F.mse_loss(joints_hat, layout.get_joints(x0))
     # in m/frame whatever the state's unit, so that the unit changes the velocity channel's weight

@@ -1,6 +1,6 @@
-"""Lightning module for pretraining a denoiser (SPEC §4).
+"""Lightning module for pretraining a denoiser (docs/diffusion.md).
 
-:class:`MotorModule` trains PRIMAL's denoisers; the baselines of SPEC §9 subclass it
+:class:`MotorModule` trains PRIMAL's denoisers; the baselines of docs/models.md#baselines subclass it
 (:mod:`primal.train.baseline_modules`) and override the hooks ``build_model``, ``window_states``,
 ``losses`` and ``make_sampler``. :func:`module_class` / :func:`load_module` pick the class from the
 model ``kind``, so a checkpoint of any of them loads through one call.
@@ -14,12 +14,32 @@ import lightning as L
 import torch
 
 from primal.body.models import make_body
+from primal.body.rotations import aa_to_mat
 from primal.data.dataset import canonical_batch
 from primal.diffusion.sampler import DDPMSampler
 from primal.diffusion.schedule import NoiseSchedule
 from primal.models.factory import DenoiserConfig, build_denoiser
+from primal.motion.normalization import StateNormalizer, normalizer_of
+from primal.motion.windows import make_windows
+from primal.rollout.generator import Rollout, RolloutConfig
 from primal.train.ema import EMA
 from primal.train.losses import LossWeights, diffusion_losses
+
+
+@dataclass
+class SelfSeedConfig:
+    """Exposure training (student forcing one segment deep, after A-MDM, SIGGRAPH 2024).
+
+    For a share ``prob`` of each batch (from ``start_frac`` of the steps on), the window is the one
+    that follows a real window by one segment, and its condition is not the real seed but the seed
+    the model's own K-step rollout of that real window hands on (post-processing included, exactly
+    as at inference): the model learns to continue the data from its own slightly-off states, which
+    is what it sees after the first segment of every rollout. 0 = teacher forcing (the paper).
+    """
+
+    prob: float = 0.0
+    start_frac: float = 0.2
+    num_steps: int = 5
 
 
 @dataclass
@@ -34,6 +54,8 @@ class TrainConfig:
     ema_start_frac: float = 0.05
     shape_noise: float = 1.0
     loss: LossWeights = field(default_factory=LossWeights)
+    self_seed: SelfSeedConfig = field(default_factory=SelfSeedConfig)
+    normalize: bool = False  # diffuse standardised states (primal.motion.normalization); the paper: raw
     vel_scale: float = 1.0  # 1: velocities in m/frame; 30: m/s
     num_timesteps: int = 50
     seed: int = 0
@@ -50,8 +72,9 @@ class MotorModule(L.LightningModule):
     def __init__(self, model: dict, train: dict, body: dict) -> None:
         super().__init__()
         self.save_hyperparameters()
-        loss = train.pop("loss", {}) if isinstance(train, dict) else {}
-        self.cfg = TrainConfig(**{**train, "loss": LossWeights(**loss)})
+        train = dict(train)
+        loss, self_seed = train.pop("loss", {}), train.pop("self_seed", {})
+        self.cfg = TrainConfig(**{**train, "loss": LossWeights(**loss), "self_seed": SelfSeedConfig(**self_seed)})
         self.model = self.build_model(dict(model))
         self.ema = EMA(self.model, self.cfg.ema_decay, int(self.cfg.ema_start_frac * self.cfg.max_steps))
         self.body = make_body(**body)
@@ -60,20 +83,50 @@ class MotorModule(L.LightningModule):
 
     # --- hooks the baselines override ----------------------------------------------------------
     def build_model(self, model: dict) -> torch.nn.Module:
-        return build_denoiser(DenoiserConfig(**model))
+        net = build_denoiser(DenoiserConfig(**model))
+        if self.cfg.normalize:  # statistics filled by fit_normalizer before training, then saved with the weights
+            net.normalizer = StateNormalizer(net.dim_state)
+        return net
+
+    def fit_normalizer(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Set the state statistics of the model and of its EMA copy (models that normalise)."""
+        for net in (self.model, self.ema.model):
+            net.normalizer.fit(mean, std)
 
     @property
     def window_states(self) -> int:
         """Canonical states per training window (the data module loads one frame more)."""
         return self.model.horizon
 
-    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator) -> dict[str, torch.Tensor]:
-        """Loss terms (``loss`` = their weighted sum) of canonical windows x0 (B, N, D), RNG ``g``."""
+    @property
+    def self_seeding(self) -> bool:
+        """Whether windows may be seeded by the model's own rollout (:class:`SelfSeedConfig`); the
+        baselines train as published."""
+        return self.cfg.self_seed.prob > 0
+
+    @property
+    def loaded_states(self) -> int:
+        """States per loaded window (the data module loads one frame more): two segments sharing a
+        state when self-seeding, so that the second can follow the model's own first."""
+        n = self.window_states
+        return 2 * n - 1 if self.self_seeding else n
+
+    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator,
+               seed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Loss terms (``loss`` = their weighted sum) of canonical windows x0 (B, N, D), RNG ``g``;
+        the condition is ``seed`` (B, D), by default the window's own first state."""
         b = x0.shape[0]
         t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device)
         noise = torch.randn(x0.shape, generator=g).to(x0)
+        seed = x0[:, 0] if seed is None else seed
+        norm = normalizer_of(self.model)
+        if norm is not None:  # diffuse z; L_simple in z, the FK terms on raw states
+            x_t = self.schedule.add_noise(norm(x0), noise, t)
+            x0_hat = norm.inverse(self.model(x_t, t, norm(seed)))
+            return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale,
+                                    channel_std=norm.std)
         x_t = self.schedule.add_noise(x0, noise, t)
-        x0_hat = self.model(x_t, t, x0[:, 0])
+        x0_hat = self.model(x_t, t, seed)
         return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
 
     def make_sampler(self, spacing: str = "trailing"):
@@ -86,11 +139,46 @@ class MotorModule(L.LightningModule):
         self._t_last = time.perf_counter()
 
     def training_step(self, batch, batch_idx):
-        g = torch.Generator().manual_seed(step_seed(self.cfg.seed, self.global_step, self.global_rank) + 1)
-        x0, betas = canonical_batch(batch, self.body, self.cfg.shape_noise, g, vel_scale=self.cfg.vel_scale)
-        losses = self.losses(x0, betas, g)
+        seed_of_step = step_seed(self.cfg.seed, self.global_step, self.global_rank)
+        g = torch.Generator().manual_seed(seed_of_step + 1)
+        first = {**batch, "transl": batch["transl"][:, : self.window_states + 1],
+                 "pose": batch["pose"][:, : self.window_states + 1]}
+        x0, betas = canonical_batch(first, self.body, self.cfg.shape_noise, g, vel_scale=self.cfg.vel_scale)
+        if self.self_seeding and self.global_step >= self.cfg.self_seed.start_frac * self.cfg.max_steps:
+            x0, seed, share = self.self_seeded(batch, x0, betas, g, torch.Generator().manual_seed(seed_of_step + 2))
+            losses = {**self.losses(x0, betas, g, seed), "self_seeded": share}
+        else:
+            losses = self.losses(x0, betas, g)
         self.log_dict({f"train/{k}": v for k, v in losses.items()}, prog_bar=True, batch_size=x0.shape[0])
         return losses["loss"]
+
+    def self_seeded(self, batch: dict, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator,
+                    rollout_generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(windows, seeds, share): a random ``prob`` of the windows replaced by the one that starts
+        at their last state (frames N-1 .. 2N-1 of the loaded 2N), each conditioned on the seed
+        that the model's own rollout of the first segment hands on (:class:`SelfSeedConfig`)."""
+        cfg, n = self.cfg.self_seed, self.window_states
+        pick = (torch.rand(x0.shape[0], generator=g) < cfg.prob).nonzero().flatten().to(x0.device)
+        seed = x0[:, 0].clone()
+        if pick.numel() == 0:
+            return x0, seed, torch.zeros(())
+        transl, rot, b = batch["transl"][pick], aa_to_mat(batch["pose"][pick]), betas[pick]
+        rollout = Rollout(self.model, self.make_sampler(), self.body,
+                          RolloutConfig(num_steps=cfg.num_steps, initial_height=None, vel_scale=self.cfg.vel_scale))
+        was_training = self.model.training
+        self.model.eval()
+        try:
+            with torch.no_grad():
+                segment = next(rollout.segments(transl[:, :2], rot[:, :2], b, rollout.frames_per_segment,
+                                                generator=rollout_generator))
+                own = rollout.next_seed(segment, b)
+        finally:
+            self.model.train(was_training)
+        x0 = x0.clone()
+        x0[pick] = make_windows(self.body, b, transl[:, n - 1: 2 * n], rot[:, n - 1: 2 * n],
+                                vel_scale=self.cfg.vel_scale)
+        seed[pick] = own
+        return x0, seed, torch.tensor(pick.numel() / x0.shape[0])
 
     def optimizer_step(self, *args, **kwargs) -> None:
         super().optimizer_step(*args, **kwargs)
@@ -107,7 +195,7 @@ class MotorModule(L.LightningModule):
                                  weight_decay=self.cfg.weight_decay)
 
     def denoiser(self, ema: bool = True) -> torch.nn.Module:
-        """The network used for sampling: the EMA copy by default (SPEC §4)."""
+        """The network used for sampling: the EMA copy by default (docs/diffusion.md)."""
         return (self.ema.model if ema else self.model).eval()
 
 

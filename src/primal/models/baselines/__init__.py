@@ -1,4 +1,4 @@
-"""Baselines with PRIMAL's state representation, data and pretraining stage (SPEC §9).
+"""Baselines with PRIMAL's state representation, data and pretraining stage (docs/models.md#baselines).
 
 - ``dip``:  :class:`DiPDenoiser`, diffusion over N future states given M past states
             (the paper's DiP: M = 20, N = 40, 10 diffusion steps).

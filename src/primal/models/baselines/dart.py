@@ -1,4 +1,4 @@
-"""DART-style baseline (SPEC §9): a VAE tokenizer of motion primitives + a latent diffusion model.
+"""DART-style baseline (docs/models.md#baselines): a VAE tokenizer of motion primitives + a latent diffusion model.
 
 DART (Zhao et al., ICLR 2025) cuts motion into primitives of H = 2 history and F = 8 future
 frames, compresses each primitive's future into a small latent with a VAE conditioned on the

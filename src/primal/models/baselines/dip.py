@@ -1,4 +1,4 @@
-"""DiP-style baseline (SPEC §9): diffusion over N future states conditioned on M past states.
+"""DiP-style baseline (docs/models.md#baselines): diffusion over N future states conditioned on M past states.
 
 DiP (Tevet et al., "CLoSD", 2025) generates the next N = 40 frames from the last M = 20 with a
 10-step diffusion transformer. Here it uses PRIMAL's 267-d state, data and losses, and the
