@@ -218,6 +218,11 @@ stages:
       - reports/eval/impulses/metrics.json
       - reports/eval/cbg/metrics.json
       - reports/data/data_report.json
+      - models/incontext_15f/config.yaml
+      - models/adaln_15f/config.yaml
+      - models/incontext_8f/config.yaml
+      - models/dip/config.yaml
+      - models/dart/config.yaml
       - pipelines/tables.py
       - src/primal/report/tables.py
       - conf/eval/default.yaml

@@ -5,18 +5,35 @@
 Reads ``reports/eval/{realism,impulses,cbg}/metrics.json`` and the data report; writes
 ``reports/tables/{table1_realism,table2_impulses,cbg_control}.{md,csv,tex}`` (our numbers, the
 paper's in adjacent columns, the ground-truth row, a caption with profile / data / checkpoints /
-sampler steps) and ``reports/tables/figures/*_bars.png``; logs them to MLflow.
+sampler steps and every departure of each model's training config, ``models/<name>/config.yaml``,
+from the paper profile's) and ``reports/tables/figures/*_bars.png``; logs them to MLflow.
 """
 from __future__ import annotations
 
 import json
 
 import hydra
-from omegaconf import DictConfig
+from hydra import compose
+from omegaconf import DictConfig, OmegaConf
 
 from common import ROOT, tracked
 
-from primal.report.tables import TABLE_NAMES, data_label, render_tables  # noqa: E402
+from primal.report.tables import TABLE_NAMES, data_label, render_tables, setting_deviations  # noqa: E402
+
+
+def model_deviations(names, model_dir) -> dict[str, list[str]]:
+    """Per model: its training config (``<model_dir>/<name>/config.yaml``, written by pretrain) against
+    the same model and horizon under ``profile=paper``."""
+    out = {}
+    for name in names:
+        path = model_dir / name / "config.yaml"
+        if not path.is_file():
+            continue
+        ours = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+        paper = compose(config_name="config", overrides=["profile=paper", f"model={ours['model']['kind']}",
+                                                         f"data.horizon={ours['data']['horizon']}"])
+        out[name] = setting_deviations(ours, OmegaConf.to_container(paper, resolve=True))
+    return out
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
@@ -33,9 +50,10 @@ def main(cfg: DictConfig) -> None:
     if len(profiles) > 1:
         raise ValueError(f"metric files come from different profiles {sorted(map(str, profiles))}: re-run evaluate")
     profile = profiles.pop() or cfg.profile_name
+    deviations = model_deviations(list(cfg.eval.models), ROOT / cfg.eval.model_dir)
     with tracked(cfg, "tables", data=data) as run:
         paths = render_tables(metrics, ROOT / t.out_dir, data=data, profile=profile,
-                              ard_scale=float(cfg.eval.ard.report_scale))
+                              ard_scale=float(cfg.eval.ard.report_scale), deviations=deviations)
         for files in paths.values():
             for p in files.values():
                 run.log_artifact(p, "tables")

@@ -263,3 +263,13 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
 
 
 CONTROL = {"velocity_error", "facing_error_deg", "by_speed", "by_direction"}
+
+
+def test_summary_counts_non_finite_sequences():
+    from primal.eval.protocols import _summary
+
+    s = _summary({"asr": np.array([0.1, np.nan, 0.3, 0.2]), "ard": np.array([1.0, 2.0, np.inf, 3.0])},
+                 {"subset": ["a", "a", "b", "b"]})
+    assert s["non_finite"] == 2 and s["num_sequences"] == 4
+    assert s["asr"] == pytest.approx(0.2) and s["ard"] == pytest.approx(2.0)
+    assert s["by_subset"]["a"]["num_sequences"] == 2

@@ -13,7 +13,8 @@ import pandas as pd
 import pytest
 
 from primal.eval.metrics import MetricConfig
-from primal.report.tables import GT_LABEL, NOT_PAPER, gt_label, PAPER_NUMBERS, build_table, render_tables
+from primal.report.tables import (GT_LABEL, NOT_PAPER, PAPER_NUMBERS, build_table, deviations_text, gt_label,
+                                  render_tables, setting_deviations)
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = "embedded synthetic (not AMASS)"
@@ -41,7 +42,7 @@ def metric_files() -> dict[str, dict]:
     realism = {**_common("realism", 240, {"HumanEva": {"requested": 16, "available": 20, "selected": 16},
                                           "SFU": {"requested": 32, "available": 30, "selected": 30}}),
                "models": {"incontext_15f": _model(0.031, 1.0, 0.0123, 46, "incontext_15f"),
-                          "adaln_15f": _model(0.045, 0.99, 0.02, 46, "adaln_15f")},
+                          "adaln_15f": _model(0.045, 0.99, 0.02, 46, "adaln_15f", non_finite=2)},
                "skipped": {"dip": "models/dip/model.ckpt not found"},
                "ground_truth": _row(0.006, 1.0, 0.0176, 46)}
     impulses = {**_common("impulses", 90, {"SFU": {"requested": 15, "available": 96, "selected": 15}}),
@@ -86,6 +87,7 @@ def test_all_three_tables_render_with_paper_gt_and_caption(tmp_path):
     assert "| ASR ↓ | ASR (paper) | ANCR ↑ | ANCR (paper) |" in md
     assert "| InContext | 0.031 | 0.024 | 1.000 | 1.000 | 12.300 | 0.074 |" in md  # ARD x1e-3
     assert "HumanEva 16, SFU 30 of 32 asked (only 30 chunks exist)" in md
+    assert "sequences with a NaN/inf metric (left out of that metric's mean): AdaLN 2" in md
     assert "DiP-style (not evaluated)" in md and "CLoSD (off-the-shelf) (paper only)" in md
 
     t1 = _csv((tmp_path / "table1_realism.csv").read_text())
@@ -129,8 +131,15 @@ def test_tables_stage_reads_metric_files(tmp_path):
         (tmp_path / "eval" / protocol).mkdir(parents=True)
         (tmp_path / "eval" / protocol / "metrics.json").write_text(json.dumps(m))
     (tmp_path / "data_report.json").write_text(json.dumps({"data": DATA}))
+    (tmp_path / "models" / "incontext_15f").mkdir(parents=True)  # a cpu-profile training config
+    cfg = {"model": {"kind": "incontext", "d_model": 128, "depth": 4, "heads": 4, "ff": 512},
+           "data": {"horizon": 15}, "train": {"max_steps": 1500, "batch_size": 64, "lr": 1e-3, "ema_decay": 0.99,
+                                               "normalize": True, "self_seed": {"prob": 0.0}},
+           "body": {"kind": "mannequin", "num_betas": 16}}
+    (tmp_path / "models" / "incontext_15f" / "config.yaml").write_text(json.dumps(cfg))
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     cmd = [sys.executable, str(ROOT / "pipelines/tables.py"), "profile=cpu", f"eval.out_dir={tmp_path}/eval",
+           f"eval.model_dir={tmp_path}/models",
            f"eval.tables.out_dir={tmp_path}/tables", f"eval.data_report={tmp_path}/data_report.json",
            "tracking.enabled=false", f"hydra.run.dir={tmp_path}/hydra"]
     out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
@@ -139,3 +148,21 @@ def test_tables_stage_reads_metric_files(tmp_path):
         for ext in ("md", "csv", "tex"):
             assert (tmp_path / "tables" / f"{name}.{ext}").stat().st_size > 0
     assert "Motion realism" in out.stdout
+    md = (tmp_path / "tables" / "table1_realism.md").read_text()
+    assert "training steps 1500 (paper 1000000)" in md and "lr 0.001 (paper 0.0001)" in md
+    assert "standardised states True (paper False)" in md and "width 128 (paper 256)" in md
+
+
+def test_setting_deviations_list_every_difference_once():
+    paper = {"train": {"max_steps": 1000000, "lr": 1e-4, "normalize": False}, "body": {"kind": "smplx", "num_betas": 16},
+             "model": {"history": 20, "future": 40}}
+    ours = {"train": {"max_steps": 1500, "lr": 1e-4, "normalize": True}, "body": {"kind": "mannequin", "num_betas": 16},
+            "model": {"history": 10, "future": 40}}
+    dev = setting_deviations(ours, paper)
+    assert dev[:3] == ["training steps 1500 (paper 1000000)", "standardised states True (paper False)",
+                       "history frames 10 (paper 20)"]
+    assert "body model mannequin (paper smplx)" in dev and any("first 10" in d for d in dev)
+    assert not any(d.startswith("lr") for d in dev)
+    text = deviations_text({"incontext_15f": dev[:2], "dip": dev})
+    assert text.startswith("departures from the paper's training setting: training steps 1500")
+    assert "DiP-style: history frames 10 (paper 20)" in text and text.count("training steps") == 1

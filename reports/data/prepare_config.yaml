@@ -55,6 +55,11 @@ train:
   loss:
     fk: 1.0
     fkv: 1.0
+  normalize: true
+  self_seed:
+    prob: 0.0
+    start_frac: 0.2
+    num_steps: 5
   gradient_clip_val: null
   num_workers: 0
   accelerator: auto
@@ -70,7 +75,7 @@ train:
   out_dir: models/incontext_15f
   report_dir: reports/pretrain/incontext_15f
 sampler:
-  num_steps: 10
+  num_steps: 50
   spacing: trailing
 eval:
   protocol: realism
@@ -88,7 +93,7 @@ eval:
   seed: 0
   device: cpu
   batch_size: 64
-  num_steps: 10
+  num_steps: 50
   model_num_steps:
     dip: null
     dart: null
@@ -195,15 +200,16 @@ eval:
   fidelity:
     model: incontext_15f
     compare_models:
-    - incontext_15f_ms
-    steps_model: incontext_15f_ms
+    - incontext_15f_release
+    steps_model: incontext_15f_release
     num_frames: 240
-    num_steps: 10
+    num_steps: 50
     sweep_steps:
     - 5
     - 10
     - 20
     - 50
+    spacing_steps: 10
     num_betas: 16
     seed_dir: ../shared/data/mocap
     seed_files:

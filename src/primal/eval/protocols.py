@@ -336,10 +336,15 @@ def _mean(x) -> float | None:
 
 
 def _summary(values: Mapping[str, np.ndarray], groups: Mapping[str, Sequence[Any]] | None = None) -> dict[str, Any]:
-    """Means of per-sequence values, overall and per group ({group_name: per-sequence labels})."""
+    """Means of the finite per-sequence values, overall and per group ({group_name: per-sequence
+    labels}); ``non_finite`` counts the sequences that had a NaN or inf value."""
     n = len(next(iter(values.values())))
     out: dict[str, Any] = {k: _mean(v) for k, v in values.items()}
     out["num_sequences"] = int(n)
+    bad = np.zeros(n, bool)
+    for v in values.values():
+        bad |= ~np.isfinite(np.asarray(v, np.float64))
+    out["non_finite"] = int(bad.sum())  # sequences with a NaN / inf metric, left out of that metric's mean
     for gname, labels in (groups or {}).items():
         labels = [str(x) for x in labels]
         sub = {}

@@ -61,6 +61,8 @@ def gt_label(data: str | None) -> str:
     return f"{GT_LABEL} ({'synthetic' if synthetic else 'real'} test chunks)"
 
 
+# PRIMAL's models, which the paper samples with K = 50 (the baselines use their own chains)
+PAPER_STEPS_50 = ("incontext_15f", "adaln_15f", "incontext_8f")
 TABLE_NAMES = {"realism": "table1_realism", "impulses": "table2_impulses", "cbg": "cbg_control"}
 TITLES = {"realism": "Motion realism (Tab. 1)", "impulses": "Reactions to induced impulses (Tab. 2)",
           "cbg": "Classifier-based guidance: speed and direction control"}
@@ -186,8 +188,53 @@ def _counts(m: Mapping[str, Any]) -> str:
             f"{init.get('chunk_frames', '?')}-frame chunks of the test split)")
 
 
-def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None) -> str:
-    """Profile, data, checkpoints, sampler steps, counts, lengths, seed, ARD unit."""
+# the training settings a caption compares with the paper's: dotted keys of a run's resolved config
+SETTING_KEYS: dict[str, str] = {
+    "train.max_steps": "training steps", "train.batch_size": "batch", "train.lr": "lr", "train.ema_decay": "EMA",
+    "train.normalize": "standardised states", "train.self_seed.prob": "self-seeded share",
+    "model.d_model": "width", "model.depth": "layers", "model.heads": "heads", "model.ff": "FF width",
+    "model.history": "history frames", "model.future": "future frames",
+    "body.kind": "body model", "body.num_betas": "betas"}
+
+
+def _get(cfg: Mapping[str, Any], dotted: str) -> Any:
+    for k in dotted.split("."):
+        if not isinstance(cfg, Mapping) or k not in cfg:
+            return None
+        cfg = cfg[k]
+    return cfg
+
+
+def setting_deviations(ours: Mapping[str, Any], paper: Mapping[str, Any],
+                       keys: Mapping[str, str] = SETTING_KEYS) -> list[str]:
+    """'<label> <ours> (paper <theirs>)' for every key of ``keys`` whose value differs between two
+    resolved run configs (keys absent from both are skipped)."""
+    out = []
+    for key, name in keys.items():
+        a, b = _get(ours, key), _get(paper, key)
+        if a != b and not (a is None and b is None):
+            out.append(f"{name} {a:g} (paper {b:g})" if isinstance(a, float) and isinstance(b, float)
+                       else f"{name} {a} (paper {b})")
+    if _get(ours, "body.kind") == "mannequin":
+        out.append("betas drawn as 16 N(0, 1) values, of which the mannequin uses the first 10")
+    return out
+
+
+def deviations_text(per_model: Mapping[str, Sequence[str]]) -> str:
+    """One caption part: the departures every model shares, then each model's own."""
+    if not per_model:
+        return "departures from the paper's training setting: not recorded"
+    shared = [d for d in next(iter(per_model.values())) if all(d in v for v in per_model.values())]
+    own = [f"{label(k)}: " + ", ".join(d for d in v if d not in shared) for k, v in per_model.items()
+           if any(d not in shared for d in v)]
+    return ("departures from the paper's training setting: " + (", ".join(shared) or "none shared")
+            + ("; " + "; ".join(own) if own else ""))
+
+
+def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
+            deviations: Mapping[str, Sequence[str]] | None = None) -> str:
+    """Profile, data, checkpoints, sampler steps, counts, lengths, seed, ARD unit, and (given the
+    per-model lists of :func:`setting_deviations`) every departure from the paper's setting."""
     models = ordered(m)
     steps = ", ".join(f"{label(k)} {v.get('num_steps')}" for k, v in models.items())
     ckpts = ", ".join(f"{label(k)}: {v.get('checkpoint')}" for k, v in models.items())
@@ -203,8 +250,17 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
         parts.append(f"goals: directions {c.get('directions_deg')} deg relative to the initial facing x speeds "
                      f"{c.get('speeds')} m/s; errors from frame {c.get('start_frame')}; the paper reports CBG only "
                      f"in its supplementary material, so there are no paper numbers")
+    if deviations is not None:
+        parts.append(deviations_text(deviations))
+    paper_k = [label(k) for k, v in models.items() if v.get("num_steps") not in (None, 50) and k in PAPER_STEPS_50]
+    if paper_k:
+        parts.append(f"sampler steps below the paper's 50 for {', '.join(paper_k)}")
     parts.append(f"ARD (ours) printed x1e3, unit {ard}; the paper's ARD column is NRDF x1e-3 (not comparable)")
     parts.append("ASR/ANCR thresholds: " + _thresholds(m.get("metric_config", {})))
+    bad = {label(k): v["non_finite"] for k, v in ordered(m).items() if v.get("non_finite")}
+    bad.update({f"{label(k)} unguided": v["non_finite"] for k, v in m.get("unguided", {}).items() if v.get("non_finite")})
+    parts.append("sequences with a NaN/inf metric (left out of that metric's mean): "
+                 + (", ".join(f"{k} {n}" for k, n in bad.items()) if bad else "none"))
     if m.get("skipped"):
         parts.append("not evaluated (no checkpoint): " + ", ".join(label(k) for k in m["skipped"]))
     if m.get("unsupported"):
@@ -248,7 +304,7 @@ def _ard(v: Any, scale: float) -> Any:
 
 
 def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
-                  ard_scale: float = 1000.0) -> Table:
+                  ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None) -> Table:
     """Tab. 1 (protocol='realism') or Tab. 2 (protocol='impulses')."""
     paper = PAPER_NUMBERS.get(protocol, {})
     cols = ["Model", "ASR ↓", "ASR (paper)", "ANCR ↑", "ANCR (paper)", "ARD ×1e-3 ↓ (ours)",
@@ -272,12 +328,12 @@ def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, 
     g = m.get("ground_truth", {})
     rows.append([gt_label(data), g.get("asr"), None, g.get("ancr"), None, _ard(g.get("ard"), ard_scale), None, None,
                  g.get("asr_gmd"), g.get("num_sequences")])
-    return Table(TABLE_NAMES[protocol], TITLES[protocol], cols, rows, fmts, caption(protocol, m, data, profile),
-                 notes(m, data, profile))
+    return Table(TABLE_NAMES[protocol], TITLES[protocol], cols, rows, fmts,
+                 caption(protocol, m, data, profile, deviations), notes(m, data, profile))
 
 
 def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
-              ard_scale: float = 1000.0) -> Table:
+              ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None) -> Table:
     """CBG control: velocity error per goal speed and overall, facing error, realism; guided and
     unguided rows per model, then the ground truth (no goal: control errors undefined)."""
     speeds = [f"{s:g}" for s in m.get("conditions", {}).get("speeds", [])]
@@ -305,26 +361,30 @@ def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None
     gt = row(gt_label(data), "—", g)
     gt[-2] = None
     rows.append(gt)
-    return Table(TABLE_NAMES["cbg"], TITLES["cbg"], cols, rows, fmts, caption("cbg", m, data, profile),
+    return Table(TABLE_NAMES["cbg"], TITLES["cbg"], cols, rows, fmts, caption("cbg", m, data, profile, deviations),
                  notes(m, data, profile))
 
 
 def build_table(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
-                ard_scale: float = 1000.0) -> Table:
+                ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None) -> Table:
     if protocol in ("realism", "impulses"):
-        return realism_table(protocol, m, data, profile, ard_scale)
+        return realism_table(protocol, m, data, profile, ard_scale, deviations)
     if protocol == "cbg":
-        return cbg_table(m, data, profile, ard_scale)
+        return cbg_table(m, data, profile, ard_scale, deviations)
     raise ValueError(f"unknown protocol {protocol!r}")
 
 
 def render_tables(metrics: Mapping[str, Mapping[str, Any]], out_dir: str | Path, data: str | None = None,
-                  profile: str | None = None, ard_scale: float = 1000.0) -> dict[str, dict[str, Path]]:
+                  profile: str | None = None, ard_scale: float = 1000.0,
+                  deviations: Mapping[str, Sequence[str]] | None = None) -> dict[str, dict[str, Path]]:
     """Write ``<out_dir>/<table>.{md,csv,tex}`` for every protocol in ``metrics`` and the bar figures
-    ``<out_dir>/figures/<table>_bars.png``; returns {protocol: {ext: path}}."""
+    ``<out_dir>/figures/<table>_bars.png``; returns {protocol: {ext: path}}. ``deviations``: per
+    model, its departures from the paper's training setting (:func:`setting_deviations`)."""
     out = {}
     for protocol, m in metrics.items():
-        t = build_table(protocol, m, data, profile, ard_scale)
+        names = set(ordered(m)) | set(m.get("diverged", {})) | set(m.get("unguided", {}))
+        t = build_table(protocol, m, data, profile, ard_scale,
+                        None if deviations is None else {k: v for k, v in deviations.items() if k in names})
         out[protocol] = t.write(out_dir)
         png = Path(out_dir) / "figures" / f"{t.name}_bars.png"
         plot_paper_bars(protocol, m, png, f"{t.title} — {profile or m.get('profile')} profile, {data or m.get('data')}")
