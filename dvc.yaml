@@ -58,6 +58,8 @@ stages:
         - src/primal/train
         - src/primal/body
         - src/primal/motion
+        - src/primal/data
+        - src/primal/rollout
         - conf/profile/${profile}.yaml
         - conf/model/${item.model}.yaml
         - conf/train
@@ -75,33 +77,45 @@ stages:
         - reports/pretrain/${key}/loss.png:
             cache: false
 
-  evaluate:
+  evaluate:  # one (protocol, model) per stage: changing one model re-runs only its own evaluations
+    matrix:
+      protocol: [realism, impulses, cbg]
+      model: [incontext_15f, adaln_15f, incontext_8f, dip, dart]
+    cmd: >-
+      python pipelines/evaluate.py profile=${profile} device=${device} eval.protocol=${item.protocol}
+      eval.part=${item.model}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/${item.model}
+      - reports/data/data_report.json
+      - pipelines/evaluate.py
+      - src/primal/eval
+      - src/primal/rollout
+      - src/primal/models
+      - src/primal/diffusion
+      - src/primal/train
+      - src/primal/body
+      - src/primal/motion
+      - src/primal/data/store.py
+      - conf/eval/default.yaml
+      - conf/profile/${profile}.yaml
+      - conf/control/impulses.yaml
+      - conf/sampler
+    outs:
+      - reports/eval/parts/${item.protocol}/${item.model}: {cache: false}
+
+  gather:  # the parts of one protocol -> its report (pipelines/evaluate.py eval.gather=true)
     foreach: [realism, impulses, cbg]
     do:
-      cmd: python pipelines/evaluate.py profile=${profile} device=${device} eval.protocol=${item}
-      params: [profile, device]
+      cmd: python pipelines/evaluate.py profile=${profile} eval.protocol=${item} eval.gather=true
+      params: [profile]
       deps:
-        - data/prepared
-        - models/incontext_15f
-        - models/adaln_15f
-        - models/incontext_8f
-        - models/dip
-        - models/dart
-        - reports/data/data_report.json
+        - reports/eval/parts/${item}
         - pipelines/evaluate.py
-        - src/primal/eval
-        - src/primal/rollout
-        - src/primal/models
-        - src/primal/diffusion
-        - src/primal/train
-        - src/primal/body
-        - src/primal/motion
-        - src/primal/data/store.py
+        - src/primal/eval/protocols.py
         - src/primal/report/tables.py
         - conf/eval/default.yaml
-        - conf/profile/${profile}.yaml
-        - conf/control/impulses.yaml
-        - conf/sampler
       outs:
         - reports/eval/${item}/per_sequence.csv: {cache: false}
         - reports/eval/${item}/config.yaml: {cache: false}
@@ -193,7 +207,8 @@ stages:
     do:
       cmd: >-
         primal generate ${item} checkpoint=models/incontext_15f/model.ckpt init.split=data/prepared/test
-        num_frames=240 num_steps=${demo.num_steps} goal.w_move=${demo.w_move} goal.w_facing=${demo.w_facing}
+        num_frames=240 num_steps=${demo.num_steps} goal.mode=${demo.mode} goal.w_move=${demo.w_move}
+        goal.w_facing=${demo.w_facing}
         device=${device}
         progress=false print_segments=false out=reports/generate/${key}.npz
       params: [device, demo]

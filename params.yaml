@@ -3,6 +3,7 @@ profile: cpu        # smoke | cpu | paper (conf/profile/)
 amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS-layout SMPL-X N files
 device: cpu         # cpu | cuda
 demo:                  # stages generate@{impulse,goal} (the README's `primal generate` demos)
-  num_steps: 10        # K and CBG weights: the best stable cpu-profile setting in
-  w_move: 100.0        # reports/studies/cbg_weights (the release values of docs/control.md are K = 50, 50 / 25;
-  w_facing: 50.0       # on the short-trained cpu models they steer less)
+  num_steps: 50        # K (the paper's)
+  mode: projection     # goal guidance: projection (steers, reports/studies/cbg_long) | gradient (the release)
+  w_move: 50.0         # full correction per segment (projection); the release weights (gradient)
+  w_facing: 25.0

@@ -46,7 +46,8 @@ goal:                        # classifier-based guidance (docs/control.md); all 
   facing: null               # degrees; null -> face `direction` when face_movement
   face_movement: true        # also turn to face the movement direction
   horizontal: false          # true: only the xz part of the velocity counts (else also no vertical drift)
-  mode: gradient             # gradient: docs/control.md (the release) | projection: x0 turned / sheared towards the goal
+  mode: projection           # projection: x0 turned / sheared towards the goal (steers: reports/studies/cbg_long) |
+                             # gradient: docs/control.md, the release
   w_move: 50.0               # docs/control.md (m/frame units, the release's scaling); projection: 50 = full correction
   w_facing: 25.0
   schedule: []               # [{frame, speed, direction | turn, facing}]: from `frame` on, these keys

@@ -49,7 +49,7 @@ def main(cfg: DictConfig) -> None:
     e, study = cfg.eval, cfg.eval.cbg_weights
     torch.manual_seed(int(e.seed))
     metric_cfg = MetricConfig(**OmegaConf.to_container(e.metrics, resolve=True))
-    base = replace(settings_from_cfg(cfg, "cbg"), unguided_reference=False)
+    base = replace(settings_from_cfg(cfg, "cbg"), unguided_reference=False, guidance_mode="gradient")  # its weights
     states = select_initial_states(MotionStore(ROOT / e.store_dir / "test"), base.subsets, base.chunk, base.seed,
                                    base.selection)
     rows, ckpts = [], {}

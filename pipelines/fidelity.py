@@ -22,6 +22,7 @@ the reason when absent) seed continuations that are compared with the clip's own
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import hydra
@@ -192,7 +193,8 @@ def main(cfg: DictConfig) -> None:
                         metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)")
         for r in rows:
             if r.get("speed_ratio") is not None:
-                run.log_metrics({f"{r['group']}.{r['setting']}.speed_ratio".replace(" ", "_")[:240]: r["speed_ratio"]})
+                name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset
+                run.log_metrics({name.replace(" ", "_")[:240]: r["speed_ratio"]})
         for name in ("fidelity.md", "fidelity.json", "real_seeds.md", "speed.png"):
             run.log_artifact(out_dir / name, "studies/fidelity")
     print(f"wrote {out_dir}/fidelity.md")

@@ -41,7 +41,7 @@ def repo(tmp_path_factory) -> Path:
         (dst / stale).unlink(missing_ok=True)
     params = yaml.safe_load((dst / "params.yaml").read_text())
     params["profile"] = "smoke"
-    params["demo"] = {"num_steps": 10, "w_move": 5.0, "w_facing": 2.5}  # a 6-step smoke model diverges at 50 / 25
+    params["demo"] = {"num_steps": 10, "mode": "projection", "w_move": 50.0, "w_facing": 25.0}
     (dst / "params.yaml").write_text(yaml.safe_dump(params))
     sh(["git", "init", "-q"], dst)
     return dst

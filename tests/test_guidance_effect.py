@@ -109,7 +109,8 @@ def test_movement_guidance_moves_mean_velocity_toward_goal(setup):
     free = mean_velocity(setup, None)
     errors, gains = [], []
     for d in DIRECTIONS:
-        sched = guidance_schedule({"speed": SPEED, "direction": d, "face_movement": False}, heading_deg=0.0)
+        sched = guidance_schedule({"speed": SPEED, "direction": d, "face_movement": False, "mode": "gradient"},
+                                  heading_deg=0.0)
         goal = (SPEED * yaw_direction(d))[[0, 2]]
         guided = mean_velocity(setup, sched)
         unit = goal / SPEED
@@ -128,7 +129,8 @@ def test_movement_guidance_moves_mean_velocity_toward_goal(setup):
 def test_no_goal_is_exactly_unguided(setup):
     """Guidance off (all goal fields null) is bit-identical to no schedule at all."""
     assert guidance_schedule({"speed": None, "direction": None}, 0.0) is None
-    sched = guidance_schedule({"speed": SPEED, "direction": 0.0, "w_move": 0.0, "face_movement": False}, 0.0)
+    sched = guidance_schedule({"speed": SPEED, "direction": 0.0, "w_move": 0.0, "face_movement": False,
+                               "mode": "gradient"}, 0.0)
     torch.testing.assert_close(mean_velocity(setup, sched), mean_velocity(setup, None))
 
 

@@ -252,6 +252,22 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
     assert r["num_frames"] == 30 and r["initial_states"]["chunk_frames"] == 30
     c = json.loads((tmp_path / "eval/cbg/metrics.json").read_text())
     assert CONTROL <= set(c["models"]["incontext_15f"]) and set(c["unguided"]) == {"incontext_15f", "adaln_15f"}
+    assert c["settings"]["guidance_mode"] == "projection" and c["settings"]["max_dv"] == 1.0  # eval.cbg reaches the run
+
+    # the DVC way: one part per (protocol, model), then gather: the same report
+    parts = [*ev[:-2], f"eval.out_dir={tmp_path}/eval_parts", "eval.models=[incontext_15f,adaln_15f,dip]"]
+    for name in ("incontext_15f", "adaln_15f", "dip"):
+        run_pipeline("evaluate.py", *parts, "eval.protocol=[realism,impulses,cbg]", f"eval.part={name}",
+                     f"hydra.run.dir={tmp_path}/hydra/part_{name}")
+    run_pipeline("evaluate.py", *parts, "eval.protocol=[realism,impulses,cbg]", "eval.gather=true",
+                 f"hydra.run.dir={tmp_path}/hydra/gather")
+    timing = ("generate_s", "frames_per_s")
+    strip = lambda m: {k: (strip(v) if isinstance(v, dict) else v) for k, v in m.items() if k not in timing}  # noqa: E731
+    for protocol in expected:
+        whole, gathered = (json.loads((tmp_path / d / protocol / "metrics.json").read_text()) for d in ("eval", "eval_parts"))
+        assert strip(gathered) == strip(whole), protocol
+        a, b = (pd.read_csv(tmp_path / d / protocol / "per_sequence.csv") for d in ("eval", "eval_parts"))
+        pd.testing.assert_frame_equal(a.drop(columns=[c for c in a if c in timing]), b.drop(columns=[c for c in b if c in timing]))
 
     run_pipeline("tables.py", *common, f"eval.out_dir={tmp_path}/eval",
           f"eval.tables.out_dir={tmp_path}/tables", f"hydra.run.dir={tmp_path}/hydra/tables")
@@ -273,3 +289,18 @@ def test_summary_counts_non_finite_sequences():
     assert s["non_finite"] == 2 and s["num_sequences"] == 4
     assert s["asr"] == pytest.approx(0.2) and s["ard"] == pytest.approx(2.0)
     assert s["by_subset"]["a"]["num_sequences"] == 2
+
+
+def test_merge_metrics_unites_models_and_rejects_parts_of_different_runs():
+    from primal.eval.protocols import merge_metrics
+
+    gt = {"asr": 0.01, "num_sequences": 2}
+    a = {"protocol": "cbg", "settings": {"seed": 0}, "ground_truth": gt, "models": {"b": {"asr": 1}},
+         "unguided": {"b": {"asr": 2}}, "diverged": {}, "skipped": {}, "order": ["b"]}
+    b = {**a, "models": {}, "unguided": {}, "skipped": {"a": "no checkpoint"}, "order": []}
+    c = {**a, "models": {"c": {"asr": 3}}, "unguided": {}, "order": ["c"]}
+    m = merge_metrics([a, b, c], ["a", "c", "b"])
+    assert list(m["models"]) == ["c", "b"] and m["order"] == ["c", "b"] and m["skipped"] == {"a": "no checkpoint"}
+    assert m["unguided"] == {"b": {"asr": 2}} and m["diverged"] == {} and m["ground_truth"] == gt
+    with pytest.raises(ValueError, match="differs from part 0 in settings"):
+        merge_metrics([a, {**c, "settings": {"seed": 1}}], ["b", "c"])

@@ -2,6 +2,8 @@
 # changes nothing); conf/profile/{smoke,cpu}.yaml shrink counts, lengths and steps under `eval:`.
 # Used by pipelines/evaluate.py (stage evaluate@<protocol>) and pipelines/tables.py (stage tables).
 protocol: realism            # the protocol one evaluate run computes: realism | impulses | cbg
+part: null                   # a model name: evaluate only it, into out_dir/parts/<protocol>/<model> (DVC)
+gather: false                # true: merge the parts of `models` into out_dir/<protocol> (DVC)
 models: [incontext_15f, adaln_15f, incontext_8f, dip, dart]  # evaluated in this order
 model_dir: models            # checkpoint of model <name>: <model_dir>/<name>/model.ckpt
 skip_missing: true           # a model without a checkpoint is listed under `skipped`, not fatal
@@ -76,8 +78,9 @@ cbg:                         # classifier-based guidance: directions x speeds
   w_move: 50.0
   w_facing: 25.0
   horizontal: false          # true: the movement loss ignores the vertical mean velocity
-  guidance_mode: gradient    # gradient: docs/control.md (the release) | projection: x0 turned / sheared towards the
-                             # goals, in x0's own units (primal.rollout.guidance.ProjectionGuidance)
+  guidance_mode: projection  # projection: x0 turned / sheared towards the goals in x0's own units (primal.rollout.
+                             # guidance.ProjectionGuidance; the default: it steers, reports/studies/cbg_long) |
+                             # gradient: docs/control.md, the release (stage cbg_weights studies its weights)
   max_dv: 1.0                # projection: m/s of speed change per segment at most
   max_turn_deg: 45.0         # projection: degrees of turn per segment at most
   guidance_final: true       # projection: also correct the sampler's last estimate

@@ -210,7 +210,7 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
     face_movement = bool(goal.get("face_movement", True))
     w_move, w_facing = float(goal.get("w_move", 50.0)), float(goal.get("w_facing", 25.0))
     horizontal = bool(goal.get("horizontal", False))
-    mode = str(goal.get("mode", "gradient"))
+    mode = str(goal.get("mode", "projection"))
     if mode not in ("gradient", "projection"):
         raise CLIError(f"goal.mode must be 'gradient' (docs/control.md, the release) or 'projection', got {mode!r}")
     cache: dict[tuple, GuidanceTarget | None] = {}

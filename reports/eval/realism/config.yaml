@@ -55,6 +55,11 @@ train:
   loss:
     fk: 1.0
     fkv: 1.0
+  normalize: true
+  self_seed:
+    prob: 0.0
+    start_frac: 0.2
+    num_steps: 5
   gradient_clip_val: null
   num_workers: 0
   accelerator: auto
@@ -63,16 +68,19 @@ train:
   num_nodes: 1
   precision: 32-true
   log_every_n_steps: 25
+  keep_steps: false
   resume: true
   variant: incontext_15f
   ckpt_dir: checkpoints/incontext_15f
   out_dir: models/incontext_15f
   report_dir: reports/pretrain/incontext_15f
 sampler:
-  num_steps: 10
+  num_steps: 50
   spacing: trailing
 eval:
   protocol: realism
+  part: null
+  gather: true
   models:
   - incontext_15f
   - adaln_15f
@@ -87,7 +95,7 @@ eval:
   seed: 0
   device: cpu
   batch_size: 64
-  num_steps: 10
+  num_steps: 50
   model_num_steps:
     dip: null
     dart: null
@@ -157,6 +165,10 @@ eval:
     w_move: 50.0
     w_facing: 25.0
     horizontal: false
+    guidance_mode: projection
+    max_dv: 1.0
+    max_turn_deg: 45.0
+    guidance_final: true
     unguided_reference: true
   cbg_weights:
     models:
@@ -173,6 +185,43 @@ eval:
     - 100.0
     facing_ratio: 0.5
     out_dir: reports/studies/cbg_weights
+  cbg_long:
+    models:
+    - incontext_15f
+    - adaln_15f
+    num_frames: 240
+    window_frames: 30
+    directions_deg:
+    - 90
+    - 180
+    - 270
+    modes:
+    - gradient
+    - projection
+    out_dir: reports/studies/cbg_long
+  fidelity:
+    model: incontext_15f
+    compare_models:
+    - incontext_15f_release
+    steps_model: incontext_15f_release
+    num_frames: 240
+    num_steps: 50
+    sweep_steps:
+    - 5
+    - 10
+    - 20
+    - 50
+    spacing_steps: 10
+    num_betas: 16
+    seed_dir: ../shared/data/mocap
+    seed_files:
+    - amass-smplh/human_body_prior_amass_sample.npz
+    - bvh/deep-motion-editing_example.bvh
+    - bvh/xia_neutral_01_000.bvh
+    - bvh/xia_neutral_16_000.bvh
+    - bvh/xia_angry_13_000.bvh
+    seed_frame: 10
+    out_dir: reports/studies/fidelity
   tables:
     eval_dir: reports/eval
     out_dir: reports/tables

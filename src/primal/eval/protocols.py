@@ -34,6 +34,8 @@ about +Y: 0 = forward, 90 = the body's left, 180 = backwards, 270 = its right. T
 """
 from __future__ import annotations
 
+import json
+
 import math
 import time
 import zlib
@@ -669,6 +671,48 @@ def traces_table(curves: Mapping[str, Mapping[str, np.ndarray]]):
     for k, v in cols.items():
         df[k] = np.pad(v.astype(np.float64), (0, length - len(v)), constant_values=np.nan)
     return df
+
+
+# the per-model parts of a protocol's metrics, merged by :func:`merge_metrics`
+PER_MODEL_KEYS = ("models", "unguided", "diverged", "unsupported", "skipped")
+# what every part of one protocol must share (the same states, settings and ground truth)
+SHARED_KEYS = ("protocol", "num_frames", "seed", "initial_states", "settings", "metric_config", "ground_truth")
+
+
+def merge_metrics(parts: Sequence[Mapping[str, Any]], order: Sequence[str]) -> dict[str, Any]:
+    """One protocol's metrics from per-model runs (each ``run_protocol`` on one model): the
+    per-model entries united, models in ``order``; raises when the parts disagree on what they share."""
+    if not parts:
+        raise ValueError("no evaluation parts to merge")
+    out = {k: v for k, v in parts[0].items() if k not in PER_MODEL_KEYS and k != "order"}
+    for i, p in enumerate(parts[1:], 1):
+        diff = [k for k in SHARED_KEYS if json.dumps(p.get(k), sort_keys=True, default=str)
+                != json.dumps(out.get(k), sort_keys=True, default=str)]
+        if diff:
+            raise ValueError(f"evaluation part {i} ({', '.join(p.get('order', []))}) differs from part 0 in "
+                             f"{', '.join(diff)}: re-run its evaluation")
+    for key in PER_MODEL_KEYS:
+        if not any(key in p for p in parts):
+            continue
+        merged = {}
+        for p in parts:
+            merged.update(p.get(key) or {})
+        out[key] = {k: merged[k] for k in [*order, *merged] if k in merged}
+    out["order"] = [k for k in order if k in out["models"]]
+    return out
+
+
+def traces_from_table(df) -> dict[str, dict[str, np.ndarray]]:
+    """Inverse of :func:`traces_table` (trailing NaN padding removed)."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for col in df.columns:
+        if col == "frame":
+            continue
+        row, key = col.rsplit("/", 1)
+        v = df[col].to_numpy(np.float64)
+        ok = np.flatnonzero(np.isfinite(v))
+        out.setdefault(row, {})[key] = v[: ok[-1] + 1] if ok.size else v[:0]
+    return out
 
 
 def finite_or_none(x: Any) -> Any:

@@ -246,7 +246,12 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
     if protocol == "impulses":
         parts.append(f"impulses: {', '.join(m.get('impulses', []))} (each applied to every initial state)")
     if protocol == "cbg":
-        c = m.get("conditions", {})
+        c, st = m.get("conditions", {}), m.get("settings", {})
+        mode = st.get("guidance_mode", "gradient")
+        parts.append(f"guidance: {mode} (" + (f"x0 turned by at most {st.get('max_turn_deg')} deg and sheared by at most "
+                     f"{st.get('max_dv')} m/s per segment, docs/control.md#projection-mode" if mode == "projection" else
+                     f"w_move {st.get('w_move')}, w_facing {st.get('w_facing')}, the release, docs/control.md#gradient-mode")
+                     + ")")
         parts.append(f"goals: directions {c.get('directions_deg')} deg relative to the initial facing x speeds "
                      f"{c.get('speeds')} m/s; errors from frame {c.get('start_frame')}; the paper reports CBG only "
                      f"in its supplementary material, so there are no paper numbers")

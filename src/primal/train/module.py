@@ -119,15 +119,12 @@ class MotorModule(L.LightningModule):
         t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device)
         noise = torch.randn(x0.shape, generator=g).to(x0)
         seed = x0[:, 0] if seed is None else seed
-        norm = normalizer_of(self.model)
-        if norm is not None:  # diffuse z; L_simple in z, the FK terms on raw states
-            x_t = self.schedule.add_noise(norm(x0), noise, t)
-            x0_hat = norm.inverse(self.model(x_t, t, norm(seed)))
-            return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale,
-                                    channel_std=norm.std)
-        x_t = self.schedule.add_noise(x0, noise, t)
-        x0_hat = self.model(x_t, t, seed)
-        return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
+        norm = normalizer_of(self.model)  # with one, the chain runs on z: L_simple in z, the FK terms raw
+        z0, condition = (x0, seed) if norm is None else (norm(x0), norm(seed))
+        out = self.model(self.schedule.add_noise(z0, noise, t), t, condition)
+        x0_hat = out if norm is None else norm.inverse(out)
+        return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale,
+                                channel_std=None if norm is None else norm.std)
 
     def make_sampler(self, spacing: str = "trailing"):
         """The sampler of this model's rollouts (DDPM over the training schedule)."""
