@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from common import ROOT, tracked
 
+from primal.models.baselines import BASELINE_KINDS  # noqa: E402
 from primal.report.tables import TABLE_NAMES, data_label, render_tables, setting_deviations  # noqa: E402
 
 
@@ -30,9 +31,14 @@ def model_deviations(names, model_dir) -> dict[str, list[str]]:
         if not path.is_file():
             continue
         ours = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
-        paper = compose(config_name="config", overrides=["profile=paper", f"model={ours['model']['kind']}",
-                                                         f"data.horizon={ours['data']['horizon']}"])
-        out[name] = setting_deviations(ours, OmegaConf.to_container(paper, resolve=True))
+        kind = ours["model"]["kind"]
+        paper = OmegaConf.to_container(compose(config_name="config", overrides=[
+            "profile=paper", f"model={kind}", f"data.horizon={ours['data']['horizon']}"]), resolve=True)
+        if kind in BASELINE_KINDS:  # the baselines train as published: these switches do not apply to them
+            for cfg in (ours, paper):
+                cfg["train"].pop("normalize", None)
+                cfg["train"].pop("self_seed", None)
+        out[name] = setting_deviations(ours, paper)
     return out
 
 
