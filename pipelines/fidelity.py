@@ -209,25 +209,26 @@ def _public(spec: dict) -> dict:
 def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, frames: int) -> Table:
     a, b = (window_key(w) for w in WINDOWS_S)
     cols = ["Cause", "Setting", "Speed 0-2 s (m/s)", "Speed 6-8 s (m/s)", "6-8 s / data", "Stopped",
+            "Peak speed (m/s, worst sequence)",
             "Jitter pelvis / data", "Jitter feet / data", "Turn rate (deg/s)", "Turn bias (deg/s, + left)",
             "Spread (cm)", "ASR", "ANCR",
             "Targets (speed, jitter, ASR)"]
-    fm = ["", "", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f", ".0f", "+.1f", ".1f", ".3f", ".3f", ""]
+    fm = ["", "", ".2f", ".2f", ".2f", ".2f", ".1f", ".2f", ".2f", ".0f", "+.1f", ".1f", ".3f", ".3f", ""]
     mark = lambda ok: " ".join("✓" if ok[k] else "✗" for k in ("speed", "jitter", "asr"))  # noqa: E731
-    body = [["data", "test chunks", ref[a], ref[b], 1.0, ref["stopped"], 1.0, 1.0, ref["turn_rate"], ref["turn_bias"], None, ref["asr"],
-             ref["ancr"], ""]]
+    body = [["data", "test chunks", ref[a], ref[b], 1.0, ref["stopped"], ref["peak_speed_max"], 1.0, 1.0,
+             ref["turn_rate"], ref["turn_bias"], None, ref["asr"], ref["ancr"], ""]]
     for r in rows:
         if "missing" in r:
-            body.append([r["group"], r["setting"], *[None] * 11, r["missing"]])
+            body.append([r["group"], r["setting"], *[None] * 12, r["missing"]])
             continue
         bad = f" ({r['non_finite']} non-finite)" if r.get("non_finite") else ""
-        body.append([r["group"], r["setting"], r[a], r[b], r["speed_ratio"], r["stopped"], r["jitter_ratio_pelvis"],
-                     r["jitter_ratio_feet"], r["turn_rate"], r["turn_bias"], 100 * r["spread_m"], r["asr"], r["ancr"],
+        body.append([r["group"], r["setting"], r[a], r[b], r["speed_ratio"], r["stopped"], r["peak_speed_max"],
+                     r["jitter_ratio_pelvis"], r["jitter_ratio_feet"], r["turn_rate"], r["turn_bias"], 100 * r["spread_m"], r["asr"], r["ancr"],
                      mark(r["targets"]) + bad])
     caption = (f"Profile: {profile}; data: {data}; {n} initial states of the realism protocol (first two frames of "
                f"test chunks, random betas N(0, I), seed 0), {frames} frames. Data jitter (mean |acceleration|): "
                f"pelvis {ref['jitter_pelvis']:.1f} m/s², feet {ref['jitter_feet']:.1f} m/s². 'Stopped': share of "
-               f"sequences slower than 0.2 m/s over seconds 6-8. Spread: how far the pelvis at the end of the first segment varies over 8 noise draws from the same seed (std, mean over states; near 0: the model ignores its noise and returns one mean future, which slows down segment after segment). Turn bias: signed yaw rate (the data's own bias comes from its finite number of left and right turns). Targets: speed 6-8 s within 25 % of the data's, "
+               f"sequences slower than 0.2 m/s over seconds 6-8. Peak speed: the fastest frame-to-frame pelvis speed of the worst sequence (a jump that the means hide). Spread: how far the pelvis at the end of the first segment varies over 8 noise draws from the same seed (std, mean over states; near 0: the model ignores its noise and returns one mean future, which slows down segment after segment). Turn bias: signed yaw rate (the data's own bias comes from its finite number of left and right turns). Targets: speed 6-8 s within 25 % of the data's, "
                f"jitter within 1.5x, ASR <= max(2x the data's, 0.05). Every row changes one thing against the first "
                f"model row; checkpoints as named in fidelity.json.")
     notes = [NOT_PAPER] if "amass" not in data.lower() or "not amass" in data.lower() else []

@@ -36,6 +36,8 @@ def test_jitter_grows_with_a_shake_and_breaks_remove_seams():
     for k in range(14, 240, 14):
         jumpy[:, k:, :, 2] += 0.3  # a 30 cm jump at every seam
     assert fidelity_stats(jumpy)["jitter_pelvis"][0] > 10
+    assert fidelity_stats(jumpy)["peak_speed"][0] == pytest.approx(0.3 * 30 + 1.0)  # m/s at the seam
+    assert summarize_fidelity(fidelity_stats(np.concatenate([walk(240, 1.0), jumpy])))["peak_speed_max"] > 9
     cut = fidelity_stats(jumpy, breaks=range(0, 240, 14))
     assert cut["jitter_pelvis"][0] == pytest.approx(0.0, abs=1e-9)
     assert cut[window_key((6.0, 8.0))][0] == pytest.approx(1.0)

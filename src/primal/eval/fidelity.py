@@ -10,6 +10,8 @@ Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
 - ``turn_bias``: the same change of yaw with its sign (deg/s; + = turning left, about +y): a
   model that drifts to one side unguided shows it here, the data's own bias beside it;
 - ``stopped``: 1 when the pelvis moves slower than ``STOPPED_SPEED`` over the last window;
+- ``peak_speed``: the fastest frame-to-frame pelvis speed (m/s): a jump that a mean hides
+  (the summary adds ``peak_speed_max``, the worst sequence's);
 - ASR and ANCR of :mod:`primal.eval.metrics`.
 
 :func:`fidelity_stats` computes them; :func:`summarize_fidelity` gives their means and, against a
@@ -76,6 +78,7 @@ def fidelity_stats(joints, cfg: MetricConfig | None = None,
     out["turn_rate"] = (dyaw.abs()[:, step_ok].mean(1) * cfg.fps * 180 / math.pi).numpy()
     out["turn_bias"] = (dyaw[:, step_ok].mean(1) * cfg.fps * 180 / math.pi).numpy()
     out["stopped"] = (out[window_key(windows[-1])] < STOPPED_SPEED).astype(np.float64)
+    out["peak_speed"] = speed[:, step_ok].max(1).values.numpy()
     out["asr"] = asr(j, cfg).values.numpy()
     out["ancr"] = ancr(j, cfg).values.numpy()
     return out
@@ -99,6 +102,9 @@ def summarize_fidelity(stats: Mapping[str, np.ndarray], reference: Mapping[str, 
         bad |= ~np.isfinite(v)
     out: dict[str, float | int | None] = {k: _finite_mean(v) for k, v in arr.items()}
     out.update(num_sequences=int(n), non_finite=int(bad.sum()))
+    if "peak_speed" in arr:
+        peak = arr["peak_speed"][np.isfinite(arr["peak_speed"])]
+        out["peak_speed_max"] = float(peak.max()) if peak.size else None
     if reference:
         last = window_key(windows[-1])
 
