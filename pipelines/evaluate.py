@@ -108,14 +108,14 @@ def evaluate(cfg: DictConfig, protocol: str, test: MotionStore, models, skipped,
         s["checkpoint"] = _relative(s["checkpoint"])
     m["skipped"] = {k: v.replace(str(ROOT) + "/", "") for k, v in m["skipped"].items()}
     m = finite_or_none(m)
-    per_sequence, traces = pd.DataFrame(result.per_sequence), traces_table(result.traces)
-    if e.part:
-        with atomic_path(part_dir(cfg, protocol, str(e.part))) as tmp:
-            tmp.mkdir()
-            _write_tables(tmp, m, per_sequence, traces)
-        _print_summary(m)
+    per_sequence = pd.DataFrame(result.per_sequence)
+    if not e.part:
+        write_report(cfg, protocol, m, per_sequence, result.traces)
         return
-    write_report(cfg, protocol, m, per_sequence, result.traces)
+    with atomic_path(part_dir(cfg, protocol, str(e.part))) as tmp:
+        tmp.mkdir()
+        _write_tables(tmp, m, per_sequence, traces_table(result.traces))
+    _print_summary(m)
 
 
 def part_dir(cfg: DictConfig, protocol: str, model: str) -> Path:
