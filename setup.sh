@@ -8,5 +8,5 @@ PY=${PYTHON:-python3}
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
 python -m pip install -q "torch==${TORCH_VERSION:-2.13.0}"
-python -m pip install -q -e ".[dev,smplx,slurm]"
+python -m pip install -q -e ".[dev,smplx,slurm,render,demo,browser]"
 echo "primal installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

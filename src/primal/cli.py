@@ -20,6 +20,7 @@ option) are reported as one line ``primal generate: error: ...`` with exit statu
 """
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
@@ -444,16 +445,8 @@ def _parse(argv: list[str]) -> tuple[bool, bool, str | None, list[str]]:
     return show_help, print_cfg, config_dir, overrides
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Console script ``primal``; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print(USAGE, end="")
-        return 0 if argv else 2
-    command, rest = argv[0], argv[1:]
-    if command != "generate":
-        print(f"primal: unknown command {command!r} (known: generate)\n\n{USAGE}", end="", file=sys.stderr)
-        return 2
+def generate_main(rest: list[str]) -> int:
+    """``primal generate ...``; returns the exit status."""
     try:
         show_help, print_cfg, config_dir, overrides = _parse(rest)
         if show_help:
@@ -475,6 +468,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted (nothing written)", file=sys.stderr)
         return 130
+
+
+# command name -> "module:function" taking the remaining argv and returning the exit status;
+# each command's module is imported only when it runs
+COMMANDS = {
+    "generate": "primal.cli:generate_main",
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``primal``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE, end="")
+        return 0 if argv else 2
+    command, rest = argv[0], argv[1:]
+    if command not in COMMANDS:
+        print(f"primal: unknown command {command!r} (known: {', '.join(COMMANDS)})\n\n{USAGE}", end="",
+              file=sys.stderr)
+        return 2
+    module, func = COMMANDS[command].split(":")
+    return getattr(importlib.import_module(module), func)(rest)
 
 
 if __name__ == "__main__":
