@@ -16,11 +16,12 @@ from primal.body.rotations import aa_to_mat
 from primal.models.baselines import DARTModel, DiPDenoiser, build_baseline
 from primal.motion import canonical as cn
 from primal.motion.layout import LAYOUT
-from primal.motion.windows import make_windows
+from primal.motion.states import make_windows
 from primal.rollout.generator import Rollout, RolloutConfig
 from primal.rollout.guidance import GuidanceTarget
 from primal.rollout.impulses import apply_impulse, load_impulses
-from primal.train.baseline_modules import DARTModule, DiPModule, reframe_states
+from primal.motion.states import reframe_states
+from primal.train.baseline_modules import DARTModule, DiPModule
 from primal.train.module import load_module, module_class
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,6 +13,7 @@ from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat, mat_to_6d, sixd_to_mat, yaw_matrix
 from primal.motion import canonical as cn
 from primal.motion.layout import LAYOUT
+from primal.motion.states import joints_of_states
 from primal.rollout import postprocess as pp
 from primal.rollout.generator import Rollout, RolloutConfig, RolloutError
 from primal.rollout.guidance import Guidance, GuidanceTarget, goal_to_canonical
@@ -165,7 +166,7 @@ def test_snap_to_ground(body, height):
     x, betas = random_states(body)
     h = torch.tensor([0.01, -0.3, 0.5]) if height == "per-sequence" else height
     out, shift = pp.snap_to_ground(x, body, betas, h, return_shift=True)
-    lowest = pp.fk_joints(out, body, betas)[..., 1].flatten(1).amin(1)
+    lowest = joints_of_states(out, body, betas)[..., 1].flatten(1).amin(1)
     torch.testing.assert_close(lowest, torch.as_tensor(h).expand(3).float(), atol=1e-5, rtol=0)
     changed = torch.zeros(D, dtype=torch.bool)
     changed[LAYOUT.transl.start + 1] = True

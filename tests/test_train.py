@@ -6,7 +6,7 @@ import torch
 
 from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
-from primal.motion.windows import make_windows
+from primal.motion.states import make_windows
 from primal.train.ema import EMA
 from primal.train.losses import diffusion_losses
 from primal.train.module import MotorModule

@@ -12,7 +12,7 @@ from primal.body.skeleton import LEFT_HIP, RIGHT_HIP
 from primal.data.coords import zup_to_yup
 from primal.motion import canonical as cn
 from primal.motion.layout import FPS, LAYOUT, StateLayout
-from primal.motion.windows import make_windows
+from primal.motion.states import make_windows
 
 D = torch.float64
 

@@ -9,7 +9,7 @@ from primal.body.models import BodyModel
 from primal.body.rotations import aa_to_mat
 from primal.data.store import MotionStore
 from primal.motion.layout import LAYOUT, StateLayout
-from primal.motion.windows import make_windows
+from primal.motion.states import make_windows
 
 
 class WindowDataset(Dataset):

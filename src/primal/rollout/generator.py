@@ -52,10 +52,11 @@ from dataclasses import dataclass, field
 import torch
 
 from primal.body.models import BodyModel
-from primal.body.rotations import mat_to_6d, mat_to_aa, sixd_to_mat
+from primal.body.rotations import mat_to_aa
 from primal.body.skeleton import LEFT_HIP, PELVIS, RIGHT_HIP
 from primal.motion import canonical as cn
 from primal.motion.layout import FPS, LAYOUT, StateLayout
+from primal.motion.states import joints_of_params, states_to_world, world_to_states
 from primal.rollout.guidance import Guidance, GuidanceTarget, ProjectionGuidance
 from primal.rollout.impulses import apply_impulse
 from primal.rollout.postprocess import inertialize, reproject_seed, snap_to_ground
@@ -190,22 +191,13 @@ class Rollout:
         return -(-num_frames // self.frames_per_segment)
 
     # --- helpers ---------------------------------------------------------------------------------
-    def _fk(self, betas: torch.Tensor, transl: torch.Tensor, rotmats: torch.Tensor) -> torch.Tensor:
-        b = betas.reshape(betas.shape[0], *([1] * (transl.dim() - 2)), betas.shape[-1])
-        return self.body.joints_from_rotmats(b, transl, rotmats)
-
     def _canonical_history(self, transl, rotmats, joints, vels, pelvis, betas, frame: cn.Frame | None = None):
         """World history (B, H, ...) -> (frame of its last state, or ``frame`` when given; canonical
         history states (B, H, D))."""
-        lay = self.layout
         frame = cn.canonical_frame(joints[:, -1]) if frame is None else frame
-        c_transl = cn.transl_to_canonical(transl, pelvis, frame)  # (B, H, 3)
-        c_root = cn.rotations_to_canonical(rotmats[:, :, 0], frame)  # (B, H, 3, 3)
-        c_rot = torch.cat([c_root[:, :, None], rotmats[:, :, 1:]], dim=2)  # (B, H, 22, 3, 3)
-        hist = lay.pack(c_transl, mat_to_6d(c_rot), cn.points_to_canonical(joints, frame),
-                        cn.vectors_to_canonical(vels, frame))
+        hist = world_to_states(transl, rotmats, joints, vels, pelvis, frame, self.layout)
         if self.cfg.reproject:
-            hist = reproject_seed(hist, self.body, betas, lay)
+            hist = reproject_seed(hist, self.body, betas, self.layout)
         return frame, hist
 
     def next_seed(self, segment: Segment, betas: torch.Tensor) -> torch.Tensor:
@@ -281,7 +273,7 @@ class Rollout:
         with torch.no_grad():
             pelvis = self.body.pelvis_rest(betas)  # (B, 3)
             transl = init_transl.clone()
-            joints = self._fk(betas, transl, init_rotmats)  # (B, H+1, 22, 3)
+            joints = joints_of_params(self.body, betas, transl, init_rotmats)  # (B, H+1, 22, 3)
             if cfg.initial_height is not None:
                 shift = cfg.initial_height - joints[..., 1].flatten(1).amin(1)  # (B,)
                 transl[..., 1] += shift[:, None]
@@ -329,12 +321,9 @@ class Rollout:
                 x = x if self.includes_seed else torch.cat([seed[:, None], x], dim=1)  # (B, L, D), seed first
 
                 # back to the world
-                w_transl = cn.transl_to_world(lay.get_transl(x), pelvis, frame)  # (B, L, 3)
-                rot = sixd_to_mat(lay.get_rot6d(x))  # (B, L, 22, 3, 3)
-                w_rot = torch.cat([cn.rotations_to_world(rot[:, :, :1], frame), rot[:, :, 1:]], dim=2)
-                pred_joints = cn.points_to_world(lay.get_joints(x), frame)  # (B, L, 22, 3)
+                w_transl, w_rot, pred_joints = states_to_world(x, pelvis, frame, lay)  # (B, L, ...)
                 need_fk = cfg.output_joints == "fk" or cfg.reproject or cfg.seed_velocity == "fk"
-                fk_joints = self._fk(betas, w_transl, w_rot) if need_fk else None
+                fk_joints = joints_of_params(self.body, betas, w_transl, w_rot) if need_fk else None
                 out_joints = fk_joints if cfg.output_joints == "fk" else pred_joints
                 rot_out = w_rot[:, :n] if cfg.rotations == "rotmat" else mat_to_aa(w_rot[:, :n])
                 self._check_finite(torch.cat([w_transl.flatten(1), w_rot.flatten(1), out_joints.flatten(1)], 1),

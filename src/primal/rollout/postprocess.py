@@ -21,16 +21,8 @@ import math
 import torch
 
 from primal.body.models import BodyModel
-from primal.body.rotations import sixd_to_mat
 from primal.motion.layout import FPS, LAYOUT, StateLayout
-
-
-def fk_joints(states: torch.Tensor, body: BodyModel, betas: torch.Tensor,
-              layout: StateLayout = LAYOUT) -> torch.Tensor:
-    """FK joints of the parameters in ``states`` (B, ..., D) with betas (B, K) -> (B, ..., 22, 3)."""
-    b = betas.reshape(betas.shape[0], *([1] * (states.dim() - 2)), betas.shape[-1])
-    rotmats = sixd_to_mat(layout.get_rot6d(states))  # (B, ..., 22, 3, 3)
-    return body.joints_from_rotmats(b, layout.get_transl(states), rotmats)
+from primal.motion.states import joints_of_states
 
 
 def reproject_seed(state: torch.Tensor, body: BodyModel, betas: torch.Tensor,
@@ -39,7 +31,7 @@ def reproject_seed(state: torch.Tensor, body: BodyModel, betas: torch.Tensor,
 
     Only the joint channel changes; translation, rotations and velocities are kept.
     """
-    return layout.replace(state, "joints", fk_joints(state, body, betas, layout))
+    return layout.replace(state, "joints", joints_of_states(state, body, betas, layout))
 
 
 def snap_to_ground(states: torch.Tensor, body: BodyModel, betas: torch.Tensor, height=0.01,
@@ -52,7 +44,7 @@ def snap_to_ground(states: torch.Tensor, body: BodyModel, betas: torch.Tensor, h
     is the seed's pelvis, height included, so the rollout passes ``0.01 - origin_y`` to snap to
     1 cm above the world floor. With ``return_shift`` also returns the shift (B,) in metres.
     """
-    joints = fk_joints(states, body, betas, layout)  # (B, N, 22, 3)
+    joints = joints_of_states(states, body, betas, layout)  # (B, N, 22, 3)
     lowest = joints[..., 1].flatten(1).amin(dim=1)  # (B,)
     shift = torch.as_tensor(height, dtype=states.dtype, device=states.device) - lowest  # (B,)
     out = states.clone()

@@ -16,37 +16,12 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from primal.body.models import BodyModel
-from primal.body.rotations import mat_to_6d, sixd_to_mat
 from primal.diffusion.sampler import DDPMSampler
 from primal.diffusion.schedule import NoiseSchedule
 from primal.models.baselines import DARTSampler, baseline_config, build_baseline
-from primal.motion import canonical as cn
-from primal.motion.layout import LAYOUT, StateLayout
+from primal.motion.states import reframe_states
 from primal.train.losses import diffusion_losses
 from primal.train.module import MotorModule
-
-
-def reframe_states(states: torch.Tensor, betas: torch.Tensor, body: BodyModel, index: int,
-                   layout: StateLayout = LAYOUT) -> torch.Tensor:
-    """States (B, W, D) of a canonical window -> the same states in the canonical frame of state ``index``.
-
-    The frame of state ``index`` is built from its joint channel exactly as the data pipeline and
-    the rollout build frames (:func:`primal.motion.canonical.canonical_frame`), so the result is
-    the window canonicalized at that state. Rigid maps only: translation (pelvis-aware, betas
-    (B, K)), root orientation, joints and velocities change; body rotations do not.
-    """
-    if index == 0:
-        return states
-    frame = cn.canonical_frame(layout.get_joints(states[:, index]))
-    pelvis = body.pelvis_rest(betas)  # (B, 3)
-    transl = cn.transl_to_canonical(layout.get_transl(states), pelvis, frame)  # (B, W, 3)
-    rot6d = layout.get_rot6d(states)  # (B, W, 22, 6)
-    root = mat_to_6d(cn.rotations_to_canonical(sixd_to_mat(rot6d[:, :, 0]), frame))  # (B, W, 6)
-    rot6d = torch.cat([root[:, :, None], rot6d[:, :, 1:]], dim=2)
-    joints = cn.points_to_canonical(layout.get_joints(states), frame)
-    vels = cn.vectors_to_canonical(layout.get_vels(states), frame)
-    return layout.pack(transl, rot6d, joints, vels)
 
 
 class BaselineModule(MotorModule):

@@ -7,20 +7,14 @@ import torch
 import torch.nn.functional as F
 
 from primal.body.models import BodyModel
-from primal.body.rotations import sixd_to_mat
 from primal.motion.layout import LAYOUT, StateLayout
+from primal.motion.states import joints_of_states
 
 
 @dataclass
 class LossWeights:
     fk: float = 1.0
     fkv: float = 1.0
-
-
-def fk_of_states(body: BodyModel, betas: torch.Tensor, x: torch.Tensor, layout: StateLayout = LAYOUT) -> torch.Tensor:
-    """FK joints (B, N, 22, 3) of the params (transl + 6D rotations) in states x (B, N, D)."""
-    rot = sixd_to_mat(layout.get_rot6d(x))
-    return body.joints_from_rotmats(betas.unsqueeze(1), layout.get_transl(x), rot)
 
 
 def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor, body: BodyModel,
@@ -34,7 +28,7 @@ def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor
     L_simple on standardised states (error / std), as a model that normalises sees them.
     """
     simple = F.mse_loss(x0_hat, x0) if channel_std is None else ((x0_hat - x0) / channel_std).square().mean()
-    joints_hat = fk_of_states(body, betas, x0_hat, layout)
+    joints_hat = joints_of_states(x0_hat, body, betas, layout)
     fk = F.mse_loss(joints_hat, layout.get_joints(x0))
     # in m/frame whatever the state's unit, so that the unit changes the velocity channel's weight
     # in L_simple only (an m/s L_FKV is 900x larger and swamps L_FK: the root yaw then goes astray)

@@ -20,7 +20,7 @@ from primal.diffusion.sampler import DDPMSampler
 from primal.diffusion.schedule import NoiseSchedule
 from primal.models.factory import DenoiserConfig, build_denoiser
 from primal.motion.normalization import StateNormalizer, normalizer_of
-from primal.motion.windows import make_windows
+from primal.motion.states import make_windows
 from primal.rollout.generator import Rollout, RolloutConfig
 from primal.train.ema import EMA
 from primal.train.losses import LossWeights, diffusion_losses
