@@ -38,7 +38,7 @@ import torch  # noqa: E402
 
 from primal.body.models import MannequinBody  # noqa: E402
 from primal.body.rotations import aa_to_mat  # noqa: E402
-from primal.data.coords import yup_to_zup  # noqa: E402
+from primal.data.amass import amass_members  # noqa: E402
 from primal.data.loading import iter_motion_files  # noqa: E402
 from primal.data.prepare import fk_joints, prepare_store, torch_threads  # noqa: E402
 from primal.data.readers import read_motion  # noqa: E402
@@ -63,15 +63,9 @@ def amass_file(path: Path, seconds: float, fps: float, rng: np.random.Generator,
     betas = rng.normal(0, 0.7, 16)
     with torch.no_grad():
         pelvis = body.pelvis_rest(torch.as_tensor(betas[:10], dtype=torch.float32)).double().numpy()
-    root, trans = yup_to_zup(root_y, transl_y, pelvis)
-    poses = np.zeros((n, 165))
-    poses[:, :3], poses[:, 3:66] = root, body_pose
-    poses[:, 75:] = 0.1 * rng.normal(size=(1, 90))  # hands: constant
+    hand = np.repeat(0.1 * rng.normal(size=(1, 90)), n, axis=0)  # constant
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, poses=poses, root_orient=poses[:, :3].copy(), pose_body=poses[:, 3:66].copy(),
-             pose_hand=poses[:, 75:].copy(), pose_jaw=np.zeros((n, 3)), pose_eye=np.zeros((n, 6)),
-             trans=trans, betas=betas, num_betas=np.array(16), gender=np.array("neutral"),
-             surface_model_type=np.array("smplx"), mocap_frame_rate=np.array(fps),
+    np.savez(path, **amass_members(root_y, transl_y, body_pose, betas, pelvis, fps, pose_hand=hand),
              mocap_time_length=np.array(n / fps), markers_latent=rng.normal(size=(53, 3)),
              latent_labels=np.array([f"m{i}" for i in range(53)]))
     return n

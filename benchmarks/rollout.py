@@ -46,7 +46,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
-import json
 import math
 import os
 import platform
@@ -69,9 +68,9 @@ from primal.diffusion.schedule import NoiseSchedule  # noqa: E402
 from primal.io_utils import write_json  # noqa: E402
 from primal.models.factory import build_denoiser, num_parameters  # noqa: E402
 from primal.motion import canonical as cn  # noqa: E402
+from primal.motion.layout import FPS  # noqa: E402
 from primal.rollout.generator import Rollout, RolloutConfig  # noqa: E402
 
-FPS = 30.0
 TARGETS_S = {("paper", 50): 14 / 30, ("paper", 10): 0.1}  # batch-1 segment, end to end
 RATIO_TARGET = 30.0  # batch-256 throughput / batch-1 throughput
 

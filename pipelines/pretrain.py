@@ -7,7 +7,6 @@ model's `history` + `future` (conf/model/{dip,dart}.yaml), not from `data.horizo
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
@@ -26,6 +25,7 @@ from primal.report.curves import plot_loss_curve  # noqa: E402
 from primal.models.baselines import BASELINE_KINDS  # noqa: E402
 from primal.train.data_module import WindowDataModule  # noqa: E402
 from primal.train.module import module_class  # noqa: E402
+from primal.motion.layout import FPS
 
 
 def module_kwargs(cfg: DictConfig) -> dict:
@@ -41,7 +41,7 @@ def module_kwargs(cfg: DictConfig) -> dict:
              "shape_noise": cfg.data.shape_noise, "loss": dict(t.loss), "self_seed": dict(t.self_seed),
              "normalize": bool(t.normalize),
              "seed": cfg.seed,
-             "vel_scale": 30.0 if cfg.data.vel_unit == "m/s" else 1.0,
+             "vel_scale": FPS if cfg.data.vel_unit == "m/s" else 1.0,
              "num_timesteps": model["num_timesteps"]}
     body = {"kind": cfg.body.kind, "model_path": cfg.body.model_path, "num_betas": cfg.body.num_betas}
     return {"model": model, "train": train, "body": body}

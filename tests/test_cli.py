@@ -104,23 +104,6 @@ def test_help_and_print_config(capsys):
     assert cli.main(["dance"]) == 2
 
 
-def test_guidance_schedule_semantics():
-    sched = cli.guidance_schedule({"speed": 2.0, "direction": 90.0, "facing": None, "face_movement": True,
-                                   "schedule": [{"frame": 28, "speed": 0.5}, {"frame": 56, "direction": 180.0}]},
-                                  heading_deg=0.0)
-    t0, t1, t2 = sched(0, 0), sched(2, 28), sched(4, 56)
-    np.testing.assert_allclose(t0.velocity.numpy(), [2.0, 0.0, 0.0], atol=1e-6)  # 90 deg = +x
-    np.testing.assert_allclose(t0.facing.numpy(), [1.0, 0.0, 0.0], atol=1e-6)
-    np.testing.assert_allclose(t1.velocity.numpy(), [0.5, 0.0, 0.0], atol=1e-6)  # speed overridden only
-    np.testing.assert_allclose(t2.velocity.numpy(), [0.0, 0.0, -2.0], atol=1e-6)  # last entry counts
-    only_speed = cli.guidance_schedule({"speed": 1.0}, heading_deg=-90.0)(0, 0)
-    np.testing.assert_allclose(only_speed.velocity.numpy(), [-1.0, 0.0, 0.0], atol=1e-6)  # initial heading
-    assert only_speed.facing is None
-    assert cli.guidance_schedule({"speed": None, "direction": None, "schedule": []}, 0.0) is None
-    with pytest.raises(cli.CLIError, match="schedule"):
-        cli.guidance_schedule({"schedule": [{"speed": 1.0}]}, 0.0)
-
-
 def test_exporter_writes_z_up_amass_layout(tmp_path, body):
     g = np.random.default_rng(0)
     transl, aa, betas = g.normal(size=(12, 3)), g.normal(0, 0.4, (12, 22, 3)), g.normal(size=16)
@@ -218,17 +201,3 @@ def test_console_script_process_is_deterministic(trained, body):
     assert_round_trip(tmp / "proc.npz", ref, body)
     other, _ = run_generate(tmp, ckpt, "seed6", "impulse=run_forward", "goal.speed=1.0", "seed=6")
     assert not math.isclose(float(other.transl.sum()), float(ref.transl.sum()), rel_tol=1e-6)
-
-
-def test_goal_turn_is_relative_to_the_initial_facing_and_direction_is_absolute():
-    from primal.cli import CLIError, guidance_schedule, yaw_direction
-
-    rel = guidance_schedule({"speed": 1.0, "turn": 90.0}, heading_deg=30.0)(0, 0)
-    absolute = guidance_schedule({"speed": 1.0, "direction": 120.0}, heading_deg=30.0)(0, 0)
-    torch.testing.assert_close(rel.velocity, yaw_direction(120.0))
-    torch.testing.assert_close(rel.facing, absolute.facing)
-    assert guidance_schedule({"speed": 1.0, "turn": 90.0, "mode": "projection"}, 0.0)(0, 0).mode == "projection"
-    with pytest.raises(CLIError, match="exclusive"):
-        guidance_schedule({"speed": 1.0, "turn": 90.0, "direction": 0.0}, 0.0)(0, 0)
-    with pytest.raises(CLIError, match="goal.mode"):
-        guidance_schedule({"speed": 1.0, "mode": "magic"}, 0.0)

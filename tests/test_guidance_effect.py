@@ -17,7 +17,7 @@ from torch.utils.data import default_collate
 
 from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat, mat_to_aa, yaw_matrix
-from primal.cli import guidance_schedule, yaw_direction
+from primal.rollout.goals import guidance_schedule, yaw_direction
 from primal.data.dataset import WindowDataset, canonical_batch
 from primal.data.store import MotionStore, SequenceRecord, write_split
 from primal.diffusion.sampler import DDPMSampler

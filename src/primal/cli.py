@@ -21,18 +21,17 @@ option) are reported as one line ``primal generate: error: ...`` with exit statu
 from __future__ import annotations
 
 import importlib
-import json
-import math
 import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 import torch
+
+from primal.motion.layout import FPS
 
 USAGE = """\
 usage: primal generate [--cfg] [--config-dir DIR] [key=value ...]
@@ -48,7 +47,6 @@ Options are Hydra overrides of conf/generate.yaml, for example:
   --config-dir DIR  where generate.yaml lives (default: ./conf or the checkout's conf/)
 """
 PROG = "primal generate"
-FPS = 30.0
 BETAS_SEED_OFFSET = 7919  # random betas use their own stream: torch.Generator(seed + 7919)
 
 
@@ -109,7 +107,7 @@ def initial_state(init: Mapping, body, num: int = 2) -> InitialState:
     from primal.body.rotations import aa_to_mat
     from primal.data.errors import MotionFileError
     from primal.data.loading import load_motion
-    from primal.data.readers import NUM_BETAS
+    from primal.body.skeleton import NUM_BETAS
     from primal.data.store import MotionStore
 
     frame = init.get("frame", 0)
@@ -163,100 +161,6 @@ def resolve_impulse(name, impulses: Mapping | None):
     return known[name]
 
 
-def yaw_direction(deg: float) -> torch.Tensor:
-    """World unit vector of a yaw about +y in degrees: 0 -> +z, 90 -> +x."""
-    a = math.radians(float(deg))
-    return torch.tensor([math.sin(a), 0.0, math.cos(a)])
-
-
-def _number(v, what: str):
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise CLIError(f"{what} must be a number or null, got {v!r}")
-    return float(v)
-
-
-GOAL_KEYS = ("speed", "direction", "turn", "facing")
-
-
-def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
-    """``goal`` config -> a rollout guidance schedule ``(segment, start_frame) -> GuidanceTarget | None``.
-
-    ``heading_deg``: the initial facing (world yaw), the movement direction when only a speed is set.
-    Directions: ``direction`` and ``facing`` are absolute world yaws about +Y (0 = world +z, 90 = world
-    +x); ``turn`` is relative to the initial facing (+90 = the body's left, -90 = its right) and
-    replaces ``direction`` (giving both is an error).
-    """
-    from primal.rollout.guidance import GuidanceTarget
-
-    schedule = goal.get("schedule") or []
-    if not isinstance(schedule, Sequence) or isinstance(schedule, (str, bytes)):
-        raise CLIError(f"goal.schedule must be a list of {{frame, speed, direction, facing}}, got {schedule!r}")
-    entries = []
-    for k, e in enumerate(schedule):
-        if not isinstance(e, Mapping) or "frame" not in e:
-            raise CLIError(f"goal.schedule[{k}] must be a mapping with a 'frame' key, got {e!r}")
-        extra = set(e) - {"frame", *GOAL_KEYS}
-        if extra:
-            raise CLIError(f"goal.schedule[{k}]: unknown keys {sorted(extra)} (use frame, {', '.join(GOAL_KEYS)})")
-        f = e["frame"]
-        if isinstance(f, bool) or not isinstance(f, int) or f < 0:
-            raise CLIError(f"goal.schedule[{k}].frame must be a non-negative integer, got {f!r}")
-        entries.append((f, {key: _number(e[key], f"goal.schedule[{k}].{key}") for key in GOAL_KEYS if key in e}))
-    entries.sort(key=lambda fe: fe[0])
-    base = {key: _number(goal.get(key), f"goal.{key}") for key in GOAL_KEYS}
-    if all(v is None for v in base.values()) and not any(any(v is not None for v in e.values()) for _, e in entries):
-        return None
-    face_movement = bool(goal.get("face_movement", True))
-    w_move, w_facing = float(goal.get("w_move", 50.0)), float(goal.get("w_facing", 25.0))
-    horizontal = bool(goal.get("horizontal", False))
-    mode = str(goal.get("mode", "projection"))
-    if mode not in ("gradient", "projection"):
-        raise CLIError(f"goal.mode must be 'gradient' (docs/control.md, the release) or 'projection', got {mode!r}")
-    cache: dict[tuple, GuidanceTarget | None] = {}
-
-    def target_at(start: int) -> dict:
-        vals = dict(base)
-        for f, e in entries:
-            if f <= start:
-                vals = {**base, **e}
-        return vals
-
-    def schedule_fn(index: int, start: int):
-        v = target_at(start)
-        key = tuple(v[k] for k in GOAL_KEYS)
-        if key not in cache:
-            speed, direction, turn, facing = key
-            if turn is not None and direction is not None:
-                raise CLIError("goal.direction (absolute world yaw) and goal.turn (relative to the initial facing) "
-                               "are exclusive: give one")
-            if turn is not None:
-                direction = heading_deg + turn
-            move_dir = direction if direction is not None else heading_deg
-            velocity = None if speed is None else speed * yaw_direction(move_dir)
-            if facing is None and face_movement and direction is not None:
-                facing = direction
-            face = None if facing is None else yaw_direction(facing)
-            cache[key] = None if velocity is None and face is None else GuidanceTarget(
-                velocity=velocity, facing=face, w_move=w_move, w_facing=w_facing, horizontal=horizontal, mode=mode)
-        return cache[key]
-
-    return schedule_fn
-
-
-def initial_heading_deg(state: InitialState, body) -> float:
-    """World yaw (degrees, 0 = +z) of the first seed's facing (hips -> canonical z axis)."""
-    from primal.motion.canonical import canonical_frame
-
-    with torch.no_grad():
-        betas = state.betas[None, : getattr(body, "num_betas", state.betas.shape[-1])]
-        j = body.joints_from_rotmats(betas, state.transl[-2:-1], state.rotmats[-2:-1])  # (1, 22, 3)
-        z = canonical_frame(j[0]).rot[:, 2]
-    return math.degrees(math.atan2(float(z[0]), float(z[2])))
-
-
-# --- the command -----------------------------------------------------------------------------
 @dataclass
 class GenerateOutput:
     paths: list[Path]
@@ -287,10 +191,12 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
     generated arrays, the written paths and the timing. ``out``: text stream for the report."""
     from tqdm import tqdm
 
-    from primal.data.readers import NUM_BETAS
+    from primal.body.skeleton import NUM_BETAS
+    from primal.eval.summary import motion_summary
     from primal.io.export import write_amass_npz
     from primal.io_utils import write_json
     from primal.rollout.factory import load_generator, torch_device
+    from primal.rollout.goals import GoalError, guidance_schedule, initial_heading_deg
 
     out = out or sys.stdout
     say = lambda s: tqdm.write(s, file=out)  # noqa: E731  (keeps the bar intact)
@@ -335,53 +241,48 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
         betas = torch.randn(b, NUM_BETAS, generator=torch.Generator().manual_seed(seed + BETAS_SEED_OFFSET))
     else:
         raise CLIError(f"betas must be null (the initial state's) or 'random', got {betas_mode!r}")
-    schedule = guidance_schedule(cfg.get("goal") or {}, initial_heading_deg(state, body))
+    try:
+        schedule = guidance_schedule(cfg.get("goal") or {},
+                                     initial_heading_deg(state.transl, state.rotmats, state.betas, body))
+    except GoalError as e:
+        raise CLIError(str(e)) from None
 
     init_transl = state.transl.expand(b, n_init, 3).to(device)
     init_rot = state.rotmats.expand(b, n_init, 22, 3, 3).contiguous().to(device)
-    generator = torch.Generator().manual_seed(seed)
-    transl = torch.empty(b, num_frames, 3)
-    rot = torch.empty(b, num_frames, 22, 3, 3)
-    joints = torch.empty(b, num_frames, 22, 3)
     nseg = rollout.num_segments(num_frames)
     say(f"{PROG}: {ckpt} | init {state.source} | {num_frames} frames, {nseg} segments of "
         f"{rollout.frames_per_segment}, K={num_steps}, batch {b}, device {device}"
         + (f" | impulse {impulse.name}" if impulse is not None else "") + (" | guidance on" if schedule else ""))
-    totals = {"canonicalize_s": 0.0, "denoise_s": 0.0, "postprocess_s": 0.0}
-    per_segment = []
-    t_start = time.perf_counter()
     bar = tqdm(total=num_frames, unit="frame", desc="generate", disable=not cfg.get("progress", True),
                file=sys.stderr, dynamic_ncols=True, leave=False)
+
+    def report_segment(seg) -> None:
+        bar.update(seg.num_frames)
+        if cfg.get("print_segments", True):
+            tm = seg.timing
+            rt = (seg.num_frames / FPS) / max(tm.total, 1e-12)
+            say(f"segment {seg.index + 1:3d}/{nseg} frames {seg.start:4d}-{seg.start + seg.num_frames - 1:4d}: "
+                f"canonicalize {tm.canonicalize * 1e3:7.1f} ms | denoise {tm.denoise * 1e3:8.1f} ms | "
+                f"post-process {tm.postprocess * 1e3:6.1f} ms | total {tm.total * 1e3:8.1f} ms ({rt:.2f}x real time)")
+
+    t_start = time.perf_counter()
     try:
         with torch.inference_mode():
             # the body model reads its first num_betas betas (the file keeps all 16)
             model_betas = betas[:, : getattr(body, "num_betas", NUM_BETAS)].to(device)
-            for seg in rollout.segments(init_transl, init_rot, model_betas, num_frames, generator=generator,
-                                        impulse=impulse, guidance_schedule=schedule):
-                sl = slice(seg.start, seg.start + seg.num_frames)
-                transl[:, sl], rot[:, sl], joints[:, sl] = seg.transl.cpu(), seg.rotations.cpu(), seg.joints.cpu()
-                tm = seg.timing
-                totals["canonicalize_s"] += tm.canonicalize
-                totals["denoise_s"] += tm.denoise
-                totals["postprocess_s"] += tm.postprocess
-                per_segment.append({"segment": seg.index, "start": seg.start, "frames": seg.num_frames,
-                                    "canonicalize_s": tm.canonicalize, "denoise_s": tm.denoise,
-                                    "postprocess_s": tm.postprocess, "total_s": tm.total})
-                bar.update(seg.num_frames)
-                if cfg.get("print_segments", True):
-                    rt = (seg.num_frames / FPS) / max(tm.total, 1e-12)
-                    say(f"segment {seg.index + 1:3d}/{nseg} frames {seg.start:4d}-{seg.start + seg.num_frames - 1:4d}: "
-                        f"canonicalize {tm.canonicalize * 1e3:7.1f} ms | denoise {tm.denoise * 1e3:8.1f} ms | "
-                        f"post-process {tm.postprocess * 1e3:6.1f} ms | total {tm.total * 1e3:8.1f} ms ({rt:.2f}x real time)")
+            res = rollout.generate(init_transl, init_rot, model_betas, num_frames, torch.Generator().manual_seed(seed),
+                                   impulse=impulse, guidance_schedule=schedule, on_segment=report_segment)
+    except GoalError as e:
+        raise CLIError(str(e)) from None
     finally:
         bar.close()
-    wall = time.perf_counter() - t_start
-    compute = sum(totals.values())
-    timing = {**totals, "total_s": compute, "wall_s": wall, "segments": nseg, "frames": num_frames,
-              "batch": b, "frames_per_s": b * num_frames / max(compute, 1e-12),
-              "x_real_time": (num_frames / FPS) / max(compute, 1e-12), "per_segment": per_segment}
-    say(f"done: {b} x {num_frames} frames in {compute:.2f} s (canonicalize {totals['canonicalize_s']:.2f} s, "
-        f"denoise {totals['denoise_s']:.2f} s, post-process {totals['postprocess_s']:.2f} s): "
+    transl, rot, joints = res.transl.cpu(), res.rotations.cpu(), res.joints.cpu()
+    compute = res.timing["total_s"]
+    timing = {**res.timing, "wall_s": time.perf_counter() - t_start, "batch": b,
+              "frames_per_s": b * num_frames / max(compute, 1e-12),
+              "x_real_time": (num_frames / FPS) / max(compute, 1e-12)}
+    say(f"done: {b} x {num_frames} frames in {compute:.2f} s (canonicalize {timing['canonicalize_s']:.2f} s, "
+        f"denoise {timing['denoise_s']:.2f} s, post-process {timing['postprocess_s']:.2f} s): "
         f"{timing['frames_per_s']:.1f} frames/s, {timing['x_real_time']:.2f}x real time per sequence")
 
     paths = _out_paths(cfg.get("out") or "outputs/generated.npz", b)
@@ -400,25 +301,6 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
     write_json(paths[0].with_name(Path(cfg.get("out") or "generated.npz").stem + ".json"), report)
     say(f"wrote {', '.join(str(p) for p in paths)}")
     return GenerateOutput(paths=paths, transl=transl, rotations=rot, joints=joints, betas=betas, timing=timing)
-
-
-def motion_summary(joints: torch.Tensor, start_frame: int = 30) -> list[dict[str, Any]]:
-    """Per generated sequence (joints (B, T, 22, 3), world, Y-up): the mean horizontal pelvis
-    velocity (x, z) and speed in m/s from ``start_frame`` on (from 0 when shorter), the heading
-    of that velocity in degrees (0 = +z, 90 = +x, as ``goal.direction``), ASR, ANCR and the lowest
-    joint height, so a user can check what an impulse or a goal did without opening the file."""
-    from primal.eval.metrics import MetricConfig, ancr, asr
-
-    s = start_frame if joints.shape[1] >= start_frame + 2 else 0
-    pelvis = joints[:, s:, 0]
-    v = (pelvis[:, -1] - pelvis[:, 0])[:, [0, 2]] * FPS / max(pelvis.shape[1] - 1, 1)
-    cfg = MetricConfig()
-    skate, ground = asr(joints, cfg).values, ancr(joints, cfg).values
-    return [{"from_frame": s, "mean_velocity_xz_m_per_s": [float(v[i, 0]), float(v[i, 1])],
-             "mean_speed_m_per_s": float(v[i].norm()),
-             "heading_deg": float(math.degrees(math.atan2(float(v[i, 0]), float(v[i, 1]))) % 360.0),
-             "asr": float(skate[i]), "ancr": float(ground[i]),
-             "lowest_joint_m": float(joints[i, ..., 1].min())} for i in range(joints.shape[0])]
 
 
 # --- entry point -----------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from torch import nn
 
 from primal.body.kinematics import forward_kinematics
 from primal.body.rotations import aa_to_mat
-from primal.body.skeleton import NUM_JOINTS
+from primal.body.skeleton import NUM_BETAS, NUM_JOINTS
 
 
 class BodyModel(nn.Module):
@@ -88,7 +88,7 @@ class SmplxBody(BodyModel):
     # (then expressions); a smaller one (the old 20-component files) holds 10 shape + 10 expression.
     SHAPE_SPACE_DIM = 300
 
-    def __init__(self, model_path: str | Path, num_betas: int = 16) -> None:
+    def __init__(self, model_path: str | Path, num_betas: int = NUM_BETAS) -> None:
         super().__init__()
         path = Path(model_path)
         if not path.exists():
@@ -145,7 +145,7 @@ class SmplxBody(BodyModel):
         return self.joint_rest + torch.einsum("jck,...k->...jc", self.joint_dirs, b)
 
 
-def make_body(kind: str = "mannequin", model_path: str | None = None, num_betas: int = 16) -> BodyModel:
+def make_body(kind: str = "mannequin", model_path: str | None = None, num_betas: int = NUM_BETAS) -> BodyModel:
     """Build a body model by name: ``mannequin`` (default) or ``smplx`` (needs ``model_path``)."""
     if kind == "mannequin":
         return MannequinBody()

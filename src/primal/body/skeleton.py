@@ -10,6 +10,7 @@ JOINT_NAMES: tuple[str, ...] = (
 PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19)
 NUM_JOINTS = 22
 NUM_BODY_JOINTS = 21  # joints 1..21 carry the body pose
+NUM_BETAS = 16  # SMPL-X shape coefficients stored per motion (a body model uses its first ones)
 PELVIS, LEFT_HIP, RIGHT_HIP = 0, 1, 2
 FEET = (10, 11)  # left_foot, right_foot: contact joints for skating metrics
 HEAD = 15

@@ -238,7 +238,8 @@ def read_bvh(path: str | Path, body: Any, scale: float | None = None) -> "Motion
     length); ``scale``: metres per BVH unit (None: from the leg length)."""
     import torch
 
-    from primal.data.readers import NUM_BETAS, Motion
+    from primal.body.skeleton import NUM_BETAS
+    from primal.data.readers import Motion
 
     if not hasattr(body, "rest_joints"):
         raise TypeError("read_bvh needs a BodyModel (rest_joints) to retarget onto")

@@ -7,6 +7,7 @@ from typing import Any, Iterable, Iterator
 from primal.data.errors import MotionFileError
 from primal.data.readers import Motion, read_motion
 from primal.data.resample import resample
+from primal.motion.layout import FPS
 
 MOTION_SUFFIXES = (".npz", ".smpl", ".bvh")
 # Default: 2 frames, the least that defines a velocity (a rollout seed is 2 frames). Callers that
@@ -14,7 +15,7 @@ MOTION_SUFFIXES = (".npz", ".smpl", ".bvh")
 MIN_FRAMES = 2
 
 
-def load_motion(path: str | Path, body: Any, fps: float | None = 30.0, min_frames: int = MIN_FRAMES) -> Motion:
+def load_motion(path: str | Path, body: Any, fps: float | None = FPS, min_frames: int = MIN_FRAMES) -> Motion:
     """One file -> Y-up ``Motion`` at ``fps`` (None keeps the source rate).
 
     ``body``: a ``BodyModel`` or a callable betas -> P(beta), used for the Z-up -> Y-up conversion.
@@ -43,7 +44,7 @@ def iter_motion_files(root: str | Path) -> Iterator[Path]:
     yield from sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES)
 
 
-def load_many(paths: Iterable[str | Path], body: Any, on_error: str = "raise", fps: float | None = 30.0,
+def load_many(paths: Iterable[str | Path], body: Any, on_error: str = "raise", fps: float | None = FPS,
               min_frames: int = MIN_FRAMES) -> tuple[list[Motion], list[tuple[str, str]]]:
     """Load several files -> (motions, rejected [(path, reason)]).
 

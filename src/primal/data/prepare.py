@@ -15,6 +15,7 @@ from primal.data.errors import MotionFileError
 from primal.data.loading import iter_motion_files, load_motion
 from primal.data.store import SequenceRecord, write_split
 from primal.io_utils import atomic_path
+from primal.motion.layout import FPS
 
 
 def subset_of(path: Path, root: Path) -> str:
@@ -50,7 +51,7 @@ def torch_threads(n: int) -> Iterator[None]:
 
 @torch_threads(1)
 def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, train_subsets: Iterable[str],
-                  test_subsets: Iterable[str], fps: float = 30.0, min_frames: int = 17,
+                  test_subsets: Iterable[str], fps: float = FPS, min_frames: int = 17,
                   on_error: str = "skip", progress: bool = True) -> dict:
     """Read every motion file under ``root``, write ``store_dir/{train,test}``, return the report.
 
@@ -117,7 +118,7 @@ def build_report(root: Path, splits: dict, rejected: list, excluded: Counter, no
 
 def report_markdown(report: dict) -> str:
     """A human-readable data report."""
-    lines = [f"# Data report\n", f"Source: `{report['root']}` (resampled to {report['fps']:g} fps, Y-up)\n",
+    lines = ["# Data report\n", f"Source: `{report['root']}` (resampled to {report['fps']:g} fps, Y-up)\n",
              f"- accepted files: {report['accepted']}; rejected: {report['rejected_count']}",
              f"- frames: train {report['frames']['train']}, test {report['frames']['test']} "
              f"({report['hours']['train']:.3f} h / {report['hours']['test']:.3f} h)\n",

@@ -16,12 +16,12 @@ from typing import Any, Callable, NoReturn
 
 import numpy as np
 
+from primal.body.skeleton import NUM_BETAS  # SMPL-H clips get this many zeros
 from primal.data.coords import zup_to_yup
 from primal.data.errors import MotionFileError
 
 GENDERS = ("neutral", "male", "female")  # the Meshcapade int enum order: 0, 1, 2
 MODEL_TYPES = ("smplx", "smplh")
-NUM_BETAS = 16  # SMPL-X betas; SMPL-H clips get this many zeros
 FPS_KEYS = ("mocap_frame_rate", "mocap_framerate", "frameRate")  # SMPL-X N, SMPL-H, .smpl
 FPS_RANGE = (1.0, 1000.0)  # a rate outside this is a broken file, not a camera
 POSES_WIDTH = {"smplx": 165, "smplh": 156}  # AMASS `poses` columns; root 0:3, body 3:66 in both

@@ -13,6 +13,7 @@ import torch
 
 from primal.body.rotations import slerp_aa
 from primal.data.readers import Motion
+from primal.motion.layout import FPS
 
 _EPS = 1e-6  # in output frames: absorbs float error in duration * fps
 
@@ -26,7 +27,7 @@ def sample_points(num_frames: int, src_fps: float, fps: float) -> tuple[np.ndarr
     return i0, w
 
 
-def resample(motion: Motion, fps: float = 30.0) -> Motion:
+def resample(motion: Motion, fps: float = FPS) -> Motion:
     """``motion`` resampled to ``fps``; ``source_fps`` is kept, a note records the change."""
     if math.isclose(motion.fps, fps, rel_tol=1e-9) or motion.num_frames < 2:
         return motion.replace(fps=float(fps))

@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from primal.body.skeleton import NUM_BETAS
 from primal.io_utils import atomic_path
+from primal.motion.layout import FPS
 
-NUM_BETAS = 16
 ARRAYS = ("transl", "pose", "joints", "betas", "offsets")
 
 
@@ -56,7 +57,7 @@ def write_split(root: str | Path, records: list[SequenceRecord]) -> None:
         np.save(tmp / "offsets.npy", offsets)
         meta = {"names": [r.name for r in records], "subsets": [r.subset for r in records],
                 "source_fps": [float(r.source_fps) for r in records], "genders": [r.gender for r in records],
-                "model_types": [r.model_type for r in records], "fps": 30.0}
+                "model_types": [r.model_type for r in records], "fps": FPS}
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
 
 

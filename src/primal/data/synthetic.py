@@ -65,7 +65,8 @@ from scipy.ndimage import gaussian_filter1d
 from primal.body.kinematics import forward_kinematics
 from primal.body.models import BodyModel, MannequinBody
 from primal.body.rotations import aa_to_mat, mat_to_aa
-from primal.data.coords import yup_to_zup
+from primal.body.skeleton import NUM_BETAS
+from primal.data.amass import amass_members
 from primal.io_utils import atomic_path
 
 __all__ = [
@@ -79,7 +80,6 @@ TEST_SUBSETS: tuple[str, ...] = ("HumanEva", "SFU")
 FRAME_RATES: tuple[float, ...] = (30.0, 60.0, 100.0, 120.0)
 KINDS: tuple[str, ...] = ("walk", "run", "turn", "idle", "jump", "mixed")
 MANIFEST_NAME = "synthetic_manifest.json"
-NUM_BETAS = 16          # stored per file, as in AMASS SMPL-X N
 SHAPE_BETAS = 10        # betas that carry shape here (the rest are zero)
 BETA_STD = 0.7
 GRAVITY = 9.81
@@ -867,22 +867,11 @@ def generate_sequence(kind: str, seconds: float, fps: float, betas: np.ndarray, 
 
 
 def amass_arrays(seq: SyntheticSequence, body: BodyModel | None = None) -> dict[str, np.ndarray]:
-    """The AMASS SMPL-X N members of a clip: Z-up root and translation, full 165-d ``poses``."""
+    """The AMASS SMPL-X N members of a clip (:func:`primal.data.amass.amass_members`)."""
     body = body if body is not None else MannequinBody()
     with torch.no_grad():
         pelvis = body.pelvis_rest(torch.as_tensor(seq.betas[:SHAPE_BETAS], dtype=torch.float32)).double().numpy()
-    root, trans = yup_to_zup(seq.root_orient, seq.transl, pelvis)
-    n = seq.num_frames
-    pose_body = seq.body_pose.reshape(n, 63)
-    poses = np.zeros((n, 165))
-    poses[:, :3], poses[:, 3:66] = root, pose_body
-    return {
-        "poses": poses, "root_orient": root.copy(), "pose_body": pose_body.copy(),
-        "pose_hand": np.zeros((n, 90)), "pose_jaw": np.zeros((n, 3)), "pose_eye": np.zeros((n, 6)),
-        "trans": trans, "betas": seq.betas.astype(np.float64).copy(), "num_betas": np.array(NUM_BETAS),
-        "gender": np.array("neutral"), "surface_model_type": np.array("smplx"),
-        "mocap_frame_rate": np.array(float(seq.fps)),
-    }
+    return amass_members(seq.root_orient, seq.transl, seq.body_pose, seq.betas, pelvis, seq.fps)
 
 
 def _resolve_sizes(num_sequences_per_subset: dict[str, int] | int | str | SyntheticProfile,

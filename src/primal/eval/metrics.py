@@ -56,6 +56,7 @@ import torch
 
 from primal.body.rotations import sixd_to_mat
 from primal.body.skeleton import FEET, LEFT_HIP, NUM_BODY_JOINTS, PELVIS, RIGHT_HIP
+from primal.motion.layout import FPS
 
 __all__ = [
     "MetricConfig", "MetricResult", "PoseDistance", "PoseManifold", "NrdfAdapter",
@@ -73,7 +74,7 @@ __all__ = [
 class MetricConfig:
     """Every threshold and index used by the metrics (docs/evaluation.md defaults)."""
 
-    fps: float = 30.0
+    fps: float = FPS
     up_axis: int = 1                      # Y-up world
     floor_height: float = 0.0             # heights are measured from here (m)
     foot_joints: tuple[int, ...] = FEET   # (10, 11): left_foot, right_foot

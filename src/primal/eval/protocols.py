@@ -48,7 +48,9 @@ import numpy as np
 import torch
 
 from primal.body.rotations import aa_to_mat
+from primal.body.skeleton import NUM_BETAS
 from primal.data.store import MotionStore
+from primal.rollout.guidance import W_FACING, W_MOVE
 from primal.eval.metrics import (MetricConfig, NrdfAdapter, PoseManifold, ancr, ard, asr, asr_gmd,
                                  facing_directions, facing_error, velocity_error)
 
@@ -73,7 +75,7 @@ class ProtocolSettings:
     seed: int = 0
     batch_size: int = 256
     betas_std: float = 1.0
-    num_betas: int = 16
+    num_betas: int = NUM_BETAS
     selection: str = "random"            # random | first
     gt_floor: str = "none"               # none | initial | min
     device: str = "cpu"
@@ -83,8 +85,8 @@ class ProtocolSettings:
     directions_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 180.0, 270.0])
     speeds: list[float] = field(default_factory=lambda: [1.0, 4.0])
     facing: bool = True
-    w_move: float = 50.0
-    w_facing: float = 25.0
+    w_move: float = W_MOVE
+    w_facing: float = W_FACING
     horizontal: bool = False
     guidance_mode: str = "gradient"      # gradient (docs/control.md, the release) | projection
     max_dv: float = 1.0                  # projection: m/s of speed change per segment at most

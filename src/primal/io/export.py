@@ -34,13 +34,13 @@ import numpy as np
 import torch
 
 from primal.body.rotations import mat_to_aa
-from primal.data.coords import ZUP_TO_YUP, yup_to_zup
-from primal.data.readers import NUM_BETAS, as_pelvis_fn
+from primal.data.coords import ZUP_TO_YUP
+from primal.body.skeleton import NUM_BETAS, NUM_JOINTS
+from primal.data.amass import amass_members
+from primal.data.readers import as_pelvis_fn
+from primal.motion.layout import FPS
 from primal.io_utils import atomic_path
 
-AMASS_FPS = 30.0
-NUM_JOINTS = 22
-POSES_WIDTH = 165  # SMPL-X: root 3 + body 63 + jaw 3 + eyes 6 + hands 90
 
 
 def _np(a) -> np.ndarray:
@@ -68,7 +68,7 @@ def joints_to_yup(joints_zup: np.ndarray) -> np.ndarray:
     return np.asarray(joints_zup, np.float64) @ ZUP_TO_YUP.T
 
 
-def amass_arrays(transl, rotations, betas, body: Any, joints=None, fps: float = AMASS_FPS,
+def amass_arrays(transl, rotations, betas, body: Any, joints=None, fps: float = FPS,
                  gender: str = "neutral", meta: Mapping | None = None) -> dict[str, np.ndarray]:
     """The AMASS SMPL-X N members of ONE Y-up motion (numpy or torch inputs, no batch dim).
 
@@ -90,17 +90,8 @@ def amass_arrays(transl, rotations, betas, body: Any, joints=None, fps: float = 
     with warnings.catch_warnings():  # a 10-beta body ignores the extra 6, as the reader's does
         warnings.simplefilter("ignore", UserWarning)
         pelvis = as_pelvis_fn(body)(b16.astype(np.float32))  # exactly what the reader will use
-    root, trans = yup_to_zup(aa[:, 0], transl, pelvis)
-    pose_body = aa[:, 1:].reshape(t, 63)
-    poses = np.zeros((t, POSES_WIDTH))
-    poses[:, :3], poses[:, 3:66] = root, pose_body
-    out = {
-        "poses": poses, "root_orient": root.copy(), "pose_body": pose_body.copy(),
-        "pose_hand": np.zeros((t, 90)), "pose_jaw": np.zeros((t, 3)), "pose_eye": np.zeros((t, 6)),
-        "trans": trans, "betas": b16, "num_betas": np.array(NUM_BETAS),
-        "gender": np.array(gender), "surface_model_type": np.array("smplx"),
-        "mocap_frame_rate": np.array(float(fps)), "mocap_time_length": np.array(t / float(fps)),
-    }
+    out = amass_members(aa[:, 0], transl, aa[:, 1:], b16, pelvis, fps, gender)
+    out["mocap_time_length"] = np.array(t / float(fps))
     if joints is not None:
         j = _np(joints)
         if j.shape != (t, NUM_JOINTS, 3):
@@ -115,7 +106,7 @@ def amass_arrays(transl, rotations, betas, body: Any, joints=None, fps: float = 
 
 
 def write_amass_npz(path: str | Path, transl, rotations, betas, body: Any, joints=None,
-                    fps: float = AMASS_FPS, gender: str = "neutral", meta: Mapping | None = None) -> Path:
+                    fps: float = FPS, gender: str = "neutral", meta: Mapping | None = None) -> Path:
     """Write one Y-up motion as an AMASS-layout SMPL-X N npz at ``path`` (atomically); see
     :func:`amass_arrays` for the arguments. The name is kept as given (no ``.npz`` appended)."""
     arrays = amass_arrays(transl, rotations, betas, body, joints, fps, gender, meta)

@@ -12,7 +12,7 @@ import torch
 
 from primal.body.skeleton import NUM_JOINTS
 
-FPS = 30
+FPS = 30.0  # the one frame rate of every state, window and rollout (files are resampled to it)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from primal.io_utils import atomic_path, write_text
+from primal.motion.layout import FPS
 
 # ----------------------------------------------------------------------------------------------
 # the paper's numbers (docs/evaluation.md; paper Tab. 1 and 2). ARD is x1e-3 in NRDF units; BPR in percent.
@@ -417,7 +418,7 @@ def _save(fig, path: str | Path) -> None:
 
 
 def plot_traces(curves: Mapping[str, Mapping[str, np.ndarray]], key: str, path: str | Path, title: str = "",
-                fps: float = 30.0, ylabel: str = "", reference: float | None = None,
+                fps: float = FPS, ylabel: str = "", reference: float | None = None,
                 goals: Sequence[float] | None = None) -> None:
     """Per-frame curves ``curves[row][key]`` over time, one line per row (ground truth dashed black).
     With ``goals`` (CBG), one panel per goal speed (``speed@<s>`` curves) with the goal as a line."""

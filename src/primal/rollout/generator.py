@@ -355,8 +355,12 @@ class Rollout:
 
     def generate(self, init_transl: torch.Tensor, init_rotmats: torch.Tensor, betas: torch.Tensor,
                  num_frames: int, generator: torch.Generator | None = None, impulse=None,
-                 guidance_schedule=None, conditioner: Callable | None = None) -> RolloutResult:
-        """Run :meth:`segments` into preallocated world-frame arrays of exactly ``num_frames`` frames."""
+                 guidance_schedule=None, conditioner: Callable | None = None,
+                 on_segment: Callable[[Segment], None] | None = None) -> RolloutResult:
+        """Run :meth:`segments` into preallocated world-frame arrays of exactly ``num_frames`` frames.
+
+        ``on_segment``: called with every segment as it is produced (progress, printing); the
+        timing holds the totals and one entry per segment."""
         if num_frames < 1:
             raise ValueError(f"num_frames must be >= 1, got {num_frames}")
         b, nj = init_transl.shape[0], self.layout.num_joints
@@ -367,18 +371,23 @@ class Rollout:
         rotations = torch.empty(rot_shape, device=dev, dtype=dt)
         joints = torch.empty(b, num_frames, nj, 3, device=dev, dtype=dt)
         tot = SegmentTiming()
-        count = 0
+        per_segment = []
         for seg in self.segments(init_transl, init_rotmats, betas, num_frames, generator, impulse,
                                  guidance_schedule, conditioner):
             sl = slice(seg.start, seg.start + seg.num_frames)
             transl[:, sl] = seg.transl.to(dev)
             rotations[:, sl] = seg.rotations.to(dev)
             joints[:, sl] = seg.joints.to(dev)
-            tot.canonicalize += seg.timing.canonicalize
-            tot.denoise += seg.timing.denoise
-            tot.postprocess += seg.timing.postprocess
-            count += 1
+            tm = seg.timing
+            tot.canonicalize += tm.canonicalize
+            tot.denoise += tm.denoise
+            tot.postprocess += tm.postprocess
+            per_segment.append({"segment": seg.index, "start": seg.start, "frames": seg.num_frames,
+                                "canonicalize_s": tm.canonicalize, "denoise_s": tm.denoise,
+                                "postprocess_s": tm.postprocess, "total_s": tm.total})
+            if on_segment is not None:
+                on_segment(seg)
         timing = {"canonicalize_s": tot.canonicalize, "denoise_s": tot.denoise, "postprocess_s": tot.postprocess,
-                  "total_s": tot.total, "segments": count, "frames": num_frames,
-                  "seconds_per_frame": tot.total / max(num_frames, 1)}
+                  "total_s": tot.total, "segments": len(per_segment), "frames": num_frames,
+                  "seconds_per_frame": tot.total / max(num_frames, 1), "per_segment": per_segment}
         return RolloutResult(transl=transl, rotations=rotations, joints=joints, timing=timing)
