@@ -98,6 +98,7 @@ stages:
       - src/primal/body
       - src/primal/motion
       - src/primal/data/store.py
+      - src/primal/data/initial_states.py
       - conf/eval/default.yaml
       - conf/profile/${profile}.yaml
       - conf/control/impulses.yaml
@@ -113,7 +114,7 @@ stages:
       deps:
         - reports/eval/parts/${item}
         - pipelines/evaluate.py
-        - src/primal/eval/protocols.py
+        - src/primal/eval/protocols
         - src/primal/report/tables.py
         - conf/eval/default.yaml
       outs:
@@ -137,6 +138,7 @@ stages:
       - reports/data/data_report.json
       - pipelines/cbg_weights.py
       - pipelines/evaluate.py
+      - src/primal/data/initial_states.py
       - src/primal/eval
       - src/primal/rollout
       - src/primal/diffusion
@@ -160,6 +162,7 @@ stages:
       - reports/data/data_report.json
       - pipelines/cbg_long.py
       - pipelines/evaluate.py
+      - src/primal/data/initial_states.py
       - src/primal/eval
       - src/primal/rollout
       - src/primal/diffusion
@@ -182,6 +185,7 @@ stages:
       - models/incontext_15f_release
       - reports/data/data_report.json
       - pipelines/fidelity.py
+      - src/primal/data/initial_states.py
       - src/primal/eval
       - src/primal/rollout
       - src/primal/models
@@ -218,6 +222,8 @@ stages:
         - src/primal/cli.py
         - src/primal/rollout
         - src/primal/io
+        - src/primal/eval
+        - src/primal/data
         - conf/generate.yaml
         - conf/control/impulses.yaml
       outs:

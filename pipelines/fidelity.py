@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from primal.data.errors import MotionFileError  # noqa: E402
+from primal.data.initial_states import initial_state_from_motion  # noqa: E402
 from primal.data.loading import load_motion  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
 from primal.eval.fidelity import WINDOWS_S, fidelity_stats, meets_targets, summarize_fidelity, window_key  # noqa: E402
@@ -133,9 +134,8 @@ def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, see
         with torch.no_grad():  # the whole clip's joints, for its own speed
             clip_j = body.joints(betas[:, : body.num_betas], t(m.transl), t(m.root_orient), t(m.body_pose))
         clip_speed = float(traces(clip_j[None].double(), cfg)["speed"][1:].mean())
-        a = int(f.seed_frame)
-        aa = np.concatenate([m.root_orient[:, None], m.body_pose], 1)[a:a + gen.required_frames]
-        tr, rot = t(m.transl[a:a + gen.required_frames])[None], aa_to_mat(t(aa))[None]
+        tr, rot = initial_state_from_motion(m, body, int(f.seed_frame), gen.required_frames).init_frames(
+            gen.required_frames)
         joints = gen.generate(tr, rot, betas, int(f.num_frames), torch.Generator().manual_seed(seed)).joints
         st = summarize_fidelity(fidelity_stats(joints, cfg))
         rows.append({"clip": name, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,

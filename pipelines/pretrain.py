@@ -22,17 +22,16 @@ from primal.data.store import MotionStore  # noqa: E402
 from primal.io_utils import atomic_path, write_json  # noqa: E402
 from primal.motion.normalization import normalizer_of  # noqa: E402
 from primal.report.curves import plot_loss_curve  # noqa: E402
-from primal.models.baselines import BASELINE_KINDS  # noqa: E402
 from primal.train.data_module import WindowDataModule  # noqa: E402
-from primal.train.module import module_class  # noqa: E402
-from primal.motion.layout import FPS
+from primal.models.registry import model_kind, training_module  # noqa: E402
+from primal.motion.layout import FPS  # noqa: E402
 
 
 def module_kwargs(cfg: DictConfig) -> dict:
     t = cfg.train
     model = OmegaConf.to_container(cfg.model, resolve=True)
     model.pop("by_profile", None)  # the baselines' per-profile table, already resolved into their keys
-    if model["kind"] not in BASELINE_KINDS:  # PRIMAL's horizon; a baseline's windows are history + future
+    if not model_kind(model["kind"]).baseline:  # PRIMAL's horizon; a baseline's windows are history + future
         model["horizon"] = cfg.data.horizon
     # a baseline declares its own (short) diffusion chain; PRIMAL's models use the diffusion group
     model["num_timesteps"] = model.get("num_timesteps", cfg.diffusion.num_timesteps)
@@ -70,7 +69,7 @@ def main(cfg: DictConfig) -> float:
             deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir),
             max_epochs=-1, callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.ckpt_every,
                                                      save_last=True, save_top_k=-1, filename="{step}")])
-        module = module_class(cfg.model.kind)(**module_kwargs(cfg))
+        module = training_module(cfg.model.kind)(**module_kwargs(cfg))
         if resume is None and normalizer_of(module.model) is not None:  # a resumed run restores its statistics
             module.fit_normalizer(*window_statistics(MotionStore(ROOT / cfg.data.store_dir / "train"), module.window_states,
                                                      module.body, cfg.data.shape_noise, module.cfg.vel_scale,

@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from common import ROOT, tracked
 
-from primal.models.baselines import BASELINE_KINDS  # noqa: E402
+from primal.models.registry import model_kind  # noqa: E402
 from primal.report.tables import TABLE_NAMES, data_label, render_tables, setting_deviations  # noqa: E402
 
 
@@ -34,7 +34,7 @@ def model_deviations(names, model_dir) -> dict[str, list[str]]:
         kind = ours["model"]["kind"]
         paper = OmegaConf.to_container(compose(config_name="config", overrides=[
             "profile=paper", f"model={kind}", f"data.horizon={ours['data']['horizon']}"]), resolve=True)
-        if kind in BASELINE_KINDS:  # the baselines train as published: these switches do not apply to them
+        if model_kind(kind).baseline:  # the baselines train as published: these switches do not apply to them
             for cfg in (ours, paper):
                 cfg["train"].pop("normalize", None)
                 cfg["train"].pop("self_seed", None)

@@ -13,7 +13,8 @@ from test_train import BODY, fake_batch
 
 from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
-from primal.models.baselines import DARTModel, DiPDenoiser, build_baseline
+from primal.models.baselines import DARTModel, DiPDenoiser
+from primal.models.registry import build_network, training_module
 from primal.motion import canonical as cn
 from primal.motion.layout import LAYOUT
 from primal.motion.states import make_windows
@@ -22,7 +23,7 @@ from primal.rollout.guidance import GuidanceTarget
 from primal.rollout.impulses import apply_impulse, load_impulses
 from primal.motion.states import reframe_states
 from primal.train.baseline_modules import DARTModule, DiPModule
-from primal.train.module import load_module, module_class
+from primal.train.module import load_module
 
 ROOT = Path(__file__).resolve().parents[1]
 D = LAYOUT.dim
@@ -49,7 +50,7 @@ def test_reframe_states_equals_canonicalizing_at_that_state(body):
 
 def test_model_shapes_and_conditioning():
     torch.manual_seed(0)
-    dip = build_baseline(DIP).eval()
+    dip = build_network(DIP).eval()
     assert isinstance(dip, DiPDenoiser) and (dip.history, dip.horizon, dip.includes_seed) == (4, 6, False)
     x_t, t, hist = torch.randn(2, 6, D), torch.tensor([0, 9]), torch.randn(2, 4, D)
     out = dip(x_t, t, hist)
@@ -57,20 +58,20 @@ def test_model_shapes_and_conditioning():
     assert not torch.allclose(out, dip(x_t, t, hist + 0.1))  # the history conditions it
     with pytest.raises(ValueError, match="4 history and 6 future"):
         dip(x_t, t, hist[:, :3])
-    dart = build_baseline(DART).eval()
+    dart = build_network(DART).eval()
     assert isinstance(dart, DARTModel) and (dart.history, dart.horizon, dart.latent_shape) == (2, 8, (1, 8))
     mu, logvar = dart.vae.encode(torch.randn(2, 2, D), torch.randn(2, 8, D))
     assert mu.shape == logvar.shape == (2, 1, 8)
     assert dart.decode(mu, torch.randn(2, 2, D)).shape == (2, 8, D)
     assert dart.denoiser(mu, t, torch.randn(2, 2, D)).shape == (2, 1, 8)
     with pytest.raises(ValueError, match="unknown dip config keys"):
-        build_baseline({**DIP, "latent_dim": 3})
+        build_network({**DIP, "latent_dim": 3})
 
 
 @pytest.mark.parametrize("model", [DIP, DART], ids=["dip", "dart"])
 def test_one_training_step(model):
     torch.manual_seed(0)
-    module = module_class(model["kind"])(dict(model), dict(TRAIN), dict(BODY))
+    module = training_module(model["kind"])(dict(model), dict(TRAIN), dict(BODY))
     assert module.window_states == model.get("history", 2) + model.get("future", 8)
     opt = module.configure_optimizers()
     before = [p.detach().clone() for p in module.model.parameters()]

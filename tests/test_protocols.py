@@ -20,8 +20,8 @@ from fakes import run_pipeline, write_fake_store
 from primal.body.models import MannequinBody
 from primal.data.store import MotionStore
 from primal.eval.metrics import MetricConfig, PoseManifold
-from primal.eval.protocols import (EvalModel, ProtocolSettings, build_pose_distance, cbg_goals, run_protocol,
-                                   select_initial_states)
+from primal.eval.protocols import (EvalModel, ProtocolSettings, build_pose_distance, cbg_goals, initial_facing,
+                                   run_protocol, select_initial_states)
 from primal.rollout.generator import RolloutError
 from primal.rollout.guidance import GuidanceTarget
 from primal.rollout.impulses import Impulse, load_impulses
@@ -158,7 +158,7 @@ def test_cbg_goals_relative_to_initial_facing_and_errors(store):
     states = select_initial_states(test, st.subsets, st.chunk, st.seed)
     goals = cbg_goals(states, st.directions_deg, st.speeds)
     assert len(goals["state"]) == 2 * 4 * 2
-    face = states.facing()
+    face = initial_facing(states)
     i0 = (goals["direction_deg"] == 0) & (goals["speed"] == 1.0)
     np.testing.assert_allclose(goals["direction"][i0], face, atol=1e-9)
     i90 = goals["direction_deg"] == 90  # the body's left: up x forward
@@ -282,9 +282,9 @@ CONTROL = {"velocity_error", "facing_error_deg", "by_speed", "by_direction"}
 
 
 def test_summary_counts_non_finite_sequences():
-    from primal.eval.protocols import _summary
+    from primal.eval.protocols import summarize
 
-    s = _summary({"asr": np.array([0.1, np.nan, 0.3, 0.2]), "ard": np.array([1.0, 2.0, np.inf, 3.0])},
+    s = summarize({"asr": np.array([0.1, np.nan, 0.3, 0.2]), "ard": np.array([1.0, 2.0, np.inf, 3.0])},
                  {"subset": ["a", "a", "b", "b"]})
     assert s["non_finite"] == 2 and s["num_sequences"] == 4
     assert s["asr"] == pytest.approx(0.2) and s["ard"] == pytest.approx(2.0)

@@ -28,7 +28,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from primal.motion.layout import FPS
@@ -93,56 +92,25 @@ def to_yaml(cfg: Mapping) -> str:
 
 
 # --- inputs ----------------------------------------------------------------------------------
-@dataclass
-class InitialState:
-    transl: torch.Tensor   # (n, 3) Y-up world; n = the rollout's required_frames (2 for PRIMAL)
-    rotmats: torch.Tensor  # (n, 22, 3, 3) root in the world, body local
-    betas: torch.Tensor    # (16,)
-    source: str            # human-readable origin
-
-
-def initial_state(init: Mapping, body, num: int = 2) -> InitialState:
+def initial_state(init: Mapping, body, num: int = 2):
     """``num`` consecutive 30 fps frames (2 for PRIMAL: the seed and its velocity) from ``init.frame``
-    on: of ``init.file`` (any supported reader) or of a sequence of a prepared store split."""
-    from primal.body.rotations import aa_to_mat
+    on, of ``init.file`` (any supported reader) or of sequence ``init.split_index`` of a prepared
+    split -> :class:`primal.data.initial_states.InitialStates` of one chunk."""
     from primal.data.errors import MotionFileError
-    from primal.data.loading import load_motion
-    from primal.body.skeleton import NUM_BETAS
+    from primal.data.initial_states import InitialStateError, initial_state_from_file, initial_state_from_store
     from primal.data.store import MotionStore
 
     frame = init.get("frame", 0)
-    if not isinstance(frame, int) or isinstance(frame, bool) or frame < 0:
-        raise CLIError(f"init.frame must be a non-negative integer, got {frame!r}")
-    if init.get("file"):
-        path = Path(init["file"])
-        try:
-            m = load_motion(path, body, fps=FPS)
-        except MotionFileError as e:
-            raise CLIError(str(e)) from None
-        transl, aa = m.transl, np.concatenate([m.root_orient[:, None], m.body_pose], 1)
-        betas, source, length = m.betas, f"{path} frames {frame}-{frame + num - 1}", m.num_frames
-    else:
-        split = Path(init.get("split") or "data/prepared/test")
-        try:
-            store = MotionStore(split)
-        except FileNotFoundError as e:
-            raise CLIError(str(e)) from None
-        i = init.get("split_index", 0)
-        if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i < len(store):
-            raise CLIError(f"init.split_index={i!r}: {split} has {len(store)} sequences (0..{len(store) - 1})")
-        seq = store.sequence(i)
-        transl, aa, betas = seq["transl"], seq["pose"], seq["betas"]
-        length = len(transl)
-        source = f"{split}[{i}] ({seq['name']}) frames {frame}-{frame + num - 1}"
-    if frame + num > length:
-        raise CLIError(f"init.frame={frame}: the initial state needs frames {frame}..{frame + num - 1}, "
-                       f"but {source.split(' frames')[0]} has {length} frames at 30 fps")
-    b = np.zeros(NUM_BETAS, np.float32)
-    src_b = np.asarray(betas, np.float32).reshape(-1)[:NUM_BETAS]
-    b[: src_b.size] = src_b
-    return InitialState(transl=torch.from_numpy(np.array(transl[frame:frame + num], np.float32)),
-                        rotmats=aa_to_mat(torch.from_numpy(np.array(aa[frame:frame + num], np.float32))),
-                        betas=torch.from_numpy(b), source=source)
+    try:
+        if init.get("file"):
+            return initial_state_from_file(Path(init["file"]), body, frame, num)
+        return initial_state_from_store(MotionStore(Path(init.get("split") or "data/prepared/test")),
+                                        init.get("split_index", 0), frame, num)
+    except InitialStateError as e:
+        key = "init.frame" if e.what == "start" else "init.split_index"
+        raise CLIError(f"{key}={init.get(key.split('.')[1], 0)!r}: {e}") from None
+    except (MotionFileError, FileNotFoundError) as e:
+        raise CLIError(str(e)) from None
 
 
 def resolve_impulse(name, impulses: Mapping | None):
@@ -233,24 +201,26 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
     body = rollout.body
     n_init = int(getattr(rollout, "required_frames", 2))
     state = initial_state(cfg.get("init") or {}, body, n_init)
+    source = state.describe(0)
+    init_transl, init_rot = state.init_frames(n_init)  # (1, n, 3), (1, n, 22, 3, 3)
     b = num_samples
     betas_mode = cfg.get("betas")
     if betas_mode in (None, "init", "null"):
-        betas = state.betas.expand(b, NUM_BETAS).clone()
+        betas = torch.from_numpy(state.betas[0]).expand(b, NUM_BETAS).clone()
     elif betas_mode == "random":
         betas = torch.randn(b, NUM_BETAS, generator=torch.Generator().manual_seed(seed + BETAS_SEED_OFFSET))
     else:
         raise CLIError(f"betas must be null (the initial state's) or 'random', got {betas_mode!r}")
     try:
         schedule = guidance_schedule(cfg.get("goal") or {},
-                                     initial_heading_deg(state.transl, state.rotmats, state.betas, body))
+                                     initial_heading_deg(init_transl[0], init_rot[0], torch.from_numpy(state.betas[0]), body))
     except GoalError as e:
         raise CLIError(str(e)) from None
 
-    init_transl = state.transl.expand(b, n_init, 3).to(device)
-    init_rot = state.rotmats.expand(b, n_init, 22, 3, 3).contiguous().to(device)
+    init_transl = init_transl.expand(b, n_init, 3).to(device)
+    init_rot = init_rot.expand(b, n_init, 22, 3, 3).contiguous().to(device)
     nseg = rollout.num_segments(num_frames)
-    say(f"{PROG}: {ckpt} | init {state.source} | {num_frames} frames, {nseg} segments of "
+    say(f"{PROG}: {ckpt} | init {source} | {num_frames} frames, {nseg} segments of "
         f"{rollout.frames_per_segment}, K={num_steps}, batch {b}, device {device}"
         + (f" | impulse {impulse.name}" if impulse is not None else "") + (" | guidance on" if schedule else ""))
     bar = tqdm(total=num_frames, unit="frame", desc="generate", disable=not cfg.get("progress", True),
@@ -289,7 +259,7 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
     settings = {k: cfg.get(k) for k in ("checkpoint", "ema", "seed", "num_frames", "num_steps", "spacing",
                                          "init", "betas", "postprocess", "impulse", "goal", "device")}
     for i, path in enumerate(paths):
-        meta = {"generator": "primal generate", "sample": i, "settings": settings, "init_source": state.source,
+        meta = {"generator": "primal generate", "sample": i, "settings": settings, "init_source": source,
                 "timing": {k: v for k, v in timing.items() if k != "per_segment"}}
         write_amass_npz(path, transl[i], rot[i], betas[i], body, joints=joints[i], fps=FPS, meta=meta)
     motion = motion_summary(joints)
@@ -297,7 +267,7 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
     say(f"motion (sample 0, from frame {m0['from_frame']}): {m0['mean_speed_m_per_s']:.2f} m/s towards "
         f"{m0['heading_deg']:.0f} deg, ASR {m0['asr']:.3f}, ANCR {m0['ancr']:.3f}")
     report = {"config": {k: v for k, v in cfg.items() if k != "control"}, "impulse": impulse.name if impulse else None,
-              "init_source": state.source, "outputs": [str(p) for p in paths], "timing": timing, "motion": motion}
+              "init_source": source, "outputs": [str(p) for p in paths], "timing": timing, "motion": motion}
     write_json(paths[0].with_name(Path(cfg.get("out") or "generated.npz").stem + ".json"), report)
     say(f"wrote {', '.join(str(p) for p in paths)}")
     return GenerateOutput(paths=paths, transl=transl, rotations=rot, joints=joints, betas=betas, timing=timing)

@@ -7,15 +7,13 @@ parameters (the paper: 13.49 M and 17.56 M); see each module's docstring for the
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 from torch import nn
 
-from primal.models.adaln import AdaLNDenoiser
-from primal.models.incontext import InContextDenoiser
 from primal.motion.layout import LAYOUT
 
-DENOISERS: dict[str, type[nn.Module]] = {"incontext": InContextDenoiser, "adaln": AdaLNDenoiser}
+DENOISER_KINDS = ("incontext", "adaln")  # PRIMAL's own denoisers (registered in primal.models.registry)
 PAPER_PARAMS = {"incontext": 13.49e6, "adaln": 17.56e6}
 
 
@@ -33,21 +31,17 @@ class DenoiserConfig:
 
 
 def build_denoiser(cfg: DenoiserConfig | Mapping | None = None, **overrides) -> nn.Module:
-    """Denoiser for ``cfg`` (a DenoiserConfig or a mapping of its fields), with keyword overrides."""
-    if cfg is None:
-        cfg = DenoiserConfig()
-    elif isinstance(cfg, Mapping):
-        known = {f.name for f in fields(DenoiserConfig)}
-        unknown = set(cfg) - known
-        if unknown:
-            raise ValueError(f"unknown denoiser config keys {sorted(unknown)}; expected {sorted(known)}")
-        cfg = DenoiserConfig(**dict(cfg))
+    """One of PRIMAL's denoisers for ``cfg`` (a DenoiserConfig or a mapping of its fields), with
+    keyword overrides; built through the model registry (:mod:`primal.models.registry`)."""
+    from primal.models.registry import build_network, model_config
+
+    cfg = DenoiserConfig() if cfg is None else cfg
+    if isinstance(cfg, Mapping):
+        cfg = model_config({"kind": "incontext", **dict(cfg)})
     cfg = replace(cfg, **overrides)
-    if cfg.kind not in DENOISERS:
-        raise ValueError(f"unknown denoiser kind {cfg.kind!r}; expected one of {sorted(DENOISERS)}")
-    kwargs = asdict(cfg)
-    kind = kwargs.pop("kind")
-    return DENOISERS[kind](**kwargs)
+    if cfg.kind not in DENOISER_KINDS:
+        raise ValueError(f"unknown denoiser kind {cfg.kind!r}; expected one of {sorted(DENOISER_KINDS)}")
+    return build_network(cfg)
 
 
 def num_parameters(model: nn.Module, trainable_only: bool = False) -> int:

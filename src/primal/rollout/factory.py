@@ -19,22 +19,20 @@ def load_generator(checkpoint: str, device: str = "cpu", num_steps: int | None =
     baselines are defined by their own short chains (T = 10), so a larger ``num_steps`` (e.g. the
     50 steps of PRIMAL's evaluation) is capped at their T with a warning.
     """
-    from primal.models.baselines import BASELINE_KINDS
-    from primal.train.module import load_module
+    from primal.models.checkpoint import load_trained
 
-    module = load_module(checkpoint, map_location=device)
-    model = module.denoiser(ema).to(device)
-    train = module.hparams["train"]
-    T = train.get("num_timesteps", 50)
+    trained = load_trained(checkpoint, ema=ema, device=device)
+    train = trained.hparams["train"]
+    T = trained.num_timesteps
     steps = num_steps or T
-    kind = module.hparams["model"].get("kind")
-    if kind in BASELINE_KINDS and steps > T:
+    kind = trained.kind.name
+    if trained.kind.baseline and steps > T:
         warnings.warn(f"{checkpoint}: the {kind} baseline samples at most its {T} trained steps; "
                       f"num_steps={steps} capped at {T}", stacklevel=2)
         steps = T
     cfg = RolloutConfig(num_steps=steps, vel_scale=train.get("vel_scale", 1.0))
     cfg = replace(cfg, **rollout_overrides)
-    rollout = Rollout(model, module.make_sampler(spacing), module.body.to(device), cfg)
+    rollout = Rollout(trained.network, trained.sampler(spacing), trained.body, cfg)
     rollout.checkpoint = checkpoint
     rollout.kind = kind
     return rollout

@@ -16,9 +16,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from primal.diffusion.sampler import DDPMSampler
-from primal.diffusion.schedule import NoiseSchedule
-from primal.models.baselines import DARTSampler, baseline_config, build_baseline
+from primal.models.registry import build_network, model_config
 from primal.motion.states import reframe_states
 from primal.train.losses import diffusion_losses
 from primal.train.module import MotorModule
@@ -28,8 +26,8 @@ class BaselineModule(MotorModule):
     """Shared parts: the config and network of ``model['kind']``, windows of history + future."""
 
     def build_model(self, model: dict) -> torch.nn.Module:
-        self.model_cfg = baseline_config(model)
-        return build_baseline(self.model_cfg)
+        self.model_cfg = model_config(model)
+        return build_network(self.model_cfg)  # raw states: the baselines never normalise
 
     @property
     def self_seeding(self) -> bool:
@@ -84,8 +82,3 @@ class DARTModule(BaselineModule):
         return {"loss": loss, "rec": rec["loss"], "simple": rec["simple"], "fk": rec["fk"], "fkv": rec["fkv"],
                 "kl": kl, "latent": latent, "latent_std": z0.std()}
 
-    def make_sampler(self, spacing: str = "trailing"):
-        return DARTSampler(DDPMSampler(NoiseSchedule(self.cfg.num_timesteps), spacing=spacing))
-
-
-BASELINE_MODULES: dict[str, type[BaselineModule]] = {"dip": DiPModule, "dart": DARTModule}

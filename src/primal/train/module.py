@@ -2,13 +2,13 @@
 
 :class:`MotorModule` trains PRIMAL's denoisers; the baselines of docs/models.md#baselines subclass it
 (:mod:`primal.train.baseline_modules`) and override the hooks ``build_model``, ``window_states``,
-``losses`` and ``make_sampler``. :func:`module_class` / :func:`load_module` pick the class from the
-model ``kind``, so a checkpoint of any of them loads through one call.
+``losses``. The class of a model ``kind`` comes from :mod:`primal.models.registry`, so a
+checkpoint of any of them loads through :func:`load_module`.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import lightning as L
 import torch
@@ -16,10 +16,10 @@ import torch
 from primal.body.models import make_body
 from primal.body.rotations import aa_to_mat
 from primal.data.dataset import canonical_batch
-from primal.diffusion.sampler import DDPMSampler
 from primal.diffusion.schedule import NoiseSchedule
-from primal.models.factory import DenoiserConfig, build_denoiser
-from primal.motion.normalization import StateNormalizer, normalizer_of
+from primal.models.checkpoint import read_checkpoint
+from primal.models.registry import build_network, make_sampler, training_module
+from primal.motion.normalization import normalizer_of
 from primal.motion.states import make_windows
 from primal.rollout.generator import Rollout, RolloutConfig
 from primal.train.ema import EMA
@@ -83,10 +83,8 @@ class MotorModule(L.LightningModule):
 
     # --- hooks the baselines override ----------------------------------------------------------
     def build_model(self, model: dict) -> torch.nn.Module:
-        net = build_denoiser(DenoiserConfig(**model))
-        if self.cfg.normalize:  # statistics filled by fit_normalizer before training, then saved with the weights
-            net.normalizer = StateNormalizer(net.dim_state)
-        return net
+        # with cfg.normalize, statistics are filled by fit_normalizer before training, then saved with the weights
+        return build_network(model, normalize=self.cfg.normalize)
 
     def fit_normalizer(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """Set the state statistics of the model and of its EMA copy (models that normalise)."""
@@ -128,7 +126,7 @@ class MotorModule(L.LightningModule):
 
     def make_sampler(self, spacing: str = "trailing"):
         """The sampler of this model's rollouts (DDPM over the training schedule)."""
-        return DDPMSampler(NoiseSchedule(self.cfg.num_timesteps), spacing=spacing)
+        return make_sampler(self.hparams["model"].get("kind", "incontext"), self.cfg.num_timesteps, spacing)
 
     # --- training ----------------------------------------------------------------------------------
     def on_train_batch_start(self, batch, batch_idx) -> None:
@@ -196,29 +194,10 @@ class MotorModule(L.LightningModule):
         return (self.ema.model if ema else self.model).eval()
 
 
-def module_class(kind: str) -> type[MotorModule]:
-    """The Lightning module that trains a model ``kind`` (PRIMAL's denoisers or a baseline)."""
-    from primal.models.baselines import BASELINE_KINDS
-
-    if kind in BASELINE_KINDS:
-        from primal.train.baseline_modules import BASELINE_MODULES
-
-        return BASELINE_MODULES[kind]
-    return MotorModule
-
-
 def load_module(path: str, map_location: str = "cpu") -> MotorModule:
-    """A trained module of the class its checkpoint's model ``kind`` names."""
-    hparams = torch.load(path, map_location="cpu", weights_only=False, mmap=True)["hyper_parameters"]
-    return module_class(hparams["model"].get("kind", "incontext")).load_from_checkpoint(path, map_location=map_location)
-
-
-def load_denoiser(path: str, ema: bool = True, map_location: str = "cpu") -> tuple[torch.nn.Module, dict]:
-    """A trained denoiser and its hyper-parameters from a Lightning checkpoint."""
-    module = load_module(path, map_location=map_location)
-    return module.denoiser(ema), dict(module.hparams)
-
-
-def module_config(model: DenoiserConfig, train: TrainConfig, body: dict) -> dict:
-    """Keyword arguments of :class:`MotorModule` from dataclasses."""
-    return {"model": asdict(model), "train": asdict(train), "body": body}
+    """A trained Lightning module (to resume or inspect training) of the class its checkpoint's kind
+    names; the checkpoint is read without unpickling first. Inference needs no Lightning module:
+    :func:`primal.models.checkpoint.load_trained`."""
+    hparams = read_checkpoint(path)["hyper_parameters"]
+    return training_module(hparams["model"].get("kind", "incontext")).load_from_checkpoint(
+        path, map_location=map_location, weights_only=True)

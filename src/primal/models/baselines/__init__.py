@@ -9,14 +9,12 @@ Both declare ``history`` (M), ``horizon`` (the states one rollout segment return
 ``includes_seed = False`` for :class:`primal.rollout.generator.Rollout`, which conditions them on
 the last ``history`` world frames in the canonical frame of the last one; training windows hold
 ``history + future`` canonical states in that same frame (``history + future + 1`` loaded frames).
-Lightning modules: :mod:`primal.train.baseline_modules`; configs: ``conf/model/{dip,dart}.yaml``.
+Registered in :mod:`primal.models.registry`; Lightning modules: :mod:`primal.train.baseline_modules`;
+configs: ``conf/model/{dip,dart}.yaml``.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
-
-from torch import nn
+from dataclasses import dataclass
 
 from primal.models.baselines.dart import DARTModel, DARTSampler, LatentDenoiser, PrimitiveVAE
 from primal.models.baselines.dip import DiPDenoiser
@@ -55,33 +53,4 @@ class DARTConfig:
     latent_weight: float = 1.0  # training only: weight of the latent diffusion loss
 
 
-CONFIGS: dict[str, type] = {"dip": DiPConfig, "dart": DARTConfig}
-BASELINE_KINDS = tuple(CONFIGS)
-TRAINING_KEYS = {"dart": ("kl_weight", "latent_weight")}  # objective settings, not network ones
-
-
-def baseline_config(cfg: Mapping):
-    """The config dataclass of a baseline from a mapping with its ``kind`` (unknown keys: error)."""
-    kind = cfg.get("kind")
-    if kind not in CONFIGS:
-        raise ValueError(f"unknown baseline kind {kind!r}; expected one of {sorted(CONFIGS)}")
-    cls = CONFIGS[kind]
-    known = {f.name for f in fields(cls)}
-    unknown = set(cfg) - known
-    if unknown:
-        raise ValueError(f"unknown {kind} config keys {sorted(unknown)}; expected {sorted(known)}")
-    return cls(**dict(cfg))
-
-
-def build_baseline(cfg: Mapping) -> nn.Module:
-    """The network of a baseline config (a mapping or a config dataclass)."""
-    cfg = cfg if isinstance(cfg, (DiPConfig, DARTConfig)) else baseline_config(cfg)
-    kwargs = asdict(cfg)
-    kind = kwargs.pop("kind")
-    for key in TRAINING_KEYS.get(kind, ()):
-        kwargs.pop(key)
-    return DiPDenoiser(**kwargs) if kind == "dip" else DARTModel(**kwargs)
-
-
-__all__ = ["BASELINE_KINDS", "DARTConfig", "DARTModel", "DARTSampler", "DiPConfig", "DiPDenoiser",
-           "LatentDenoiser", "PrimitiveVAE", "baseline_config", "build_baseline"]
+__all__ = ["DARTConfig", "DARTModel", "DARTSampler", "DiPConfig", "DiPDenoiser", "LatentDenoiser", "PrimitiveVAE"]
