@@ -214,7 +214,7 @@ stages:
         num_frames=240 num_steps=${demo.num_steps} goal.mode=${demo.mode} goal.w_move=${demo.w_move}
         goal.w_facing=${demo.w_facing}
         device=${device}
-        progress=false print_segments=false out=reports/generate/${key}.npz
+        progress=false print_segments=false tracking.enabled=true out=reports/generate/${key}.npz
       params: [device, demo]
       deps:
         - models/incontext_15f

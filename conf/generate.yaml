@@ -53,6 +53,11 @@ goal:                        # classifier-based guidance (docs/control.md); all 
   schedule: []               # [{frame, speed, direction | turn, facing}]: from `frame` on, these keys
                              # override the ones above (the last entry at or before a segment's start counts)
 
+tracking:                    # an MLflow run of this generation (the DVC stages generate@ turn it on)
+  enabled: false
+  uri: sqlite:///mlflow.db
+  experiment: primal
+
 out: outputs/generated.npz   # written atomically; a .json with the resolved config and timing next to it
 progress: true               # tqdm progress bar (stderr)
 print_segments: true         # one timing line per segment

@@ -19,6 +19,7 @@ from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
 from primal.data.loading import load_motion
 from primal.data.store import MotionStore
+from primal.eval.metrics import MetricConfig, ancr, asr
 from primal.io.export import read_joints, read_meta, write_amass_npz
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -149,7 +150,9 @@ def test_generate_from_test_split_round_trips(trained, body):
     assert motion["from_frame"] == 30 and "motion (sample 0, from frame 30)" in log
     np.testing.assert_allclose(motion["mean_velocity_xz_m_per_s"], v, rtol=1e-4, atol=1e-5)
     assert motion["lowest_joint_m"] == pytest.approx(float(out.joints[0, ..., 1].min()), abs=1e-6)
-    assert 0.0 <= motion["asr"] <= 1.0 and 0.0 <= motion["ancr"] <= 1.0
+    cfg = MetricConfig()
+    assert motion["asr"] == pytest.approx(float(asr(out.joints, cfg).values[0]), abs=1e-12)
+    assert motion["ancr"] == pytest.approx(float(ancr(out.joints, cfg).values[0]), abs=1e-12)
 
 
 @pytest.mark.slow

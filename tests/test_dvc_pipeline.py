@@ -14,6 +14,7 @@ import yaml
 
 from primal.body.models import MannequinBody
 from primal.data.loading import load_motion
+from primal.models.checkpoint import load_trained
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -47,15 +48,29 @@ def repo(tmp_path_factory) -> Path:
     return dst
 
 
+def mlflow_runs(db: Path) -> dict[str, str]:
+    """{run name: status} of the experiment ``primal`` in an MLflow sqlite store."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{db}")
+    exp = client.get_experiment_by_name("primal")
+    return {r.info.run_name: r.info.status for r in client.search_runs([exp.experiment_id], max_results=1000)}
+
+
 def test_dvc_repro_smoke_then_noop(repo):
     sh(["dvc", "repro"], repo, timeout=1800)
     report = yaml.safe_load((repo / "reports/data/data_report.json").read_text())
     assert report["accepted"] > 0 and report["frames"]["test"] > 0 and report["rejected_count"] == 0
     assert "synthetic" in report["data"] and report["root"] == "data/raw/synthetic"  # no machine-specific path
-    for variant in ("incontext_15f", "adaln_15f", "incontext_8f"):
-        assert (repo / f"models/{variant}/model.ckpt").exists()
-        assert (repo / f"reports/pretrain/{variant}/metrics.json").exists()
-    assert (repo / "mlflow.db").exists()
+    smoke_steps = yaml.safe_load((repo / "conf/profile/smoke.yaml").read_text())["train"]["max_steps"]
+    for variant in ("incontext_15f", "adaln_15f", "incontext_8f", "dip", "dart"):
+        trained = load_trained(repo / f"models/{variant}/model.ckpt")  # loads without Lightning or pickle
+        assert trained.hparams["train"]["max_steps"] == smoke_steps
+        metrics = json.loads((repo / f"reports/pretrain/{variant}/metrics.json").read_text())
+        assert metrics["steps"] == smoke_steps and np.isfinite(metrics["loss"])
+    runs = mlflow_runs(repo / "mlflow.db")  # every stage is a finished MLflow run
+    for stage in ("synthesize", "prepare", "pretrain/incontext_15f", "evaluate/realism", "generate", "tables"):
+        assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)
     study = json.loads((repo / "reports/studies/cbg_weights/cbg_weights.json").read_text())
     assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
                                                                  for w in (0.0, 50.0)}

@@ -51,10 +51,14 @@ def test_one_training_step(kind, horizon):
     torch.manual_seed(0)
     module = MotorModule({**TINY, "kind": kind, "horizon": horizon}, {"max_steps": 10}, BODY)
     opt = module.configure_optimizers()
-    loss = module.training_step(fake_batch(frames=horizon + 1), 0)
+    batch = fake_batch(frames=horizon + 1)
+    loss = module.training_step(batch, 0)
     loss.backward()
     opt.step()
-    assert torch.isfinite(loss)
+    opt.zero_grad()
+    with torch.no_grad():  # the same step seed: the same noise and timesteps, so the same objective
+        after = module.training_step(batch, 0)
+    assert torch.isfinite(loss) and after < loss
 
 
 def test_tiny_model_overfits_fixed_batch():

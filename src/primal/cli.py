@@ -137,6 +137,8 @@ class GenerateOutput:
     joints: torch.Tensor      # (B, F, 22, 3)
     betas: torch.Tensor       # (B, 16)
     timing: dict = field(default_factory=dict)
+    motion: list = field(default_factory=list)   # per sample: primal.eval.summary.motion_summary
+    report: Path | None = None                   # the .json report
 
 
 def _out_paths(out: str | Path, n: int) -> list[Path]:
@@ -156,7 +158,24 @@ def _check_int(cfg: Mapping, key: str, lo: int, hi: int | None = None) -> int:
 
 def generate(cfg: Mapping, out=None) -> GenerateOutput:
     """Run ``primal generate`` from a plain config mapping (see conf/generate.yaml); returns the
-    generated arrays, the written paths and the timing. ``out``: text stream for the report."""
+    generated arrays, the written paths and the timing. ``out``: text stream for the report.
+    With ``tracking.enabled`` the run is an MLflow run (config, timing, motion summary, report)."""
+    from primal.tracking import tracked_run
+
+    track = dict(cfg.get("tracking") or {})
+    exp = str(track.get("experiment") or "primal")
+    with tracked_run(str(track.get("uri") or "sqlite:///mlflow.db"), exp, f"{exp}/generate",
+                     params={k: v for k, v in cfg.items() if k not in ("control", "tracking")},
+                     tags={"primal.stage": "generate"}, enabled=bool(track.get("enabled", False))) as run:
+        result = _generate(cfg, out)
+        m0 = result.motion[0]
+        run.log_metrics({"x_real_time": result.timing["x_real_time"], "frames_per_s": result.timing["frames_per_s"],
+                         "speed_m_per_s": m0["mean_speed_m_per_s"], "asr": m0["asr"], "ancr": m0["ancr"]})
+        run.log_artifact(result.report)
+    return result
+
+
+def _generate(cfg: Mapping, out=None) -> GenerateOutput:
     from tqdm import tqdm
 
     from primal.body.skeleton import NUM_BETAS
@@ -266,11 +285,13 @@ def generate(cfg: Mapping, out=None) -> GenerateOutput:
     m0 = motion[0]
     say(f"motion (sample 0, from frame {m0['from_frame']}): {m0['mean_speed_m_per_s']:.2f} m/s towards "
         f"{m0['heading_deg']:.0f} deg, ASR {m0['asr']:.3f}, ANCR {m0['ancr']:.3f}")
-    report = {"config": {k: v for k, v in cfg.items() if k != "control"}, "impulse": impulse.name if impulse else None,
+    report = {"config": {k: v for k, v in cfg.items() if k not in ("control", "tracking")}, "impulse": impulse.name if impulse else None,
               "init_source": source, "outputs": [str(p) for p in paths], "timing": timing, "motion": motion}
-    write_json(paths[0].with_name(Path(cfg.get("out") or "generated.npz").stem + ".json"), report)
+    report_path = paths[0].with_name(Path(cfg.get("out") or "generated.npz").stem + ".json")
+    write_json(report_path, report)
     say(f"wrote {', '.join(str(p) for p in paths)}")
-    return GenerateOutput(paths=paths, transl=transl, rotations=rot, joints=joints, betas=betas, timing=timing)
+    return GenerateOutput(paths=paths, transl=transl, rotations=rot, joints=joints, betas=betas, timing=timing,
+                          motion=motion, report=report_path)
 
 
 # --- entry point -----------------------------------------------------------------------------

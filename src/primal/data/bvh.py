@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from primal.body.rotations import mat_to_aa
-from primal.body.skeleton import PARENTS
+from primal.body.skeleton import NUM_BETAS, PARENTS
+from primal.data.clip import Motion
 from primal.data.errors import MotionFileError
 
 FPS_RANGE = (1.0, 1000.0)
@@ -231,15 +232,12 @@ def skeleton_map(clip: BvhClip, path: str | Path) -> tuple[str, list[int]]:
                                       for k, m in missing.items()))
 
 
-def read_bvh(path: str | Path, body: Any, scale: float | None = None) -> "Motion":
+def read_bvh(path: str | Path, body: Any, scale: float | None = None) -> Motion:
     """BVH file -> Y-up SMPL-X ``Motion`` at the file's rate (module docstring for the retargeting).
 
     ``body``: a ``BodyModel`` (its rest joints at zero betas give the bone directions and the leg
     length); ``scale``: metres per BVH unit (None: from the leg length)."""
     import torch
-
-    from primal.body.skeleton import NUM_BETAS
-    from primal.data.readers import Motion
 
     if not hasattr(body, "rest_joints"):
         raise TypeError("read_bvh needs a BodyModel (rest_joints) to retarget onto")

@@ -8,15 +8,15 @@ Y-up already. Readers keep the source frame rate; ``primal.data.resample`` resam
 """
 from __future__ import annotations
 
-import dataclasses
 import zipfile
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, NoReturn
 
 import numpy as np
 
 from primal.body.skeleton import NUM_BETAS  # SMPL-H clips get this many zeros
+from primal.data.bvh import read_bvh
+from primal.data.clip import Motion
 from primal.data.coords import zup_to_yup
 from primal.data.errors import MotionFileError
 
@@ -27,34 +27,6 @@ FPS_RANGE = (1.0, 1000.0)  # a rate outside this is a broken file, not a camera
 POSES_WIDTH = {"smplx": 165, "smplh": 156}  # AMASS `poses` columns; root 0:3, body 3:66 in both
 
 PelvisFn = Callable[[np.ndarray], np.ndarray]  # betas (K,) -> P(beta) (3,)
-
-
-@dataclass
-class Motion:
-    """A body motion in the Y-up world (metres, axis-angle), float32 arrays."""
-
-    transl: np.ndarray       # (T, 3)
-    root_orient: np.ndarray  # (T, 3)
-    body_pose: np.ndarray    # (T, 21, 3) joints 1..21
-    betas: np.ndarray        # (K,) all the file's betas; the body model takes the first it uses
-    fps: float
-    gender: str = "neutral"
-    model_type: str = "smplx"
-    source: str = ""
-    source_fps: float = 0.0
-    notes: list[str] = field(default_factory=list)
-
-    @property
-    def num_frames(self) -> int:
-        return int(self.transl.shape[0])
-
-    @property
-    def duration(self) -> float:
-        """Seconds from the first to the last frame."""
-        return (self.num_frames - 1) / self.fps
-
-    def replace(self, **changes: Any) -> "Motion":
-        return dataclasses.replace(self, **changes)
 
 
 def as_pelvis_fn(body: Any) -> PelvisFn:
@@ -266,8 +238,6 @@ def read_motion(path: str | Path, body: Any) -> Motion:
     (a ``.bvh`` file needs the ``BodyModel``: it is retargeted onto it, :mod:`primal.data.bvh`).
     """
     if Path(path).suffix.lower() == ".bvh":
-        from primal.data.bvh import read_bvh
-
         return read_bvh(path, body)
     with _Archive(path) as ar:
         fmt = detect_format(ar.keys)

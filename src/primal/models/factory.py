@@ -7,34 +7,20 @@ parameters (the paper: 13.49 M and 17.56 M); see each module's docstring for the
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 from torch import nn
 
-from primal.motion.layout import LAYOUT
+from primal.models.config import DenoiserConfig
+from primal.models.registry import build_network, model_config
 
 DENOISER_KINDS = ("incontext", "adaln")  # PRIMAL's own denoisers (registered in primal.models.registry)
 PAPER_PARAMS = {"incontext": 13.49e6, "adaln": 17.56e6}
 
 
-@dataclass
-class DenoiserConfig:
-    kind: str = "incontext"  # 'incontext' | 'adaln'
-    dim_state: int = LAYOUT.dim  # 267
-    d_model: int = 256
-    depth: int = 10
-    heads: int = 8
-    ff: int = 2048
-    dropout: float = 0.1
-    horizon: int = 15  # N states per segment
-    num_timesteps: int = 50  # T
-
-
 def build_denoiser(cfg: DenoiserConfig | Mapping | None = None, **overrides) -> nn.Module:
     """One of PRIMAL's denoisers for ``cfg`` (a DenoiserConfig or a mapping of its fields), with
     keyword overrides; built through the model registry (:mod:`primal.models.registry`)."""
-    from primal.models.registry import build_network, model_config
-
     cfg = DenoiserConfig() if cfg is None else cfg
     if isinstance(cfg, Mapping):
         cfg = model_config({"kind": "incontext", **dict(cfg)})

@@ -106,7 +106,7 @@ def _register_builtin() -> None:
     _BUILTIN = True
     from primal.models.adaln import AdaLNDenoiser
     from primal.models.baselines import DARTConfig, DARTModel, DiPConfig, DiPDenoiser
-    from primal.models.factory import DenoiserConfig
+    from primal.models.config import DenoiserConfig
     from primal.models.incontext import InContextDenoiser
 
     for kind in (

@@ -11,12 +11,14 @@ class EMA(nn.Module):
     """Holds an averaged copy of ``model``; part of the owner's state dict, so it resumes exactly.
 
     Before ``start_step`` the copy tracks the weights exactly; afterwards each ``update`` does
-    ema <- decay * ema + (1 - decay) * param (buffers are copied).
+    ema <- decay * ema + (1 - decay) * param (buffers are copied). The copy is never run while
+    training (its train / eval mode follows the owner's, so Lightning sees no module left in eval
+    mode); sampling takes it through ``MotorModule.denoiser``, which puts it in eval mode.
     """
 
     def __init__(self, model: nn.Module, decay: float = 0.999, start_step: int = 0) -> None:
         super().__init__()
-        self.model = copy.deepcopy(model).eval().requires_grad_(False)
+        self.model = copy.deepcopy(model).requires_grad_(False)
         self.decay, self.start_step = decay, start_step
 
     @torch.no_grad()
