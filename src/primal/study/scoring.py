@@ -2,7 +2,7 @@
 
 An answer file (downloaded from the study page) is a JSON object::
 
-    {"format": "primal-study-answers/1", "page_version": "1", "participant": "p-3f9a",
+    {"format": "motion-study-answers/1", "page_version": "1", "participant": "p-3f9a",
      "manifest_sha256": "<sha256 of the set's manifest.json>",
      "answers": [{"pair": "pair007", "choice": "A", "response_ms": 5310}, ...]}
 
@@ -24,7 +24,7 @@ from typing import Any
 
 from primal.study.sets import KEY_FORMAT, LABELS, SET_FORMAT
 
-ANSWERS_FORMAT = "primal-study-answers/1"
+ANSWERS_FORMAT = "motion-study-answers/1"
 PAGE_VERSIONS = ("1",)           # page versions whose answers this scorer reads
 Z95 = 1.959963984540054          # the normal quantile of a two-sided 95 % interval
 

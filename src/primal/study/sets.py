@@ -30,8 +30,8 @@ from primal.data.readers import Motion
 from primal.io_utils import atomic_path, write_json
 
 PAGE_VERSION = "1"                      # the page's answer format; study.js states the same
-SET_FORMAT = "primal-study-set/1"
-KEY_FORMAT = "primal-study-key/1"
+SET_FORMAT = "motion-study-set/1"
+KEY_FORMAT = "motion-study-key/1"
 PAGE_DIR = Path(__file__).with_name("page")
 PAGE_FILES = ("index.html", "study.js", "study.css")
 LABELS = ("A", "B")
@@ -97,8 +97,8 @@ def copy_page(dest: str | Path) -> None:
 def manifest_script(manifest_bytes: bytes, checksum: str) -> str:
     """``manifest.js``: the manifest and its checksum as globals (``<script src>`` works from file://)."""
     return (f"// generated with manifest.json: the study page reads these two globals\n"
-            f"window.PRIMAL_STUDY_MANIFEST = {manifest_bytes.decode()};\n"
-            f"window.PRIMAL_STUDY_CHECKSUM = \"{checksum}\";\n")
+            f"window.STUDY_MANIFEST = {manifest_bytes.decode()};\n"
+            f"window.STUDY_CHECKSUM = \"{checksum}\";\n")
 
 
 def build_study_set(pairs: Sequence[StudyPair], out_dir: str | Path, key_path: str | Path, protocol: str,

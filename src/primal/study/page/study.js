@@ -1,13 +1,13 @@
 // The perceptual-study page (docs/study.md). Reads the set's manifest from manifest.js (globals
-// PRIMAL_STUDY_MANIFEST / PRIMAL_STUDY_CHECKSUM: fetch() of file:// is blocked), shows the pairs in
+// STUDY_MANIFEST / STUDY_CHECKSUM: fetch() of file:// is blocked), shows the pairs in
 // a random order, records the choice and the response time (ms from showing the pair to the
 // click), and offers the answers as a JSON download. No network access, no storage.
 (function () {
   "use strict";
   var PAGE_VERSION = "1";
-  var ANSWERS_FORMAT = "primal-study-answers/1";
-  var manifest = window.PRIMAL_STUDY_MANIFEST;
-  var checksum = window.PRIMAL_STUDY_CHECKSUM;
+  var ANSWERS_FORMAT = "motion-study-answers/1";
+  var manifest = window.STUDY_MANIFEST;
+  var checksum = window.STUDY_CHECKSUM;
   var $ = function (id) { return document.getElementById(id); };
 
   function randomHex(bytes) {
