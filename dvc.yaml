@@ -225,6 +225,46 @@ stages:
       metrics:
         - reports/generate/${key}.json: {cache: false}
 
+  videos:  # perceptual-study sets: InContext vs each baseline, side by side, blind (pipelines/videos.py, docs/study.md)
+    foreach: [realism, impulses]
+    do:
+      cmd: python pipelines/videos.py profile=${profile} device=${device} study.protocol=${item}
+      params: [profile, device]
+      deps:
+        - data/prepared
+        - models/incontext_15f
+        - models/dip
+        - models/dart
+        - reports/data/data_report.json
+        - pipelines/videos.py
+        - pipelines/evaluate.py
+        - src/primal/study
+        - src/primal/render
+        - src/primal/eval/protocols.py
+        - src/primal/rollout
+        - conf/study
+        - conf/eval/default.yaml
+        - conf/profile/${profile}.yaml
+        - conf/control/impulses.yaml
+      outs:
+        - reports/study/${item}
+        - reports/study/keys/${item}.json
+
+  study_score:  # the answers in ${study_answers} (none: "no answers") -> BPR per baseline (docs/study.md)
+    cmd: >-
+      primal study score ${study_answers} --set reports/study/realism --set reports/study/impulses
+      --out reports/study/bpr.json
+    params: [study_answers]
+    deps:
+      - ${study_answers}
+      - reports/study/realism
+      - reports/study/impulses
+      - reports/study/keys/realism.json
+      - reports/study/keys/impulses.json
+      - src/primal/study
+    metrics:
+      - reports/study/bpr.json: {cache: false}
+
   tables:
     cmd: python pipelines/tables.py profile=${profile}
     params: [profile]
@@ -233,6 +273,7 @@ stages:
       - reports/eval/impulses/metrics.json
       - reports/eval/cbg/metrics.json
       - reports/data/data_report.json
+      - reports/study/bpr.json
       - models/incontext_15f/config.yaml
       - models/adaln_15f/config.yaml
       - models/incontext_8f/config.yaml

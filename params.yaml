@@ -7,3 +7,4 @@ demo:                  # stages generate@{impulse,goal} (the README's `primal ge
   mode: projection     # goal guidance: projection (steers, reports/studies/cbg_long) | gradient (the release)
   w_move: 50.0         # full correction per segment (projection); the release weights (gradient)
   w_facing: 25.0
+study_answers: study/answers  # stage study_score: the folder of the study page's answer files (empty: no answers)

@@ -8,6 +8,7 @@ defaults:
   - train: default
   - sampler: ddpm
   - eval: default
+  - study: default
   - tracking: mlflow
   - profile: cpu
   - _self_

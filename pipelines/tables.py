@@ -2,7 +2,8 @@
 
     python pipelines/tables.py profile=cpu
 
-Reads ``reports/eval/{realism,impulses,cbg}/metrics.json`` and the data report; writes
+Reads ``reports/eval/{realism,impulses,cbg}/metrics.json``, the data report and the study's BPR
+(``reports/study/bpr.json`` from stage study_score, when it exists); writes
 ``reports/tables/{table1_realism,table2_impulses,cbg_control}.{md,csv,tex}`` (our numbers, the
 paper's in adjacent columns, the ground-truth row, a caption with profile / data / checkpoints /
 sampler steps and every departure of each model's training config, ``models/<name>/config.yaml``,
@@ -57,9 +58,13 @@ def main(cfg: DictConfig) -> None:
         raise ValueError(f"metric files come from different profiles {sorted(map(str, profiles))}: re-run evaluate")
     profile = profiles.pop() or cfg.profile_name
     deviations = model_deviations(list(cfg.eval.models), ROOT / cfg.eval.model_dir)
+    bpr_path = ROOT / cfg.study.score.out
+    bpr = json.loads(bpr_path.read_text()) if bpr_path.is_file() else None
+    bpr_reason = None if bpr else f"no study scored: {cfg.study.score.out} not found"
     with tracked(cfg, "tables", data=data) as run:
         paths = render_tables(metrics, ROOT / t.out_dir, data=data, profile=profile,
-                              ard_scale=float(cfg.eval.ard.report_scale), deviations=deviations)
+                              ard_scale=float(cfg.eval.ard.report_scale), deviations=deviations,
+                              bpr=bpr, bpr_reason=bpr_reason)
         for files in paths.values():
             for p in files.values():
                 run.log_artifact(p, "tables")

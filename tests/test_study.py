@@ -2,6 +2,7 @@
 page's files; every bad-answers case gives its one-line error and writes nothing; Wilson BPR."""
 from __future__ import annotations
 
+import io
 import json
 import math
 from pathlib import Path
@@ -187,3 +188,83 @@ def test_a_key_of_another_set_is_refused(study, tmp_path):
     with pytest.raises(AnswersError, match="not a study manifest"):
         load_set(tmp_path)
 
+
+
+def test_tables_show_bpr_when_answers_exist_else_a_dash_and_the_reason(study, tmp_path):
+    import pandas as pd
+    from test_tables import metric_files
+
+    from primal.report.tables import render_tables
+
+    set_dir, key = study
+    prefer_dart = lambda k: "A" if k["A"] == "dart" else "B" if k["B"] == "dart" else "A"  # noqa: E731
+    files = [_write(tmp_path / f"{p}.json", _answers(key, prefer_dart, p)) for p in ("p1", "p2", "p3")]
+    bpr = score_answers(files, [load_set(set_dir)])
+    metrics = metric_files()
+    render_tables(metrics, tmp_path / "with", data="embedded synthetic (not AMASS)", profile="cpu", bpr=bpr)
+    render_tables(metrics, tmp_path / "without", data="embedded synthetic (not AMASS)", profile="cpu",
+                  bpr_reason="no study scored: reports/study/bpr.json not found")
+
+    def table(d, name="table2_impulses"):
+        text = (tmp_path / d / f"{name}.csv").read_text()
+        return pd.read_csv(io.StringIO(text), comment="#").set_index("Model"), (tmp_path / d / f"{name}.md").read_text()
+
+    with_t, with_md = table("with")
+    assert with_t.loc["DART-style", "BPR % (ours)"] == pytest.approx(100.0)  # every answer preferred it
+    assert pd.isna(with_t.loc["InContext", "BPR % (ours)"]) and pd.isna(with_t.loc["InContext-8f", "BPR % (ours)"])
+    lo, _ = wilson_interval(15, 15)
+    assert "3 participants, 30 answers; 95 % Wilson intervals: DiP-style [" in with_md
+    assert f"DART-style [{100 * lo:.1f}, 100.0] % (15/15)" in with_md
+    without_t, without_md = table("without")
+    assert without_t["BPR % (ours)"].isna().all()
+    assert "— (no study scored: reports/study/bpr.json not found;" in without_md
+    # the other columns are the same with and without the study
+    pd.testing.assert_frame_equal(with_t.drop(columns="BPR % (ours)"), without_t.drop(columns="BPR % (ours)"))
+    t1, md1 = table("with", "table1_realism")  # the study scored impulses only
+    assert t1["BPR % (ours)"].isna().all() and "no realism study set was scored" in md1
+
+
+def test_videos_pipeline_smoke_with_tiny_models(tmp_path, monkeypatch):
+    """pipelines/videos.py on a tiny smoke checkpoint (standing in for ours and both baselines) with
+    the fake renderer; then the scoring of an empty answers folder and of one participant."""
+    import shutil
+
+    from fakes import fake_workspace, run_pipeline, smoke_checkpoint
+
+    ws = fake_workspace(tmp_path, json.dumps({"data": "embedded synthetic (not AMASS)"}))
+    ckpt = smoke_checkpoint(ws, "tiny", 2)
+    for name in ("incontext_15f", "dip", "dart"):
+        (ws / "models" / name).mkdir(parents=True)
+        shutil.copyfile(ckpt, ws / "models" / name / "model.ckpt")
+    tests = Path(__file__).resolve().parent
+    monkeypatch.setenv("PYTHONPATH", f"{tests}:{tests.parent / 'src'}")
+    common = ["profile=smoke", f"data.store_dir={ws}/store", f"data.report_dir={ws}/reports", f"eval.model_dir={ws}/models",
+              f"study.out_dir={ws}/study", f"study.key_dir={ws}/study/keys", "study.renderer=study_fakes:write_pair_video",
+              f"tracking.uri=sqlite:///{ws}/mlflow.db"]
+    for protocol in ("realism", "impulses"):
+        out = run_pipeline("videos.py", *common, f"study.protocol={protocol}", f"hydra.run.dir={ws}/hydra/{protocol}")
+        assert f"study set {protocol}:" in out
+    realism, impulses = (json.loads((ws / "study" / p / "manifest.json").read_text()) for p in ("realism", "impulses"))
+    # smoke: 2 states per baseline (of the protocol's 2 SFU states), 1 per impulse (2 impulses) and baseline
+    assert len(realism["pairs"]) == 2 * 2 and realism["info"]["num_frames"] == 12
+    assert len(impulses["pairs"]) == 2 * 2 * 1 and {p["condition"]["impulse"] for p in impulses["pairs"]} == {
+        "left_kick", "run_forward"}
+    key = json.loads((ws / "study" / "keys" / "realism.json").read_text())
+    assert key["baselines"] == ["dip", "dart"] and set(key["models"]) == {"incontext_15f", "dip", "dart"}
+    for p in realism["pairs"]:
+        assert p["num_frames"] == 12 and (ws / "study" / "realism" / p["video"]).stat().st_size > 0
+    for f in (ws / "study" / "realism").iterdir():
+        text = f.read_bytes().decode("latin-1").lower()
+        assert not any(n in text for n in ("incontext", "dip", "dart")), f.name
+    answers = tmp_path / "answers"
+    answers.mkdir()
+    bpr = tmp_path / "bpr.json"
+    sets = ["--set", str(ws / "study" / "realism"), "--set", str(ws / "study" / "impulses")]
+    assert study_main(["score", str(answers), *sets, "--out", str(bpr)]) == 0
+    scores = json.loads(bpr.read_text())
+    assert scores["realism"]["reason"] == "no answers" and scores["impulses"]["answers"] == 0
+    _write(answers / "p1.json", _answers(json.loads((ws / "study" / "keys" / "impulses.json").read_text()),
+                                         lambda k: "A" if k["A"] == k["baseline"] else "B"))
+    assert study_main(["score", str(answers), *sets, "--out", str(bpr)]) == 0
+    scores = json.loads(bpr.read_text())
+    assert scores["impulses"]["baselines"]["dip"]["bpr"] == 1.0 and scores["realism"]["answers"] == 0

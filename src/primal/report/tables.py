@@ -232,9 +232,10 @@ def deviations_text(per_model: Mapping[str, Sequence[str]]) -> str:
 
 
 def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
-            deviations: Mapping[str, Sequence[str]] | None = None) -> str:
+            deviations: Mapping[str, Sequence[str]] | None = None, extra: Sequence[str] = ()) -> str:
     """Profile, data, checkpoints, sampler steps, counts, lengths, seed, ARD unit, and (given the
-    per-model lists of :func:`setting_deviations`) every departure from the paper's setting."""
+    per-model lists of :func:`setting_deviations`) every departure from the paper's setting;
+    ``extra``: further parts (the study's BPR)."""
     models = ordered(m)
     steps = ", ".join(f"{label(k)} {v.get('num_steps')}" for k, v in models.items())
     ckpts = ", ".join(f"{label(k)}: {v.get('checkpoint')}" for k, v in models.items())
@@ -276,6 +277,7 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
     gt_frames = (m.get("ground_truth") or {}).get("num_frames", m.get("num_frames", "?"))
     parts.append(f"paper numbers: docs/evaluation.md (paper Tab. 1/2); ground truth: the same metrics on the first {gt_frames} "
                  f"frames of the same test chunks (their own betas; real only when the data are)")
+    parts += list(extra)
     return "; ".join(parts) + "."
 
 
@@ -308,33 +310,53 @@ def _ard(v: Any, scale: float) -> Any:
     return None if v is None else float(v) * scale
 
 
+def bpr_caption(study: Mapping[str, Any] | None, reason: str | None = None) -> str:
+    """The caption part of the BPR (ours) column: counts and 95 % Wilson intervals, or why it is empty."""
+    what = "BPR (ours): share of the blind side-by-side answers that prefer the baseline over InContext (docs/study.md)"
+    if not study or not study.get("answers"):
+        why = (study or {}).get("reason") or reason or "no study scored"
+        return f"{what}: — ({why}; put the study page's answer files in study/answers and run `dvc repro study_score tables`)"
+    cis = []
+    for name, b in study.get("baselines", {}).items():
+        lo, hi = b.get("ci95") or (None, None)
+        if b.get("bpr") is not None:
+            cis.append(f"{label(name)} [{100 * lo:.1f}, {100 * hi:.1f}] % ({b['prefer_baseline']}/{b['answers']})")
+    return (f"{what}: {study.get('participants')} participants, {study.get('answers')} answers; 95 % Wilson "
+            f"intervals: {', '.join(cis) or 'none'}")
+
+
 def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
-                  ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None) -> Table:
-    """Tab. 1 (protocol='realism') or Tab. 2 (protocol='impulses')."""
+                  ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None,
+                  study: Mapping[str, Any] | None = None, study_reason: str | None = None) -> Table:
+    """Tab. 1 (protocol='realism') or Tab. 2 (protocol='impulses'); ``study``: this protocol's entry of
+    ``reports/study/bpr.json`` (:func:`primal.study.scoring.score_answers`), ``study_reason``: why there is none."""
+    from primal.study.scoring import bpr_percent
+
     paper = PAPER_NUMBERS.get(protocol, {})
     cols = ["Model", "ASR ↓", "ASR (paper)", "ANCR ↑", "ANCR (paper)", "ARD ×1e-3 ↓ (ours)",
-            "ARD ×1e-3 (paper, NRDF)", "BPR % (paper)", "ASR (GMD var.) ↓", "N"]
-    fmts = ["", ".3f", ".3f", ".3f", ".3f", ".3f", ".3f", ".2f", ".3f", "d"]
+            "ARD ×1e-3 (paper, NRDF)", "BPR % (ours)", "BPR % (paper)", "ASR (GMD var.) ↓", "N"]
+    fmts = ["", ".3f", ".3f", ".3f", ".3f", ".3f", ".3f", ".2f", ".2f", ".3f", "d"]
     rows = []
     for name, s in ordered(m).items():
         p = paper.get(name, {})
         rows.append([label(name), s.get("asr"), p.get("asr"), s.get("ancr"), p.get("ancr"),
-                     _ard(s.get("ard"), ard_scale), p.get("ard"), p.get("bpr"), s.get("asr_gmd"),
-                     s.get("num_sequences")])
+                     _ard(s.get("ard"), ard_scale), p.get("ard"), bpr_percent(study, name), p.get("bpr"),
+                     s.get("asr_gmd"), s.get("num_sequences")])
     for name in m.get("skipped", {}):
         p = paper.get(name, {})
         if p:
             rows.append([f"{label(name)} (not evaluated)", None, p.get("asr"), None, p.get("ancr"), None,
-                         p.get("ard"), p.get("bpr"), None, None])
+                         p.get("ard"), None, p.get("bpr"), None, None])
     if protocol == "realism":
         for p in PAPER_NUMBERS["realism_off_the_shelf"].values():
-            rows.append([f"{p['label']} (paper only)", None, p["asr"], None, p["ancr"], None, p["ard"], p["bpr"],
+            rows.append([f"{p['label']} (paper only)", None, p["asr"], None, p["ancr"], None, p["ard"], None, p["bpr"],
                          None, None])
     g = m.get("ground_truth", {})
     rows.append([gt_label(data), g.get("asr"), None, g.get("ancr"), None, _ard(g.get("ard"), ard_scale), None, None,
-                 g.get("asr_gmd"), g.get("num_sequences")])
+                 None, g.get("asr_gmd"), g.get("num_sequences")])
     return Table(TABLE_NAMES[protocol], TITLES[protocol], cols, rows, fmts,
-                 caption(protocol, m, data, profile, deviations), notes(m, data, profile))
+                 caption(protocol, m, data, profile, deviations, [bpr_caption(study, study_reason)]),
+                 notes(m, data, profile))
 
 
 def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
@@ -371,9 +393,10 @@ def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None
 
 
 def build_table(protocol: str, m: Mapping[str, Any], data: str | None = None, profile: str | None = None,
-                ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None) -> Table:
+                ard_scale: float = 1000.0, deviations: Mapping[str, Sequence[str]] | None = None,
+                study: Mapping[str, Any] | None = None, study_reason: str | None = None) -> Table:
     if protocol in ("realism", "impulses"):
-        return realism_table(protocol, m, data, profile, ard_scale, deviations)
+        return realism_table(protocol, m, data, profile, ard_scale, deviations, study, study_reason)
     if protocol == "cbg":
         return cbg_table(m, data, profile, ard_scale, deviations)
     raise ValueError(f"unknown protocol {protocol!r}")
@@ -381,15 +404,18 @@ def build_table(protocol: str, m: Mapping[str, Any], data: str | None = None, pr
 
 def render_tables(metrics: Mapping[str, Mapping[str, Any]], out_dir: str | Path, data: str | None = None,
                   profile: str | None = None, ard_scale: float = 1000.0,
-                  deviations: Mapping[str, Sequence[str]] | None = None) -> dict[str, dict[str, Path]]:
+                  deviations: Mapping[str, Sequence[str]] | None = None, bpr: Mapping[str, Any] | None = None,
+                  bpr_reason: str | None = None) -> dict[str, dict[str, Path]]:
     """Write ``<out_dir>/<table>.{md,csv,tex}`` for every protocol in ``metrics`` and the bar figures
     ``<out_dir>/figures/<table>_bars.png``; returns {protocol: {ext: path}}. ``deviations``: per
-    model, its departures from the paper's training setting (:func:`setting_deviations`)."""
+    model, its departures from the paper's training setting (:func:`setting_deviations`). ``bpr``:
+    the study's scores per protocol (``reports/study/bpr.json``), or None with ``bpr_reason``."""
     out = {}
     for protocol, m in metrics.items():
         names = set(ordered(m)) | set(m.get("diverged", {})) | set(m.get("unguided", {}))
         t = build_table(protocol, m, data, profile, ard_scale,
-                        None if deviations is None else {k: v for k, v in deviations.items() if k in names})
+                        None if deviations is None else {k: v for k, v in deviations.items() if k in names},
+                        (bpr or {}).get(protocol), bpr_reason if bpr is None else f"no {protocol} study set was scored")
         out[protocol] = t.write(out_dir)
         png = Path(out_dir) / "figures" / f"{t.name}_bars.png"
         plot_paper_bars(protocol, m, png, f"{t.title} — {profile or m.get('profile')} profile, {data or m.get('data')}")

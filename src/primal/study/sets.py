@@ -103,12 +103,14 @@ def manifest_script(manifest_bytes: bytes, checksum: str) -> str:
 
 def build_study_set(pairs: Sequence[StudyPair], out_dir: str | Path, key_path: str | Path, protocol: str,
                     ours: str, seed: int = 0, render_pair: PairRenderer | None = None, settings: Any = None,
-                    info: Mapping[str, Any] | None = None, progress: bool = True) -> dict[str, Any]:
+                    info: Mapping[str, Any] | None = None, key_info: Mapping[str, Any] | None = None,
+                    progress: bool = True) -> dict[str, Any]:
     """Render ``pairs`` into the set folder ``out_dir`` and write the key to ``key_path``.
 
     ``render_pair(left, right, out_path, settings, labels=("A", "B"), progress=...)`` writes one
     side-by-side MP4 (default: :func:`primal.render.render_pair`). ``info``: JSON-ready facts for
-    the manifest (profile, data, ...; must not name the methods). Nothing is written unless every
+    the manifest (profile, data, ...; must not name the methods); ``key_info``: facts for the key
+    only (checkpoints, sampler steps). Nothing is written unless every
     video renders: the set folder is swapped in at once. Returns the key."""
     if not pairs:
         raise ValueError(f"{out_dir}: a study set needs at least one pair")
@@ -143,7 +145,8 @@ def build_study_set(pairs: Sequence[StudyPair], out_dir: str | Path, key_path: s
         (tmp / "manifest.js").write_text(manifest_script(data, checksum))
         copy_page(tmp)
         key = {"format": KEY_FORMAT, "protocol": protocol, "manifest_sha256": checksum, "ours": ours,
-               "baselines": list(dict.fromkeys(p.baseline for p in pairs)), "seed": int(seed), "pairs": key_pairs}
+               "baselines": list(dict.fromkeys(p.baseline for p in pairs)),
+               "seed": int(seed), **dict(key_info or {}), "pairs": key_pairs}
         write_json(key_path, key)   # a key whose checksum is not the set's is refused by the scoring
     return key
 
