@@ -46,6 +46,9 @@ def renderer(cfg: DictConfig, size: DictConfig):
     ``RenderSettings`` when it has one)."""
     module, _, func = str(cfg.study.renderer).partition(":")
     mod = importlib.import_module(module)
+    if not callable(getattr(mod, func, None)):
+        raise ImportError(f"study.renderer={cfg.study.renderer}: {module} has no function {func!r} "
+                          f"(install the renderer: pip install -e '.[render]')")
     values = {"width": int(size.render.width), "height": int(size.render.height),
               **{k: v for k, v in OmegaConf.to_container(cfg.study.render, resolve=True).items()}}
     make = getattr(mod, "RenderSettings", None)

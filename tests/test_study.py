@@ -79,7 +79,9 @@ def test_no_method_name_in_the_pages_files(study):
     assert {p.name for p in set_dir.iterdir()} == {p.name for p in files}  # nothing else in the set
     for f in files:
         text = f.read_bytes().decode("latin-1").lower()
-        for name in names:
+        # in compressed video a 3-4 letter name can occur by chance (e.g. "Dip" in an H.264 stream):
+        # there only names of 5+ letters are looked for (metadata would hold whole names)
+        for name in names if f.suffix != ".mp4" else [n for n in names if len(n) >= 5]:
             assert name.lower() not in text, (f.name, name)
     page = (set_dir / "index.html").read_text()
     assert "manifest.js" in page and "key" not in page.lower()
@@ -255,7 +257,7 @@ def test_videos_pipeline_smoke_with_tiny_models(tmp_path, monkeypatch):
         assert p["num_frames"] == 12 and (ws / "study" / "realism" / p["video"]).stat().st_size > 0
     for f in (ws / "study" / "realism").iterdir():
         text = f.read_bytes().decode("latin-1").lower()
-        assert not any(n in text for n in ("incontext", "dip", "dart")), f.name
+        assert not any(n in text for n in ("incontext", *(("dip", "dart") if f.suffix != ".mp4" else ()))), f.name
     answers = tmp_path / "answers"
     answers.mkdir()
     bpr = tmp_path / "bpr.json"
@@ -268,3 +270,33 @@ def test_videos_pipeline_smoke_with_tiny_models(tmp_path, monkeypatch):
     assert study_main(["score", str(answers), *sets, "--out", str(bpr)]) == 0
     scores = json.loads(bpr.read_text())
     assert scores["impulses"]["baselines"]["dip"]["bpr"] == 1.0 and scores["realism"]["answers"] == 0
+
+
+def test_a_tiny_set_with_the_real_renderer(tmp_path):
+    """The pair renderer of primal.render (the renderer's own tests check its pictures): a real set."""
+    render = pytest.importorskip("primal.render", reason="primal.render (the renderer) is not installed here")
+    if not hasattr(render, "render_pair"):
+        pytest.skip("primal.render has no render_pair yet (the renderer is not in this checkout)")
+    import imageio_ffmpeg
+
+    from fakes import smooth_motion
+    from primal.data.readers import Motion
+
+    def motion(seed):
+        transl, pose, betas = smooth_motion(8, seed)
+        return Motion(transl=transl, root_orient=pose[:, 0], body_pose=pose[:, 1:], betas=betas, fps=30.0)
+
+    pairs = [StudyPair(b, motion(1), motion(2 + j), {"subset": "SFU", "sequence": "s", "start": 0}, 0)
+             for j, b in enumerate(("dip", "dart"))]
+    settings = render.RenderSettings(width=160, height=96)
+    key = build_study_set(pairs, tmp_path / "realism", tmp_path / "keys" / "realism.json", "realism", "incontext_15f",
+                          render_pair=render.render_pair, settings=settings, progress=False)
+    manifest = json.loads((tmp_path / "realism" / "manifest.json").read_text())
+    assert manifest["video"]["width"] == 160 and len(manifest["pairs"]) == 2
+    for p in manifest["pairs"]:
+        video = tmp_path / "realism" / p["video"]
+        assert sha256_file(video) == p["sha256"]
+        frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
+        assert frames == 8
+        text = video.read_bytes().decode("latin-1").lower()  # 5+ letters: see test_no_method_name_in_the_pages_files
+        assert not any(n in text for n in (key["ours"], "incontext", "baseline")), p["video"]

@@ -3,7 +3,6 @@ every answer by clicking, downloads the answers, and `primal study score` turns 
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from pathlib import Path
 
@@ -16,7 +15,6 @@ from primal.study.sets import StudyPair, build_study_set
 CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 pytestmark = pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()),
                                 reason="Debian's chromium and chromedriver are not installed (/usr/bin/chromium)")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _driver(download_dir: Path, width: int = 1100, height: int = 900):
@@ -107,10 +105,10 @@ def test_page_plays_takes_every_answer_and_downloads_scoreable_answers(study_set
 
 
 def test_page_works_over_http_server_and_screenshot(study_set, tmp_path):
-    """Served by `python -m http.server --bind 127.0.0.1`; the screenshot is reports/study/page.png's source."""
+    """Served by `python -m http.server --bind 127.0.0.1`; a screenshot of a pair (as reports/study/page.png)."""
+    import socket
     import subprocess
     import sys
-    import socket
 
     set_dir, _ = study_set
     with socket.socket() as s:
@@ -134,10 +132,7 @@ def test_page_works_over_http_server_and_screenshot(study_set, tmp_path):
         assert driver.find_element(By.ID, "progress-text").text == "Pair 1 of 6"
         shot = tmp_path / "page.png"
         driver.save_screenshot(str(shot))
-        assert shot.stat().st_size > 1000
-        target = ROOT / "reports" / "study" / "page.png"
-        if target.parent.is_dir() and __import__("os").environ.get("PRIMAL_UPDATE_SCREENSHOT"):
-            shutil.copyfile(shot, target)
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 1000
     finally:
         driver.quit()
         server.terminate()

@@ -48,7 +48,8 @@ def rollout_motions(model: EvalModel, states: InitialStates, index: np.ndarray, 
     rot = torch.cat([r for _, r in rec.results])
     aa = (mat_to_aa(rot) if rot.shape[-2:] == (3, 3) else rot).numpy().astype(np.float32)
     return [Motion(transl=transl[i].astype(np.float32), root_orient=aa[i, :, 0], body_pose=aa[i, :, 1:],
-                   betas=betas[int(r)].numpy().astype(np.float32), fps=FPS, source=f"{model.name} (study rollout)")
+                   betas=betas[int(r)].numpy().astype(np.float32), fps=FPS,
+                   source="study rollout")   # no model name: a renderer may write it into the video
             for i, r in enumerate(index)]
 
 
