@@ -174,6 +174,11 @@ def test_each_bad_answers_case_gives_its_error_and_writes_nothing(study, tmp_pat
     dup = _write(tmp_path / "dup.json", good)
     with pytest.raises(AnswersError, match=f"participant 'p1' already answered this set in {ok}"):
         score_answers([ok, dup], [load_set(set_dir)])
+    with pytest.raises(AnswersError, match="the same answer file is given twice"):
+        score_answers([ok, ok], [load_set(set_dir)])
+    stale = _write(tmp_path / "stale.json", dict(good, manifest_sha256="1" * 64, protocol="impulses"))
+    with pytest.raises(AnswersError, match="the impulses set was re-rendered since these answers were collected"):
+        score_answers([stale], [load_set(set_dir)])
     missing = tmp_path / "missing.json"
     with pytest.raises(AnswersError, match="cannot read the answer file"):
         score_answers([missing], [load_set(set_dir)])
@@ -262,7 +267,9 @@ def test_videos_pipeline_smoke_with_tiny_models(tmp_path, monkeypatch):
     answers.mkdir()
     bpr = tmp_path / "bpr.json"
     sets = ["--set", str(ws / "study" / "realism"), "--set", str(ws / "study" / "impulses")]
-    assert study_main(["score", str(answers), *sets, "--out", str(bpr)]) == 0
+    from primal.cli import main as primal_main
+
+    assert primal_main(["study", "score", str(answers), *sets, "--out", str(bpr)]) == 0  # `primal study score`
     scores = json.loads(bpr.read_text())
     assert scores["realism"]["reason"] == "no answers" and scores["impulses"]["answers"] == 0
     _write(answers / "p1.json", _answers(json.loads((ws / "study" / "keys" / "impulses.json").read_text()),

@@ -100,6 +100,7 @@ class AnswerFile:
     checksum: str
     page_version: str
     answers: list[dict[str, Any]]
+    protocol: str | None = None     # as the page wrote it (only for messages)
 
 
 def read_answers(path: str | Path) -> AnswerFile:
@@ -136,7 +137,8 @@ def read_answers(path: str | Path) -> AnswerFile:
         if a["pair"] in seen:
             bad(f"pair {a['pair']} is answered twice")
         seen.add(a["pair"])
-    return AnswerFile(path, pid.strip(), checksum, str(version), answers)
+    protocol = obj.get("protocol")
+    return AnswerFile(path, pid.strip(), checksum, str(version), answers, protocol if isinstance(protocol, str) else None)
 
 
 def answer_paths(items: Iterable[str | Path]) -> list[Path]:
@@ -156,12 +158,19 @@ def score_answers(paths: Sequence[str | Path], sets: Sequence[StudySet]) -> dict
     known = ", ".join(f"{s.protocol} {s.checksum[:12]}" for s in sets) or "none"
     files: list[tuple[AnswerFile, StudySet]] = []
     participants: dict[tuple[str, str], Path] = {}
+    given: set[Path] = set()
     for path in paths:
+        if Path(path).resolve() in given:
+            raise AnswersError(f"{path}: the same answer file is given twice")
+        given.add(Path(path).resolve())
         f = read_answers(path)
         s = by_checksum.get(f.checksum)
         if s is None:
+            same = [t for t in sets if t.protocol == f.protocol]
+            hint = (f"; the {f.protocol} set was re-rendered since these answers were collected: score them "
+                    f"against that version, or move them out of the answers folder" if same else "")
             raise AnswersError(f"{f.path}: answers for another study set (manifest sha256 {f.checksum[:12]}; "
-                               f"the sets given: {known})")
+                               f"the sets given: {known}){hint}")
         unknown = [a["pair"] for a in f.answers if a["pair"] not in s.pair_ids]
         if unknown:
             raise AnswersError(f"{f.path}: pair {unknown[0]} is not in the {s.protocol} set {s.root}")
