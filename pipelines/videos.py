@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT
+from common import ROOT, tracked
 
 import torch  # noqa: E402
 
@@ -80,18 +80,22 @@ def main(cfg: DictConfig) -> None:
     count = int(size[protocol].pairs_per_baseline if protocol == "realism" else size[protocol].pairs_per_impulse)
     render, render_settings = renderer(cfg, size)
 
-    t0 = time.perf_counter()
-    pairs = study_pairs(models[0], models[1:], states, settings, count, num_frames, impulses)
-    t1 = time.perf_counter()
     info = {"profile": cfg.profile_name, "data": data_label(ROOT / e.data_report), "num_frames": num_frames,
             "initial_states": {"subsets": dict(settings.subsets), "chunk_frames": settings.chunk,
                                "selection": settings.selection},
             **({"impulses": list(settings.impulse_names)} if protocol == "impulses" else {})}
-    key = build_study_set(pairs, ROOT / s.out_dir / protocol, ROOT / s.key_dir / f"{protocol}.json", protocol,
-                          str(s.ours), int(s.seed), render, render_settings, info,
-                          {"models": {m.name: {"checkpoint": _relative(m.checkpoint), "num_steps": m.num_steps}
-                                      for m in models}})
-    t2 = time.perf_counter()
+    with tracked(cfg, f"videos/{protocol}", protocol=protocol) as run:
+        t0 = time.perf_counter()
+        pairs = study_pairs(models[0], models[1:], states, settings, count, num_frames, impulses)
+        t1 = time.perf_counter()
+        key = build_study_set(pairs, ROOT / s.out_dir / protocol, ROOT / s.key_dir / f"{protocol}.json", protocol,
+                              str(s.ours), int(s.seed), render, render_settings, info,
+                              {"models": {m.name: {"checkpoint": _relative(m.checkpoint), "num_steps": m.num_steps}
+                                          for m in models}})
+        t2 = time.perf_counter()
+        run.log_metrics({"pairs": len(pairs), "rollout_s": t1 - t0, "render_s": t2 - t1,
+                         "pair_frames_per_s": len(pairs) * num_frames / max(t2 - t1, 1e-9)})
+        run.set_tags({"manifest_sha256": key["manifest_sha256"]})
     print(f"study set {protocol}: {len(pairs)} pairs of {num_frames} frames ({len(baselines)} baselines) in "
           f"{s.out_dir}/{protocol}/ (key {s.key_dir}/{protocol}.json, manifest sha256 {key['manifest_sha256'][:12]}); "
           f"rollouts {t1 - t0:.1f} s, rendering {t2 - t1:.1f} s ({len(pairs) * num_frames / max(t2 - t1, 1e-9):.1f} "

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from primal.data.readers import Motion
 from primal.io_utils import atomic_path, write_json
@@ -119,11 +120,7 @@ def build_study_set(pairs: Sequence[StudyPair], out_dir: str | Path, key_path: s
     ids = pair_ids(len(pairs), seed)
     order = sorted(range(len(pairs)), key=lambda i: ids[i])
     entries, key_pairs = [], {}
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        tqdm = None
-    it = tqdm(order, desc=f"study set {protocol}", unit="pair") if progress and tqdm else order
+    it = tqdm(order, desc=f"study set {protocol}", unit="pair", disable=not progress)
     with atomic_path(out_dir) as tmp:
         tmp.mkdir()
         for i in it:
