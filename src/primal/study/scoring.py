@@ -78,7 +78,8 @@ def load_set(set_dir: str | Path, key_path: str | Path | None = None) -> StudySe
     root = Path(set_dir)
     mpath = root / "manifest.json"
     data, manifest = _read_json(mpath, "the study manifest")
-    if not isinstance(manifest, dict) or manifest.get("format") != SET_FORMAT or not isinstance(manifest.get("pairs"), list):
+    if (not isinstance(manifest, dict) or manifest.get("format") != SET_FORMAT
+            or not isinstance(manifest.get("pairs"), list)):
         raise AnswersError(f"{mpath}: not a study manifest (format {SET_FORMAT!r} with a list of pairs expected)")
     checksum = hashlib.sha256(data).hexdigest()
     kpath = Path(key_path) if key_path else root.parent / "keys" / f"{manifest.get('protocol')}.json"
@@ -138,7 +139,8 @@ def read_answers(path: str | Path) -> AnswerFile:
             bad(f"pair {a['pair']} is answered twice")
         seen.add(a["pair"])
     protocol = obj.get("protocol")
-    return AnswerFile(path, pid.strip(), checksum, str(version), answers, protocol if isinstance(protocol, str) else None)
+    return AnswerFile(path, pid.strip(), checksum, str(version), answers,
+                      protocol if isinstance(protocol, str) else None)
 
 
 def answer_paths(items: Iterable[str | Path]) -> list[Path]:
@@ -199,7 +201,8 @@ def _summary(s: StudySet, files: Sequence[AnswerFile]) -> dict[str, Any]:
         n, k = c["answers"], c["prefer_baseline"]
         lo, hi = wilson_interval(k, n)
         baselines[b] = {"bpr": k / n if n else None, "ci95": [lo, hi], "prefer_baseline": k, "answers": n,
-                        "participants": len(c["participants"]), "pairs": sum(v["baseline"] == b for v in key["pairs"].values())}
+                        "participants": len(c["participants"]),
+                        "pairs": sum(v["baseline"] == b for v in key["pairs"].values())}
     times.sort()
     return {"set": str(s.root), "manifest_sha256": s.checksum, "ours": key.get("ours"),
             "participants": len(files), "answers": sum(len(f.answers) for f in files),
