@@ -88,6 +88,17 @@ def test_no_method_name_in_the_pages_files(study):
     assert "http://" not in page and "https://" not in page  # no CDN, no network
 
 
+def test_page_and_scorer_agree_on_versions_and_formats():
+    from primal.study.scoring import ANSWERS_FORMAT, PAGE_VERSIONS
+    from primal.study.sets import PAGE_DIR, PAGE_VERSION
+
+    js = (PAGE_DIR / "study.js").read_text()
+    assert f'var PAGE_VERSION = "{PAGE_VERSION}";' in js and PAGE_VERSION in PAGE_VERSIONS
+    assert f'var ANSWERS_FORMAT = "{ANSWERS_FORMAT}";' in js
+    with pytest.raises(ValueError, match="with itself"):
+        build_study_set(_pairs(1, ("dip",)), Path("unused"), Path("unused.json"), "realism", "dip")
+
+
 def test_wilson_interval():
     assert wilson_interval(0, 0) == (None, None)
     lo, hi = wilson_interval(5, 10)

@@ -115,6 +115,8 @@ def build_study_set(pairs: Sequence[StudyPair], out_dir: str | Path, key_path: s
     video renders: the set folder is swapped in at once. Returns the key."""
     if not pairs:
         raise ValueError(f"{out_dir}: a study set needs at least one pair")
+    if any(p.baseline == ours for p in pairs):
+        raise ValueError(f"{out_dir}: a pair compares {ours!r} with itself")
     render = render_pair or _default_renderer()
     left = assign_sides([p.baseline for p in pairs], seed)
     ids = pair_ids(len(pairs), seed)
