@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from primal.data.readers import Motion
+from primal.data.clip import Motion
 from primal.io_utils import atomic_path
 
 

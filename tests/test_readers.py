@@ -7,7 +7,8 @@ import torch
 
 from primal.data.coords import ZUP_TO_YUP
 from primal.data.loading import iter_motion_files, load_many, load_motion
-from primal.data.readers import Motion, as_pelvis_fn, read_motion
+from primal.data.clip import Motion
+from primal.data.readers import as_pelvis_fn, read_motion
 
 T = 13  # frames of the synthetic clips
 FPS = 120.0

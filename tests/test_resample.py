@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from primal.data.readers import Motion
+from primal.data.clip import Motion
 from primal.data.resample import resample, sample_points
 
 AXES = np.random.default_rng(0).normal(size=(22, 3))

@@ -298,7 +298,7 @@ def test_a_tiny_set_with_the_real_renderer(tmp_path):
     import imageio_ffmpeg
 
     from fakes import smooth_motion
-    from primal.data.readers import Motion
+    from primal.data.clip import Motion
 
     def motion(seed):
         transl, pose, betas = smooth_motion(8, seed)

@@ -20,7 +20,7 @@ import torch
 from primal.body.rotations import aa_to_mat
 from primal.body.skeleton import NUM_BETAS
 from primal.data.loading import load_motion
-from primal.data.readers import Motion
+from primal.data.clip import Motion
 from primal.data.store import MotionStore
 from primal.motion.layout import FPS
 

@@ -5,7 +5,8 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from primal.data.errors import MotionFileError
-from primal.data.readers import Motion, read_motion
+from primal.data.clip import Motion
+from primal.data.readers import read_motion
 from primal.data.resample import resample
 from primal.motion.layout import FPS
 

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from primal.body.rotations import slerp_aa
-from primal.data.readers import Motion
+from primal.data.clip import Motion
 from primal.motion.layout import FPS
 
 _EPS = 1e-6  # in output frames: absorbs float error in duration * fps

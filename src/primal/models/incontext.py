@@ -17,32 +17,18 @@ Design choices, pinned by the paper's 13.49 M parameters (d = 256, 10 layers, 8 
 Block-by-block use (ControlNet adaptors, docs/control.md#adaptation): ``embed`` -> each of ``blocks`` -> ``head``
 equals ``forward``; ``forward_features`` returns the token features before ``head``.
 
-Inference fast path (sampling speed, benchmarks/rollout.py): PyTorch's fused encoder-layer kernel
-only takes ReLU/GELU, so with SiLU every ``TransformerEncoderLayer`` call runs its generic
-Python path (mask canonicalisation, argument checks, separate Linear modules). In eval mode
-without autograd (``torch.no_grad`` / ``torch.inference_mode``, as the sampler calls the model)
-``forward_features`` instead runs the same pre-LN maths directly on the layers' parameters:
-  h += out_proj(SDPA(split_heads(LN1(h) W_qkv^T + b_qkv)))
-  h += W2^T SiLU(W1^T LN2(h) + b1) + b2
-as flat (B*(N+1), d) matrix products; for small batches (<= 128 tokens) with the weights
-transposed once into contiguous (in, out) copies (MKL's faster layout there: 30-50 % per matmul
-at batch 1); on CPU, batches of more than 64 sequences run in chunks of 64. The copies are
-cached and rebuilt whenever a parameter is replaced, modified in place or moved (checked by
-identity, version counter and data pointer on every call), so optimizer steps, EMA updates and
-``load_state_dict`` are always seen. Outputs equal the module
-path up to float rounding (max abs difference ~2e-6 at paper size; checked on every run of
-benchmarks/rollout.py). The module path is kept in training mode, with autograd on, under
-autocast, when ``torch.backends.mha.get_fastpath_enabled()`` is False, when a block carries
-hooks, and when ``fast_inference`` is False (the reference path, for benchmarks).
+Inference fast path: in eval mode without autograd the blocks run through
+:class:`primal.models.fast_encoder.FastEncoder` (the same pre-LN maths on the layers' parameters,
+faster on CPUs; ``fast_inference = False`` keeps the module path, the reference for benchmarks).
 """
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.nn.modules import module as _module
 
 from primal.models.embeddings import SeedEmbedding, SinusoidalPositionalEncoding, TimestepEmbedding
+from primal.models.fast_encoder import FastEncoder
 
 
 class InContextDenoiser(nn.Module):
@@ -63,7 +49,7 @@ class InContextDenoiser(nn.Module):
         ])
         self.out_proj = nn.Linear(d_model, dim_state)
         self.fast_inference = True  # eval + no-autograd fast path (module docstring)
-        self._packed: tuple | None = None  # (key, per-block transposed weights) of the fast path
+        self.fast = FastEncoder()
 
     def condition(self, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
         """The condition token: t (B,) long, seed (B, D) -> (B, d)."""
@@ -84,101 +70,11 @@ class InContextDenoiser(nn.Module):
 
     def forward_features(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
         h = self.embed(x_t, t, seed)  # (B, N+1, d)
-        if self._use_fast_path(h):
-            chunk = self.FAST_CPU_CHUNK
-            if h.device.type == "cpu" and h.shape[0] > chunk:
-                return torch.cat([self._blocks_fast(c) for c in h.split(chunk)])
-            return self._blocks_fast(h)
+        if self.fast_inference and self.fast.applies(self.blocks, h):
+            return self.fast(self.blocks, h)
         for block in self.blocks:
             h = block(h)  # (B, N+1, d)
         return h
-
-    # --- inference fast path (module docstring) ----------------------------------------------------
-    def _use_fast_path(self, h: torch.Tensor) -> bool:
-        if not getattr(self, "fast_inference", True) or self.training or torch.is_grad_enabled() or h.dim() != 3:
-            return False
-        if not torch.backends.mha.get_fastpath_enabled() or torch.is_autocast_enabled():
-            return False
-        if _module._global_forward_hooks or _module._global_forward_pre_hooks:
-            return False
-        for blk in self.blocks._modules.values():  # hooks anywhere in a block: keep the module path
-            if blk._forward_hooks or blk._forward_pre_hooks:
-                return False
-            for sub in blk._modules.values():
-                if sub._forward_hooks or sub._forward_pre_hooks:
-                    return False
-            out = blk._modules["self_attn"]._modules["out_proj"]
-            if out._forward_hooks or out._forward_pre_hooks:
-                return False
-        return True
-
-    @staticmethod
-    def _block_params(blk: nn.Module) -> tuple[torch.Tensor, ...]:
-        """The 12 tensors of one encoder layer the fast path reads, through the modules' own dicts
-        (cheap: no ``nn.Module.__getattr__``): qkv W, b | out W, b | LN1 w, b | LN2 w, b | W1, b1 | W2, b2."""
-        m = blk._modules
-        sa, n1, n2, l1, l2 = m["self_attn"], m["norm1"]._parameters, m["norm2"]._parameters, \
-            m["linear1"]._parameters, m["linear2"]._parameters
-        out = sa._modules["out_proj"]._parameters
-        sp = sa._parameters
-        return (sp["in_proj_weight"], sp["in_proj_bias"], out["weight"], out["bias"], n1["weight"], n1["bias"],
-                n2["weight"], n2["bias"], l1["weight"], l1["bias"], l2["weight"], l2["bias"])
-
-    _TRANSPOSED = (0, 2, 8, 10)  # the weights used as contiguous transposed (in, out) copies
-
-    def _fast_tensors(self) -> list[tuple[torch.Tensor, ...]]:
-        """Per block, :meth:`_block_params` with the weights transposed and contiguous, cached.
-
-        The parameters are looked up on every call; the cache is rebuilt when any of them is a
-        different object, was modified in place (version counter: optimizer steps, EMA,
-        ``load_state_dict``) or got new storage (data pointer: ``.to(device / dtype)``).
-        """
-        params = [self._block_params(blk) for blk in self.blocks._modules.values()]
-        key = tuple((id(p), p._version, p.data_ptr()) for ps in params for p in ps)
-        cached = getattr(self, "_packed", None)  # (absent on modules pickled before the fast path)
-        if cached is None or cached[0] != key:
-            with torch.no_grad():
-                packed = [tuple(p.detach().t().contiguous() if j in self._TRANSPOSED else p.detach()
-                                for j, p in enumerate(ps)) for ps in params]
-            self._packed = (key, packed, params)  # params kept alive: their ids stay unique
-        return self._packed[1]
-
-    # up to this many tokens (B * (N+1)) a matmul on the contiguous transposed weight is faster
-    # than F.linear's (out, in) layout (30-50 % at batch 1 with MKL); above it they are on par
-    # and F.linear is kept
-    FAST_TRANSPOSED_MAX_TOKENS = 128
-    # on CPU, batches above this many sequences run in chunks of it, so that each chunk's
-    # activations stay in cache (paper size, batch 256, 2 threads: 0.89 s per forward instead of 1.11)
-    FAST_CPU_CHUNK = 64
-
-    def _blocks_fast(self, h: torch.Tensor) -> torch.Tensor:
-        """All pre-LN encoder blocks in eval mode, on flat (B*L, d) tokens; h (B, L, d) -> (B, L, d)."""
-        b, L, d = h.shape
-        x = h.reshape(b * L, d)
-        small = b * L <= self.FAST_TRANSPOSED_MAX_TOKENS
-        blocks = self.blocks._modules.values()
-        packed = self._fast_tensors() if small else [self._block_params(blk) for blk in blocks]
-
-        def lin(y, w, bias):  # y W^T + b with W (out, in), or W^T (in, out) when small
-            return torch.addmm(bias, y, w) if small else F.linear(y, w, bias)
-
-        for blk, (w_qkv, b_qkv, w_o, b_o, n1w, n1b, n2w, n2b, w_1, b_1, w_2, b_2) in zip(blocks, packed):
-            sub = blk._modules
-            nh = sub["self_attn"].num_heads
-            y = F.layer_norm(x, (d,), n1w, n1b, sub["norm1"].eps)
-            qkv = lin(y, w_qkv, b_qkv).view(b, L, 3, nh, d // nh).permute(2, 0, 3, 1, 4)
-            a = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])  # (B, heads, L, d/heads)
-            x = lin(a.transpose(1, 2).reshape(b * L, d), w_o, b_o).add_(x)  # residual 1
-            y = F.layer_norm(x, (d,), n2w, n2b, sub["norm2"].eps)
-            y = blk.activation(lin(y, w_1, b_1))
-            x = lin(y, w_2, b_2).add_(x)  # residual 2
-        return x.view(b, L, d)
-
-    def __getstate__(self):
-        state = super().__getstate__() if hasattr(super(), "__getstate__") else self.__dict__.copy()
-        state = dict(state)
-        state["_packed"] = None  # a cache: never pickled or deep-copied
-        return state
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
         return self.head(self.forward_features(x_t, t, seed))  # (B, N, D)

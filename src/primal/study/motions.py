@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from primal.body.rotations import mat_to_aa
-from primal.data.readers import Motion
+from primal.data.clip import Motion
 from primal.eval.protocols import (EvalModel, InitialStates, ProtocolSettings, generate_batched, random_betas)
 from primal.study.sets import StudyPair
 

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from primal.data.readers import Motion
+from primal.data.clip import Motion
 from primal.io_utils import atomic_path, write_json
 
 PAGE_VERSION = "1"                      # the page's answer format; study.js states the same
