@@ -37,7 +37,8 @@ from primal.data.errors import MotionFileError  # noqa: E402
 from primal.data.initial_states import initial_state_from_motion  # noqa: E402
 from primal.data.loading import load_motion  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
-from primal.eval.fidelity import WINDOWS_S, fidelity_stats, meets_targets, summarize_fidelity, window_key  # noqa: E402
+from primal.eval.fidelity import (WINDOWS_S, fidelity_stats, meets_targets, pace_outcomes,  # noqa: E402
+                                  summarize_fidelity, window_key)
 from primal.eval.metrics import MetricConfig  # noqa: E402
 from evaluate import _relative  # noqa: E402
 from primal.eval.protocols import finite_or_none, random_betas, select_initial_states, traces  # noqa: E402
@@ -138,10 +139,25 @@ def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, see
             gen.required_frames)
         joints = gen.generate(tr, rot, betas, int(f.num_frames), torch.Generator().manual_seed(seed)).joints
         st = summarize_fidelity(fidelity_stats(joints, cfg))
+        sweep = _seed_frame_sweep(gen, m, body, betas, f, cfg, seed)
         rows.append({"clip": name, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
                      "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
-                     and st[window_key(WINDOWS_S[-1])] >= 0.5 * clip_speed})
+                     and st[window_key(WINDOWS_S[-1])] >= 0.5 * clip_speed,
+                     "sweep_frames": sweep.pop("frames"), **{f"sweep_{k}": v for k, v in
+                                                              pace_outcomes(sweep["speeds"], clip_speed).items()}})
     return rows, ""
+
+
+def _seed_frame_sweep(gen, motion, body, betas, f: DictConfig, cfg: MetricConfig, seed: int) -> dict:
+    """Continuations of one clip from ``f.seed_sweep`` seed frames spread over it (one batch):
+    the seed frames and each continuation's pelvis speed over the last window."""
+    n = gen.required_frames
+    frames = sorted({int(a) for a in np.linspace(2, motion.num_frames - n, int(f.seed_sweep))})
+    states = [initial_state_from_motion(motion, body, a, n).init_frames(n) for a in frames]
+    tr, rot = torch.cat([s[0] for s in states]), torch.cat([s[1] for s in states])
+    joints = gen.generate(tr, rot, betas.expand(len(frames), -1), int(f.num_frames),
+                          torch.Generator().manual_seed(seed)).joints
+    return {"frames": frames, "speeds": fidelity_stats(joints, cfg)[window_key(WINDOWS_S[-1])]}
 
 
 def _fmt(v, spec: str) -> str:
@@ -238,13 +254,19 @@ def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, fr
 def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig) -> Table:
     a, b = (window_key(w) for w in WINDOWS_S)
     cols = ["Clip", "Clip speed (m/s)", "Speed 0-2 s", "Speed 6-8 s", "Jitter pelvis (m/s²)", "Jitter feet (m/s²)",
-            "Turn rate (deg/s)", "ASR", "Keeps moving (6-8 s >= half the clip's)"]
-    fm = ["", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", ""]
-    body = [[r["clip"], *[None] * 7, r["error"]] if "error" in r else
+            "Turn rate (deg/s)", "ASR", "Keeps moving (6-8 s >= half the clip's)",
+            "Seed frames swept", "Stopped", "At the clip's pace", "Runs away"]
+    fm = ["", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", "", "", ".2f", ".2f", ".2f"]
+    body = [[r["clip"], *[None] * 7, r["error"], None, None, None, None] if "error" in r else
             [r["clip"], r["clip_speed"], r[a], r[b], r["jitter_pelvis"], r["jitter_feet"], r["turn_rate"], r["asr"],
-             "yes" if r["keeps_moving"] else "no"] for r in rows]
+             "yes" if r["keeps_moving"] else "no", len(r["sweep_frames"]), r["sweep_stopped"], r["sweep_at_pace"],
+             r["sweep_runs_away"]] for r in rows]
     caption = (f"Profile: {profile}; model {f.model}, K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
                f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames. "
+               f"Sweep: the same from {f.seed_sweep} seed frames spread over each clip, the shares of continuations "
+               f"that stopped (6-8 s below 0.2 m/s), kept the clip's pace (0.5x-1.5x its speed) or ran away "
+               f"(above 2x): where these are not 'at pace', the model falls into the modes of its (synthetic) training "
+               f"data, standing or running, from poses it never saw. "
                + (note or "Clip speed: its mean pelvis speed over the whole clip."))
     return Table("real_seeds", "Continuations of real motion the model never saw", cols, body, fm, caption, [])
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from primal.eval.fidelity import fidelity_stats, meets_targets, summarize_fidelity, window_key
+from primal.eval.fidelity import fidelity_stats, meets_targets, pace_outcomes, summarize_fidelity, window_key
 from primal.rollout.postprocess import inertialize
 
 
@@ -69,3 +69,9 @@ def test_velocity_aware_inertialization_matches_the_arrival_rate():
     err = lambda y: ((y[:, 1] - y[:, 0]) - rate).abs().mean()  # noqa: E731
     assert err(aware) < 0.4 * err(plain)  # (exact in continuous time; one frame of discretisation)
     torch.testing.assert_close(aware[:, -1], x[:, -1], atol=0.02, rtol=0)  # the correction has faded
+
+
+def test_pace_outcomes_split_continuations_into_stopped_at_pace_and_runaway():
+    out = pace_outcomes(np.array([0.05, 0.1, 0.9, 1.1, 1.4, 3.5, np.nan]), clip_speed=1.0)
+    assert out == {"stopped": pytest.approx(2 / 6), "at_pace": pytest.approx(3 / 6), "runs_away": pytest.approx(1 / 6)}
+    assert all(math.isnan(v) for v in pace_outcomes(np.array([np.nan]), 1.0).values())

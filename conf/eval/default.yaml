@@ -114,6 +114,7 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
   seed_files: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,
                bvh/xia_neutral_01_000.bvh, bvh/xia_neutral_16_000.bvh, bvh/xia_angry_13_000.bvh]
   seed_frame: 10             # first of the two seed frames (30 fps)
+  seed_sweep: 8              # and continuations from this many seed frames spread over each clip
   out_dir: reports/studies/fidelity
 
 tables:

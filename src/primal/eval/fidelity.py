@@ -117,6 +117,20 @@ def summarize_fidelity(stats: Mapping[str, np.ndarray], reference: Mapping[str, 
     return out
 
 
+def pace_outcomes(speeds, clip_speed: float, pace: tuple[float, float] = (0.5, 1.5),
+                  runaway: float = 2.0) -> dict[str, float]:
+    """Shares of continuations (their pelvis speed over the last window, (B,)) that stopped (below
+    ``STOPPED_SPEED``), kept the clip's pace (within ``pace`` x ``clip_speed``) or ran away (above
+    ``runaway`` x ``clip_speed``)."""
+    v = np.asarray(speeds, np.float64)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return {"stopped": float("nan"), "at_pace": float("nan"), "runs_away": float("nan")}
+    return {"stopped": float((v < STOPPED_SPEED).mean()),
+            "at_pace": float(((v >= pace[0] * clip_speed) & (v <= pace[1] * clip_speed)).mean()),
+            "runs_away": float((v > runaway * clip_speed).mean())}
+
+
 def meets_targets(summary: Mapping[str, float | None], reference: Mapping[str, float | None],
                   speed_tolerance: float = 0.25, jitter_factor: float = 1.5,
                   asr_floor: float = 0.05) -> dict[str, bool]:
