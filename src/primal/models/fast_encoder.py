@@ -82,11 +82,16 @@ class FastEncoder:
                 return False
         return True
 
-    def __call__(self, blocks: nn.ModuleList, h: torch.Tensor) -> torch.Tensor:
-        """All blocks on tokens h (B, L, d) -> (B, L, d); call only where :meth:`applies`."""
-        if h.device.type == "cpu" and h.shape[0] > self.CPU_CHUNK:
-            return torch.cat([self._run(blocks, c) for c in h.split(self.CPU_CHUNK)])
-        return self._run(blocks, h)
+    def __call__(self, blocks: nn.ModuleList, h: torch.Tensor, block_hook=None) -> torch.Tensor:
+        """All blocks on tokens h (B, L, d) -> (B, L, d); call only where :meth:`applies`.
+
+        ``block_hook(i, h_in, h_out, rows) -> h``: called after block i with its input and output
+        (b, L, d) and the batch rows (a slice) they hold; its result is the next block's input."""
+        n = h.shape[0]
+        if h.device.type == "cpu" and n > self.CPU_CHUNK:
+            return torch.cat([self._run(blocks, c, block_hook, slice(k, k + c.shape[0]))
+                              for k, c in zip(range(0, n, self.CPU_CHUNK), h.split(self.CPU_CHUNK))])
+        return self._run(blocks, h, block_hook, slice(0, n))
 
     def _transposed(self, blocks: nn.ModuleList) -> list[tuple[torch.Tensor, ...]]:
         """Per block, :func:`_params` with the weights transposed and contiguous, cached.
@@ -104,7 +109,7 @@ class FastEncoder:
             self._packed = (key, packed, params)  # params kept alive: their ids stay unique
         return self._packed[1]
 
-    def _run(self, blocks: nn.ModuleList, h: torch.Tensor) -> torch.Tensor:
+    def _run(self, blocks: nn.ModuleList, h: torch.Tensor, block_hook=None, rows: slice | None = None) -> torch.Tensor:
         b, L, d = h.shape
         x = h.reshape(b * L, d)
         small = b * L <= self.TRANSPOSED_MAX_TOKENS
@@ -114,7 +119,8 @@ class FastEncoder:
         def lin(y, w, bias):  # y W^T + b with W (out, in), or W^T (in, out) when small
             return torch.addmm(bias, y, w) if small else F.linear(y, w, bias)
 
-        for blk, (w_qkv, b_qkv, w_o, b_o, n1w, n1b, n2w, n2b, w_1, b_1, w_2, b_2) in zip(layers, packed):
+        for i, (blk, (w_qkv, b_qkv, w_o, b_o, n1w, n1b, n2w, n2b, w_1, b_1, w_2, b_2)) in enumerate(zip(layers, packed)):
+            x_in = x
             sub = blk._modules
             nh = sub["self_attn"].num_heads
             y = F.layer_norm(x, (d,), n1w, n1b, sub["norm1"].eps)
@@ -124,4 +130,6 @@ class FastEncoder:
             y = F.layer_norm(x, (d,), n2w, n2b, sub["norm2"].eps)
             y = blk.activation(lin(y, w_1, b_1))
             x = lin(y, w_2, b_2).add_(x)  # residual 2
+            if block_hook is not None:
+                x = block_hook(i, x_in.view(b, L, d), x.view(b, L, d), rows).reshape(b * L, d)
         return x.view(b, L, d)

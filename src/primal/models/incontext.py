@@ -69,11 +69,21 @@ class InContextDenoiser(nn.Module):
         return self.out_proj(h[:, 1:])
 
     def forward_features(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
-        h = self.embed(x_t, t, seed)  # (B, N+1, d)
+        return self.run_blocks(self.embed(x_t, t, seed))
+
+    def run_blocks(self, h: torch.Tensor, block_hook=None) -> torch.Tensor:
+        """tokens (B, N+1, d) -> tokens after all blocks, on the fast path when it applies.
+
+        ``block_hook(i, h_in, h_out, rows) -> h`` (adaptors): called after block i with its input
+        and output (b, N+1, d) and the batch rows (a slice) they hold, on both paths; its result is
+        the next block's input. None: the plain stack.
+        """
         if self.fast_inference and self.fast.applies(self.blocks, h):
-            return self.fast(self.blocks, h)
-        for block in self.blocks:
-            h = block(h)  # (B, N+1, d)
+            return self.fast(self.blocks, h, block_hook)
+        rows = slice(0, h.shape[0])
+        for i, block in enumerate(self.blocks):
+            h_out = block(h)  # (B, N+1, d)
+            h = h_out if block_hook is None else block_hook(i, h, h_out, rows)
         return h
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
