@@ -30,7 +30,6 @@ from primal.motion.layout import FPS  # noqa: E402
 def module_kwargs(cfg: DictConfig) -> dict:
     t = cfg.train
     model = OmegaConf.to_container(cfg.model, resolve=True)
-    model.pop("by_profile", None)  # the baselines' per-profile table, already resolved into their keys
     if not model_kind(model["kind"]).baseline:  # PRIMAL's horizon; a baseline's windows are history + future
         model["horizon"] = cfg.data.horizon
     # a baseline declares its own (short) diffusion chain; PRIMAL's models use the diffusion group

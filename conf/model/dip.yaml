@@ -2,8 +2,8 @@
 # trained by `pipelines/pretrain.py model=dip` on PRIMAL's data and 267-d states. Windows hold
 # history + future states (+1 loaded frame); data.horizon does not apply.
 # Sizes are the paper profile's (InContext-sized blocks); profiles set d_model/depth/heads/ff as
-# for every model. history/future: the paper's DiP (M = 20, N = 40) unless `by_profile` names the
-# active profile (small windows for the CPU profiles). Override with model.history=... directly.
+# for every model; history/future come from the profile's `baselines.dip` (the paper's DiP: M = 20,
+# N = 40; small windows for the CPU profiles). Override with model.history=... directly.
 kind: dip
 d_model: 256
 depth: 10
@@ -11,8 +11,5 @@ heads: 8
 ff: 2048
 dropout: 0.1
 num_timesteps: 10           # DiP's own chain length T (used instead of diffusion.num_timesteps)
-by_profile:
-  cpu: {history: 10, future: 20}
-  smoke: {history: 4, future: 10}
-history: ${oc.select:model.by_profile.${profile_name}.history,20}
-future: ${oc.select:model.by_profile.${profile_name}.future,40}
+history: ${baselines.dip.history}
+future: ${baselines.dip.future}

@@ -1,6 +1,9 @@
 # @package _global_
 # A laptop CPU: a small model trained for minutes on the embedded data.
 profile_name: cpu
+baselines:             # the baselines' windows and latent size here (conf/model/{dip,dart}.yaml read them)
+  dip: {history: 10, future: 20}
+  dart: {latent_dim: 64}
 data:
   synthetic:
     sizes: cpu

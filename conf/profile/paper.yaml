@@ -1,6 +1,9 @@
 # @package _global_
 # The paper's sizes and schedules (docs/models.md, docs/diffusion.md, §8) for AMASS on a GPU.
 profile_name: paper
+baselines:             # the baselines' windows and latent size here (conf/model/{dip,dart}.yaml read them)
+  dip: {history: 20, future: 40}     # the paper's DiP: M = 20, N = 40
+  dart: {latent_dim: 128}
 data:
   synthetic:
     sizes: cpu

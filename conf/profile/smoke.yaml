@@ -1,6 +1,9 @@
 # @package _global_
 # Seconds per stage: what tests and CI run.
 profile_name: smoke
+baselines:             # the baselines' windows and latent size here (conf/model/{dip,dart}.yaml read them)
+  dip: {history: 4, future: 10}
+  dart: {latent_dim: 16}
 data:
   synthetic:
     sizes: smoke
