@@ -475,6 +475,7 @@ def generate_main(rest: list[str]) -> int:
 COMMANDS = {
     "generate": "primal.cli:generate_main",
     "render": "primal.render.cli:main",
+    "export": "primal.io.export_cli:main",
 }
 
 
