@@ -278,3 +278,13 @@ def test_mannequin_mesh_follows_the_body_model(body):
         want = body.joints(torch.from_numpy(m.betas[:10]), torch.from_numpy(m.transl[t]),
                            torch.from_numpy(m.root_orient[t]), torch.from_numpy(m.body_pose[t])).numpy()
         np.testing.assert_allclose(mesh.joints(m.root_orient[t], m.body_pose[t], m.transl[t]), want, atol=1e-5)
+
+
+def test_render_config_matches_the_settings():
+    """conf/render/default.yaml lists exactly RenderSettings' fields, with its defaults."""
+    import dataclasses
+
+    import yaml
+
+    conf = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf" / "render" / "default.yaml").read_text())
+    assert conf == dataclasses.asdict(RenderSettings())
