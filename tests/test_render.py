@@ -288,3 +288,17 @@ def test_render_config_matches_the_settings():
 
     conf = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf" / "render" / "default.yaml").read_text())
     assert conf == dataclasses.asdict(RenderSettings())
+
+
+def test_without_multisampling_the_silhouette_is_the_same(egl):
+    from primal.render.renderer import Actor, Stage
+
+    masks = []
+    for msaa in (4, 0):
+        stage = Stage(RenderSettings(width=160, height=120, msaa=msaa))
+        try:
+            masks.append(body_mask(stage.render(Actor(stage, standing()), 0)))
+        finally:
+            stage.close()
+    a, b = masks
+    assert a.sum() > 300 and (a & b).sum() / (a | b).sum() > 0.85

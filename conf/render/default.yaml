@@ -13,3 +13,4 @@ camera_omega: 2.5       # follow filter (critically damped) stiffness in rad/s
 arrow_seconds: 0.5      # impulse arrows stay this long (0: the first frame only)
 arrow_scale: 0.3        # metres of arrow per m/s of impulse velocity
 crf: 20                 # H.264 quality (lower: better, larger)
+msaa: 4                 # EGL multisampling, samples per pixel (0: off, ~30 % faster on llvmpipe; OSMesa has none)

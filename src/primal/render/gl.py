@@ -89,6 +89,26 @@ def import_pyrender(backend: str = "egl"):
     return pyrender
 
 
+def set_multisampling(samples: int) -> None:
+    """Samples per pixel of the framebuffers pyrender creates from now on (0: no multisampling).
+
+    pyrender 0.1.45 hard-codes 4x MSAA in ``Renderer._configure_main_framebuffer``, which calls
+    ``glRenderbufferStorageMultisample`` when a renderer draws its first frame; this wraps that one
+    call (in pyrender's module namespace) to use ``samples``. On llvmpipe 4x MSAA costs about 30 %
+    of a 640x360 frame's CPU time.
+    """
+    import pyrender.renderer as r
+
+    if not hasattr(r, "_primal_samples"):
+        storage = r.glRenderbufferStorageMultisample
+
+        def multisample_storage(target, _samples, *args):
+            return storage(target, r._primal_samples, *args)
+
+        r.glRenderbufferStorageMultisample = multisample_storage
+    r._primal_samples = int(samples)
+
+
 def offscreen_renderer(width: int, height: int, backend: str = "egl"):
     """A pyrender ``OffscreenRenderer``; :class:`RenderBackendError` when no context can be made."""
     pyrender = import_pyrender(backend)

@@ -19,7 +19,7 @@ from primal.body.skeleton import NUM_JOINTS, joint_index
 from primal.data.readers import Motion
 from primal.render.bodymesh import body_mesh, vertex_normals
 from primal.render.camera import FollowCamera, heading_of
-from primal.render.gl import BACKENDS, offscreen_renderer
+from primal.render.gl import BACKENDS, offscreen_renderer, set_multisampling
 from primal.render.overlay import arrow_mesh, blend, floor_direction, label_patch, pose_along, yaw_pose
 from primal.render.video import mp4_writer
 
@@ -51,6 +51,7 @@ class RenderSettings:
     arrow_seconds: float = 0.5        # how long impulse arrows stay (0: the first frame only)
     arrow_scale: float = 0.3          # metres of arrow per m/s of impulse velocity
     crf: int = 20                     # H.264 quality (lower is better)
+    msaa: int = 4                     # multisampling (EGL): samples per pixel, 0 = off (~30 % faster on llvmpipe)
 
     def check(self) -> "RenderSettings":
         for k in ("width", "height"):
@@ -59,6 +60,8 @@ class RenderSettings:
                 raise ValueError(f"{k} must be an even integer >= 16 (H.264 yuv420p), got {v!r}")
         if self.fps is not None and not (isinstance(self.fps, (int, float)) and 1 <= self.fps <= 240):
             raise ValueError(f"fps must be null or a number in 1..240, got {self.fps!r}")
+        if self.msaa not in (0, 2, 4, 8):
+            raise ValueError(f"msaa must be 0, 2, 4 or 8 samples, got {self.msaa!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         return self
@@ -144,6 +147,7 @@ class Stage:
         floor[0, 3], floor[2, 3] = np.round(cam[0, 3]), np.round(cam[2, 3])  # whole metres: the grid stays put
         self.scene.set_pose(self.floor, floor)
         self.renderer._platform.make_current()
+        set_multisampling(self.settings.msaa)  # used when this renderer creates its framebuffer (first frame)
         actor.update(t)
         color, _ = self.renderer.render(self.scene)
         return color
