@@ -6,7 +6,6 @@ import pytest
 import torch
 
 from fakes import smooth_motion
-from primal.body.rotations import aa_to_mat
 from primal.data.bvh import parse_bvh, skeleton_map
 from primal.data.readers import Motion, read_motion
 from primal.io.bvh_export import euler_zyx_degrees, write_bvh

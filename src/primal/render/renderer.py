@@ -9,7 +9,7 @@ puts two actors on one stage and renders each half with only its actor visible.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -152,9 +152,9 @@ class Stage:
         color, _ = self.renderer.render(self.scene)
         return color
 
-    def project(self, t_actor: "Actor", t: int, points: np.ndarray) -> np.ndarray:
-        """Pixel (x, y) of world ``points`` (N, 3) in ``t_actor``'s frame ``t`` (y down from the top)."""
-        cam = t_actor.camera.pose(t)
+    def project(self, actor: "Actor", t: int, points: np.ndarray) -> np.ndarray:
+        """Pixel (x, y) of world ``points`` (N, 3) in ``actor``'s frame ``t`` (y down from the top)."""
+        cam = actor.camera.pose(t)
         p = np.c_[points, np.ones(len(points))] @ np.linalg.inv(cam).T
         ndc = p @ self.camera.get_projection_matrix(self.settings.width, self.settings.height).T
         ndc = ndc[:, :3] / ndc[:, 3:]
@@ -342,8 +342,3 @@ def render_pair(left: Motion, right: Motion, out_path, settings: RenderSettings 
     finally:
         stage.close()
     return out_path
-
-
-def with_overrides(settings: RenderSettings | None, **changes) -> RenderSettings:
-    """``settings`` (or the defaults) with the non-None ``changes`` applied."""
-    return replace(settings or RenderSettings(), **{k: v for k, v in changes.items() if v is not None})
