@@ -302,3 +302,10 @@ def test_without_multisampling_the_silhouette_is_the_same(egl):
             stage.close()
     a, b = masks
     assert a.sum() > 300 and (a & b).sum() / (a | b).sum() > 0.85
+
+
+def test_shadow_disk_lies_flat_on_the_floor():
+    from primal.render.renderer import _disk
+
+    lo, hi = _disk(0.35).bounds
+    assert hi[1] - lo[1] < 0.01 and hi[0] - lo[0] > 0.6 and hi[2] - lo[2] > 0.6

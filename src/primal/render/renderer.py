@@ -256,7 +256,7 @@ class Actor:
         for _, mesh in self.arrows:
             mesh.is_visible = mesh.is_visible and t < self.arrow_frames
         if self.goal_node is not None:
-            self.stage.scene.set_pose(self.goal_node, yaw_pose(px, 0.012, pz, self.goal[t]))
+            self.stage.scene.set_pose(self.goal_node, yaw_pose(px, 0.03, pz, self.goal[t]))  # above its radius
 
     def _upload(self, positions: np.ndarray, normals: np.ndarray) -> None:
         """New vertices into the primitive's vertex buffer (positions + normals, pyrender's layout)."""
@@ -278,9 +278,12 @@ class Actor:
 
 
 def _disk(radius: float):
+    """A flat disk in the XZ plane (trimesh's cylinder axis is +z: turned onto +y)."""
     import trimesh
 
-    return trimesh.creation.cylinder(radius=radius, height=0.002, sections=40)
+    disk = trimesh.creation.cylinder(radius=radius, height=0.002, sections=40)
+    disk.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1.0, 0.0, 0.0]))
+    return disk
 
 
 def _progress(total: int, desc: str, enabled: bool):
