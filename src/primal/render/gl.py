@@ -84,6 +84,11 @@ def import_pyrender(backend: str = "egl"):
         if backend == "osmesa":
             _patch_osmesa()
         import pyrender
+    except ModuleNotFoundError as e:
+        if e.name and e.name.split(".")[0] in ("OpenGL", "pyrender", "trimesh"):
+            raise RenderBackendError(f"the renderer needs the Python package {e.name.split('.')[0]!r}: "
+                                     "pip install -e '.[render]'") from None
+        raise _fail(backend, f"{type(e).__name__}: {e}") from None
     except (ImportError, OSError, AttributeError) as e:
         raise _fail(backend, f"{type(e).__name__}: {e}") from None
     return pyrender
