@@ -246,7 +246,8 @@ stages:
         - pipelines/evaluate.py
         - src/primal/study
         - src/primal/render
-        - src/primal/eval/protocols.py
+        - src/primal/eval/protocols
+        - src/primal/data/initial_states.py
         - src/primal/rollout
         - conf/study
         - conf/eval/default.yaml

@@ -12,11 +12,8 @@ walking motion of ``--frames`` frames and times, best of ``--repeats`` (by wall 
                  (vertices + normals), GL (upload, draw, read back) and H.264 encoding
 
 and projects the render time of the ``cpu`` and ``paper`` study sets (pairs x frames / pair
-frames per second) from their sizes in ``conf/study/default.yaml`` (``presets``, ``baselines``,
-the impulses of ``conf/eval/default.yaml``); where that file is absent it assumes the issue's
-numbers (stated in the report): paper = 50 pairs per baseline for realism (240 frames) and 30 per
-impulse and baseline for impulses (90 frames), baselines dip and dart, 5 impulses; cpu = 2 pairs
-per baseline (60 frames) and 1 per impulse (45 frames) at 320x180. Rollout time is not included.
+frames per second) from their sizes in the composed config of each profile (``study``,
+``eval.impulses``). Rollout time is not included.
 
   python benchmarks/render.py                   # ~2-4 min on 2 cores; reports/benchmarks/render.{json,md}
   python benchmarks/render.py --frames 60 --repeats 1 --backends egl
@@ -40,16 +37,6 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 MESHES = ("convex", "wooden")
 TARGET_FPS = 15.0
-ASSUMED_STUDY = {  # the issue's numbers, used when conf/study/default.yaml is absent
-    "baselines": ["dip", "dart"],
-    "impulses": ["left_kick", "right_kick", "run_forward", "flip_back", "roll_forward"],
-    "presets": {
-        "paper": {"realism": {"pairs_per_baseline": 50, "num_frames": 240},
-                  "impulses": {"pairs_per_impulse": 30, "num_frames": 90}, "render": {"width": 640, "height": 360}},
-        "cpu": {"realism": {"pairs_per_baseline": 2, "num_frames": 60},
-                "impulses": {"pairs_per_impulse": 1, "num_frames": 45}, "render": {"width": 320, "height": 180}},
-    },
-}
 
 
 def walking_motion(frames: int):
@@ -131,31 +118,23 @@ def worker(backend: str, frames: int, repeats: int) -> dict:
 
 
 def study_sizes() -> dict:
-    """Pairs and frames of the cpu and paper study sets (conf/study/default.yaml, else the issue's)."""
-    import yaml
+    """Pairs and frames of the cpu and paper study sets, from the composed config of each profile."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
 
-    conf = ROOT / "conf" / "study" / "default.yaml"
-    source = "assumed (issue 12; conf/study/default.yaml absent)"
-    study = ASSUMED_STUDY
-    if conf.is_file():
-        c = yaml.safe_load(conf.read_text())
-        ev = yaml.safe_load((ROOT / "conf" / "eval" / "default.yaml").read_text())
-        study = {"baselines": list(c["baselines"]), "impulses": list(ev["impulses"]["names"]),
-                 "presets": c["presets"],
-                 "default_frames": {"realism": ev["realism"]["num_frames"], "impulses": ev["impulses"]["num_frames"]}}
-        source = "conf/study/default.yaml (+ conf/eval/default.yaml impulses)"
-    out = {"source": source}
+    out = {"source": "conf/study/default.yaml with conf/profile/{cpu,paper}.yaml"}
     for name in ("cpu", "paper"):
-        p = study["presets"][name]
-        frames = {k: p[k]["num_frames"] or study.get("default_frames", {"realism": 240, "impulses": 90})[k]
-                  for k in ("realism", "impulses")}
-        nb, ni = len(study["baselines"]), len(study["impulses"])
-        pairs = {"realism": nb * p["realism"]["pairs_per_baseline"],
-                 "impulses": nb * ni * p["impulses"]["pairs_per_impulse"]}
+        with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose("config", [f"profile={name}"])
+        st, ev = (OmegaConf.to_container(cfg[k], resolve=True) for k in ("study", "eval"))
+        frames = {k: st[k]["num_frames"] or ev[k]["num_frames"] for k in ("realism", "impulses")}
+        nb, ni = len(st["baselines"]), len(ev["impulses"]["names"])
+        pairs = {"realism": nb * st["realism"]["pairs_per_baseline"],
+                 "impulses": nb * ni * st["impulses"]["pairs_per_impulse"]}
         out[name] = {"pairs": pairs, "frames_per_pair": frames,
                      "pair_frames": sum(pairs[k] * frames[k] for k in pairs),
-                     "size": [p["render"]["width"], p["render"]["height"]]}
-    out["baselines"], out["impulses"] = study["baselines"], study["impulses"]
+                     "size": [st["render"]["width"], st["render"]["height"]]}
+        out["baselines"], out["impulses"] = st["baselines"], ev["impulses"]["names"]
     return out
 
 

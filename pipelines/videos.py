@@ -7,7 +7,7 @@ For each baseline of ``study.baselines``, pairs of ``study.ours`` and that basel
 the same initial state, betas and seed, drawn from the evaluation protocol's initial states
 (Tab. 1 / Tab. 2, conf/eval), rendered side by side with neutral labels A / B into
 ``<study.out_dir>/<protocol>/`` (videos, manifest.json, manifest.js, the study page) and the key
-into ``<study.key_dir>/<protocol>.json``. Sizes: the preset ``study.presets[study.sizes]``.
+into ``<study.key_dir>/<protocol>.json``. Sizes: ``study.realism`` / ``study.impulses`` / ``study.render`` (the profile's).
 """
 from __future__ import annotations
 
@@ -34,14 +34,7 @@ from primal.study.sets import build_study_set  # noqa: E402
 STUDY_PROTOCOLS = ("realism", "impulses")
 
 
-def preset(cfg: DictConfig) -> DictConfig:
-    s = cfg.study
-    if s.sizes not in s.presets:
-        raise ValueError(f"study.sizes={s.sizes!r} is not a preset of conf/study ({', '.join(s.presets)})")
-    return s.presets[s.sizes]
-
-
-def renderer(cfg: DictConfig, size: DictConfig):
+def renderer(cfg: DictConfig):
     """The pair renderer ``study.renderer`` ('module:function') and its settings (the module's
     ``RenderSettings`` when it has one)."""
     module, _, func = str(cfg.study.renderer).partition(":")
@@ -49,8 +42,7 @@ def renderer(cfg: DictConfig, size: DictConfig):
     if not callable(getattr(mod, func, None)):
         raise ImportError(f"study.renderer={cfg.study.renderer}: {module} has no function {func!r} "
                           f"(install the renderer: pip install -e '.[render]')")
-    values = {"width": int(size.render.width), "height": int(size.render.height),
-              **{k: v for k, v in OmegaConf.to_container(cfg.study.render, resolve=True).items()}}
+    values = OmegaConf.to_container(cfg.study.render, resolve=True)
     make = getattr(mod, "RenderSettings", None)
     return getattr(mod, func), (make(**values) if make else SimpleNamespace(**values))
 
@@ -66,7 +58,7 @@ def main(cfg: DictConfig) -> None:
     if bad or not baselines:
         raise ValueError(f"study.baselines {baselines}: each must be one of eval.models {list(e.models)} "
                          f"other than study.ours={s.ours!r}")
-    size = preset(cfg)
+    size = cfg.study
     torch_device(str(e.device))
     torch.manual_seed(int(e.seed))
     settings = settings_from_cfg(cfg, protocol)
@@ -78,7 +70,7 @@ def main(cfg: DictConfig) -> None:
     impulses = load_impulses(ROOT / e.impulses.file) if protocol == "impulses" else None
     num_frames = int(size[protocol].num_frames or settings.num_frames)
     count = int(size[protocol].pairs_per_baseline if protocol == "realism" else size[protocol].pairs_per_impulse)
-    render, render_settings = renderer(cfg, size)
+    render, render_settings = renderer(cfg)
 
     info = {"profile": cfg.profile_name, "data": data_label(ROOT / e.data_report), "num_frames": num_frames,
             "initial_states": {"subsets": dict(settings.subsets), "chunk_frames": settings.chunk,

@@ -23,6 +23,10 @@ train:                 # lr and EMA sized for a short run: at the paper's lr 1e-
                        # stall (pelvis 6-8 s at 0.37x the data's; reports/studies/fidelity, docs/state.md)
 sampler:
   num_steps: 50        # the paper's K for evaluation (at K = 10 the same models keep 0.7x the data's speed)
+study:                 # small study sets: both videos stages in ~2-3 min on 2 cores (docs/study.md)
+  realism: {pairs_per_baseline: 2, num_frames: 60}
+  impulses: {pairs_per_impulse: 1, num_frames: 45}
+  render: {width: 320, height: 180}
 eval:                  # moderate protocols: all models x 3 protocols in a few minutes on 2 cores
   batch_size: 64       # (steps: sampler.num_steps above)
   ard: {max_poses: 20000}

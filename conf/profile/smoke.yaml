@@ -30,3 +30,7 @@ eval:                  # tiny protocols: seconds on CPU (counts are capped by wh
   cbg_weights: {num_steps: [2], w_move: [0.0, 50.0]}
   cbg_long: {num_frames: 45, window_frames: 10}
   fidelity: {num_frames: 45, sweep_steps: [2], spacing_steps: 2, seed_files: [bvh/deep-motion-editing_example.bvh, missing.bvh]}
+study:                 # seconds: tests
+  realism: {pairs_per_baseline: 2, num_frames: 12}
+  impulses: {pairs_per_impulse: 1, num_frames: 12}
+  render: {width: 160, height: 90}

@@ -1,6 +1,5 @@
 # Perceptual-study sets (docs/study.md): pipelines/videos.py (stages videos@{realism,impulses}) and the
-# scoring stage study_score. Sizes come from the preset named by `sizes` (default: the profile's name),
-# kept here rather than in conf/profile/ so that the study does not touch the other stages' dependencies.
+# scoring stage study_score. The sizes here are the paper's study; conf/profile/{cpu,smoke}.yaml shrink them.
 protocol: realism            # the set one videos run builds: realism (Tab. 1 states) | impulses (Tab. 2)
 ours: incontext_15f          # the model every pair compares against a baseline
 baselines: [dip, dart]       # the tables' baselines (of eval.models; the ablations adaln_15f / incontext_8f are not)
@@ -8,21 +7,11 @@ seed: ${eval.seed}           # which states, the left/right order and the pair i
 out_dir: reports/study       # <out_dir>/<protocol>/ (videos, manifest, page); the key apart:
 key_dir: reports/study/keys  # <key_dir>/<protocol>.json (never inside the set)
 renderer: primal.render:render_pair   # module:function with the render_pair contract (tests pass a fake)
-sizes: ${profile_name}       # the preset below: smoke | cpu | paper
-presets:
-  paper:                     # the paper's study
-    realism: {pairs_per_baseline: 50, num_frames: null}   # states drawn (seeded) from Tab. 1's; null: its 240 frames
-    impulses: {pairs_per_impulse: 30, num_frames: null}   # per impulse (eval.impulses.names) and baseline, Tab. 2 states
-    render: {width: 640, height: 360}
-  cpu:                       # small: both videos stages in ~2-3 min on 2 cores (docs/study.md)
-    realism: {pairs_per_baseline: 2, num_frames: 60}
-    impulses: {pairs_per_impulse: 1, num_frames: 45}
-    render: {width: 320, height: 180}
-  smoke:                     # seconds: tests
-    realism: {pairs_per_baseline: 2, num_frames: 12}
-    impulses: {pairs_per_impulse: 1, num_frames: 12}
-    render: {width: 160, height: 90}
-render:                      # primal.render.RenderSettings (width / height: the preset's)
+realism: {pairs_per_baseline: 50, num_frames: null}   # states drawn (seeded) from Tab. 1's; null: its 240 frames
+impulses: {pairs_per_impulse: 30, num_frames: null}   # per impulse (eval.impulses.names) and baseline, Tab. 2 states
+render:                      # primal.render.RenderSettings
+  width: 640
+  height: 360
   backend: egl               # egl | osmesa
   mesh: convex
   smplx_model: null          # an SMPL-X model file: render the SMPL-X mesh instead of the mannequin
