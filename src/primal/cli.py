@@ -474,6 +474,7 @@ def generate_main(rest: list[str]) -> int:
 # each command's module is imported only when it runs
 COMMANDS = {
     "generate": "primal.cli:generate_main",
+    "demo": "primal.demo.cli:main",
 }
 
 

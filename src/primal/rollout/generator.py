@@ -22,7 +22,8 @@ Procedure, per batch of B sequences:
    (frame H-1; frame 0 for PRIMAL) is the first seed.
 1. Per segment: the canonical frame is set by the seed's world joints; the history states =
    (canonical params, joints, velocities); their joint channel is FK of their params when
-   ``reproject``. The impulse is added on the first segment only, to every history state (for
+   ``reproject``. The impulse is added on the first segment only (or, given as a callable, on every
+   segment it returns one for), to every history state (for
    PRIMAL: the seed; for the baselines: all H frames, docs/evaluation.md); the guidance target of this
    segment (``guidance_schedule``) is re-expressed in this frame.
 2. K denoising steps: ``sampler.sample(model, condition, K, generator=, guidance=)`` -> (B, N, D).
@@ -261,7 +262,8 @@ class Rollout:
 
         init_transl (B, H+1, 3), init_rotmats (B, H+1, 22, 3, 3) world (root in world, body local),
         H + 1 = ``required_frames``; betas (B, K). ``impulse``: Impulse, per-sequence list, or None
-        (first segment only, added to every history state).
+        (first segment only, added to every history state), or a callable
+        ``(segment_index) -> Impulse | list | None`` evaluated per segment (live control: the demo).
         ``guidance_schedule``: None, a GuidanceTarget / Guidance for every segment, or a callable
         ``(segment_index, start_frame) -> GuidanceTarget | Guidance | None``. ``conditioner``:
         optional ``(model, frame, segment_index) -> model`` for per-segment conditions (e.g. a
@@ -300,8 +302,9 @@ class Rollout:
                 t0 = time.perf_counter()
                 self._check_diverged(h_joints[:, -1], index, start, n)
                 frame, hist = self._canonical_history(h_transl, h_rot, h_joints, h_vels, pelvis, betas)
-                if index == 0 and impulse is not None:
-                    hist = torch.stack([apply_impulse(hist[:, k], impulse, cfg.vel_scale, lay, cfg.fps)
+                kick = impulse(index) if callable(impulse) else (impulse if index == 0 else None)
+                if kick is not None:
+                    hist = torch.stack([apply_impulse(hist[:, k], kick, cfg.vel_scale, lay, cfg.fps)
                                         for k in range(h)], dim=1)
                 seed = hist[:, -1]  # (B, D)
                 guidance = self._guidance(guidance_schedule, index, start, frame)

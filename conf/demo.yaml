@@ -1,0 +1,46 @@
+# `primal demo`: a live rollout in the browser (viser), steered in real time (docs/demo.md).
+#   primal demo                                   # these defaults; open the printed URL
+#   primal demo checkpoint=models/adaln_15f/model.ckpt num_steps=20 auto_k=true
+#   primal demo init.file=path/to/clip.npz record=outputs/session.npz
+#   primal demo host=0.0.0.0 port=8081            # reachable from other machines (prints a warning)
+#   primal demo --cfg                             # print the resolved config and exit
+defaults:
+  - control: impulses        # conf/control/impulses.yaml: one button per impulse
+  - _self_
+
+checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)
+ema: true
+device: cpu
+threads: auto                # auto = 1 torch thread on the CPU (batch 1 is faster so; leaves a core to the page)
+seed: 0
+spacing: trailing
+postprocess: {reproject: true, snap: true, inertialize: true}
+
+host: 127.0.0.1              # loopback only; any other host is served with a printed warning
+port: 8080                   # viser moves to the next free port when taken
+num_steps: 10                # K at start (live slider 1..50): K=10 keeps both model sizes faster than real time
+ahead: auto                  # frames kept buffered before the next segment starts: auto (1.3x the recent
+                             # compute time) or a number; more = fewer stalls, slower reaction to controls
+auto_k: false                # lower K automatically when generation falls behind real time
+min_k: 2                     # auto_k never goes below this
+follow: true                 # camera follows the avatar
+duration: null               # seconds until the demo exits by itself (null: until Ctrl-C)
+
+init:                        # initial state, as `primal generate`
+  file: null                 # a motion file; null: the prepared test split
+  frame: 0
+  split: data/prepared/test
+  split_index: 0
+reset: random                # Reset picks a random sequence of the split (random frame of a file) | same
+
+goal:                        # the Steer panel's start values and the CBG settings (params.yaml demo block)
+  steer: false               # off: the model moves freely
+  speed: 1.0                 # m/s
+  direction: null            # world yaw (deg, 0 = +z, 90 = +x); null: the initial facing
+  face_movement: true
+  mode: projection
+  w_move: 50.0
+  w_facing: 25.0
+
+adaptor: null                # a registered demo extension (primal.demo.extensions) for an adaptor's controls
+record: null                 # path.npz: record from the start, saved on exit (and by the Record button)

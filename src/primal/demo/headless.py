@@ -1,0 +1,110 @@
+"""Headless Chromium for the demo page (selenium, the ``browser`` extra): tests and the screenshot.
+
+  python -m primal.demo.headless --out reports/demo/screenshot.png [--seconds 6] [key=value ...]
+
+serves ``primal demo`` with the overrides, opens it in headless Chromium (software WebGL), lets
+the avatar move, pauses it and saves a screenshot of the 3-D view.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+
+
+def chrome(width: int = 1280, height: int = 800):
+    """A headless Chromium driver (no network needed: viser serves its client from the wheel)."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=swiftshader",
+              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", f"--window-size={width},{height}"):
+        opts.add_argument(a)
+    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+
+
+def open_page(driver, url: str, timeout: float = 60.0):
+    """Load ``url`` and wait for the 3-D canvas; returns the canvas element."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    driver.get(url)
+    return WebDriverWait(driver, timeout).until(ec.presence_of_element_located((By.TAG_NAME, "canvas")))
+
+
+def find_button(driver, label: str, timeout: float = 60.0):
+    """The GUI button whose text is ``label`` (once it is clickable)."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    xpath = f"//button[normalize-space(.)='{label}']"
+    return WebDriverWait(driver, timeout).until(ec.element_to_be_clickable((By.XPATH, xpath)))
+
+
+def canvas_image(canvas) -> np.ndarray:
+    """(H, W, 3) uint8 screenshot of the 3-D view."""
+    import imageio.v3 as iio
+
+    return np.asarray(iio.imread(io.BytesIO(canvas.screenshot_as_png)))[..., :3]
+
+
+def body_pixels(shown: np.ndarray, hidden: np.ndarray, box: float = 0.5, tol: int = 30) -> tuple[int, int]:
+    """Pixels of the central ``box`` fraction that differ (any channel by > ``tol``) between a view
+    with the body and the same view without it: (changed, total). The follow camera looks at the
+    pelvis, so the body stands in the middle of the view."""
+    h, w = shown.shape[:2]
+    y0, y1, x0, x1 = int(h * (1 - box) / 2), int(h * (1 + box) / 2), int(w * (1 - box) / 2), int(w * (1 + box) / 2)
+    d = np.abs(shown[y0:y1, x0:x1].astype(int) - hidden[y0:y1, x0:x1].astype(int)).max(-1) > tol
+    return int(d.sum()), int(d.size)
+
+
+def wait_frames(session, n: int, timeout: float = 120.0) -> None:
+    """Block until the player has shown ``n`` more frames (TimeoutError otherwise)."""
+    target, end = session.stats.played + n, time.monotonic() + timeout
+    while session.stats.played < target:
+        if time.monotonic() > end:
+            raise TimeoutError(f"the demo played {session.stats.played} frames in {timeout} s, expected {target}")
+        time.sleep(0.05)
+
+
+def main(argv=None) -> int:
+    from primal.demo.cli import build, compose
+    from primal.io_utils import atomic_path
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default="reports/demo/screenshot.png")
+    p.add_argument("--seconds", type=float, default=6.0, help="motion before the screenshot")
+    p.add_argument("overrides", nargs="*", help="conf/demo.yaml overrides")
+    a = p.parse_args(argv)
+    session = build(compose(a.overrides)).start()
+    driver = chrome()
+    try:
+        canvas = open_page(driver, session.url)
+        find_button(driver, "Reset (new initial state)")  # the GUI is up
+        wait_frames(session, int(30 * a.seconds))
+        session.player.paused = True
+        time.sleep(2.0)  # let the last pose and camera reach the page and render
+        with atomic_path(a.out) as tmp:
+            tmp.write_bytes(canvas.screenshot_as_png)
+        f = session.player.last
+        print(f"wrote {a.out}: frame {f.index}, pelvis {np.round(f.joints[0], 3).tolist()}, "
+              f"lowest joint {f.joints[:, 1].min():.3f} m")
+    finally:
+        driver.quit()
+        session.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
