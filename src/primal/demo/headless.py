@@ -52,6 +52,16 @@ def find_button(driver, label: str, timeout: float = 60.0):
     return WebDriverWait(driver, timeout).until(ec.element_to_be_clickable((By.XPATH, xpath)))
 
 
+def dismiss_notifications(driver) -> int:
+    """Close the page's toasts (e.g. viser's "software WebGL" notice); returns how many."""
+    from selenium.webdriver.common.by import By
+
+    buttons = driver.find_elements(By.CSS_SELECTOR, "button.mantine-Notification-closeButton")
+    for b in buttons:
+        b.click()
+    return len(buttons)
+
+
 def canvas_image(canvas) -> np.ndarray:
     """(H, W, 3) uint8 screenshot of the 3-D view."""
     import imageio.v3 as iio
@@ -93,6 +103,7 @@ def main(argv=None) -> int:
         canvas = open_page(driver, session.url)
         find_button(driver, "Reset (new initial state)")  # the GUI is up
         wait_frames(session, int(30 * a.seconds))
+        dismiss_notifications(driver)
         session.player.paused = True
         time.sleep(2.0)  # let the last pose and camera reach the page and render
         with atomic_path(a.out) as tmp:

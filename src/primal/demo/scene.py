@@ -14,6 +14,7 @@ from primal.demo.controls import Controls
 from primal.demo.stream import Frame, Player, Producer, Stats
 
 CAMERA_OFFSET = np.array([2.2, 1.1, 3.2])  # initial camera position relative to the pelvis (m)
+FLOOR, FLOOR_STEP = 40.0, 2.0              # floor size and section size (m)
 PAD = {"←": 90.0, "↑": 0.0, "→": -90.0, "↓": 180.0}  # camera-relative yaw of each pad button (deg)
 HOTKEYS = {"W": "↑", "A": "←", "D": "→", "S": "↓"}
 
@@ -44,11 +45,12 @@ def stats_markdown(stats: Stats, controls: Controls, buffered: int, ahead: int, 
              (f"**control latency** p50 {statistics.median(lat):.2f} s, "
               f"p95 {lat[min(len(lat) - 1, int(0.95 * len(lat)))]:.2f} s") if lat else "**control latency** -",
              f"buffer {buffered} frames (ahead {ahead})"]
-    if stats.error:
+    if stats.error:  # always one status line: the panel keeps its height (the buttons below stay put)
         lines.append(f"**error:** {stats.error} (press Reset)")
     elif stats.is_behind(now):
-        lines.append("**behind real time:** generation is slower than playback"
-                     " (lower K, or enable auto K)")
+        lines.append("**behind real time:** lower K, or enable auto K")
+    else:
+        lines.append("keeping up with real time")
     return "  \n".join(lines)
 
 
@@ -67,10 +69,15 @@ class DemoPage:
         self._Mannequin, self._add_to_scene = Mannequin, add_to_scene
         self.body = None
         self._rest: dict = {}
-        self._last_camera = 0.0
+        self.world_offset = np.zeros(3)  # scene = world + offset (extensions: map clicked points back)
         server.scene.set_up_direction("+y")
-        server.scene.add_grid("/floor", width=40.0, height=40.0, plane="xz", cell_size=0.5, section_size=2.0,
-                              plane_color=(235, 235, 235), plane_opacity=1.0, shadow_opacity=0.2)
+        # the follow camera moves the world instead of the camera: the user keeps orbiting freely
+        self.world = server.scene.add_frame("/world", show_axes=False)
+        self.floor = server.scene.add_grid("/world/floor", width=FLOOR, height=FLOOR, plane="xz", cell_size=0.5,
+                                           section_size=FLOOR_STEP, plane_color=(235, 235, 235), plane_opacity=1.0,
+                                           shadow_opacity=0.2)
+        server.initial_camera.look_at = (0.0, 0.9, 0.0)
+        server.initial_camera.position = CAMERA_OFFSET + (0.0, 0.9, 0.0)
         producer.on_reset.append(self._new_body)
         player.on_frame.append(self.show)
         self._build_gui(follow)
@@ -89,27 +96,19 @@ class DemoPage:
             self.body.remove()
         model = self._Mannequin("convex", shape=shape)
         self._rest = model.rest_pose()
-        self.body = self._add_to_scene(self.server.scene, "/body", model)
+        self.body = self._add_to_scene(self.server.scene, "/world/body", model)
 
     def show(self, frame: Frame) -> None:
-        """Pose the mannequin (and move the cameras when following)."""
+        """Pose the mannequin; when following, shift the world so the pelvis stays above the scene origin."""
         if self.body is None:
             return
+        px, pz = float(frame.joints[0, 0]), float(frame.joints[0, 2])
+        self.world_offset = np.array([-px, 0.0, -pz]) if self.follow.value else np.zeros(3)
         with self.server.atomic():
             self.body.set_pose(mannequin_pose(frame, self._rest))
-        pelvis = frame.joints[0]
-        target = np.array([pelvis[0], 0.9, pelvis[2]])
-        self.server.initial_camera.look_at = target
-        self.server.initial_camera.position = target + CAMERA_OFFSET
-        now = time.perf_counter()
-        if self.follow.value and now - self._last_camera > 1 / 15:
-            self._last_camera = now
-            for client in self.server.get_clients().values():
-                cam = client.camera
-                offset = np.asarray(cam.position) - np.asarray(cam.look_at)
-                with client.atomic():
-                    cam.look_at = target
-                    cam.position = target + offset
+            self.world.position = self.world_offset
+            # the floor moves in whole sections with the body, so it never ends under it
+            self.floor.position = (round(px / FLOOR_STEP) * FLOOR_STEP, 0.0, round(pz / FLOOR_STEP) * FLOOR_STEP)
 
     # --- GUI -----------------------------------------------------------------------------------
     def _build_gui(self, follow: bool) -> None:

@@ -132,6 +132,7 @@ class Producer:
         self.betas: torch.Tensor | None = None
         self.recent: deque[tuple[Snapshot, Segment]] = deque(maxlen=4)  # for tests / inspection
         self.on_reset: list[Callable[[int, torch.Tensor], None]] = []    # (epoch, betas) after a restart
+        self.on_segment: list[Callable[[Snapshot, Segment], None]] = []  # after each generated segment
         self._snap: Snapshot | None = None
         self._it = None
         self._reset = True
@@ -188,6 +189,8 @@ class Producer:
             seg = next(self._it)
         self._next_index = seg.index + 1
         self.recent.append((snap, seg))
+        for fn in self.on_segment:
+            fn(snap, seg)
         self.stats.segment(seg.timing.total, seg.num_frames, snap.settings.num_steps)
         frames = segment_frames(seg, self.epoch, snap.events)
         if not self._reset:  # a reset during the step drops this epoch's frames

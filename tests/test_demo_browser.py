@@ -1,0 +1,101 @@
+"""The demo page in a real headless Chromium (Debian's chromium + chromedriver, via selenium):
+the body is drawn, and a click on an impulse button reaches the rollout."""
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from demo_fakes import init_fn, tiny_rollout
+from primal.demo.controls import Settings
+from primal.demo.headless import CHROMIUM, body_pixels, canvas_image, chrome, find_button, open_page, wait_frames
+from primal.rollout.impulses import apply_impulse, load_impulses
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt install chromium "
+                                                                     "chromium-driver; .ci/run does)")
+IMPULSES = load_impulses(ROOT / "conf/control/impulses.yaml")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def demo():
+    from primal.demo.session import DemoSession
+
+    torch.set_num_threads(1)
+    ro = tiny_rollout()
+    session = DemoSession(ro, init_fn(ro.body), IMPULSES, Settings(num_steps=2), port=free_port())
+    kicked = []  # (snapshot, previous segment, segment) of every segment generated with an impulse
+    last = {}
+
+    def watch(snap, seg):
+        if snap.impulse is not None:
+            kicked.append((snap, last.get("seg"), seg))
+        last["seg"] = seg
+    session.producer.on_segment.append(watch)
+    session.start()
+    driver = chrome(1024, 700)
+    try:
+        canvas = open_page(driver, session.url)
+        yield session, driver, canvas, kicked
+    finally:
+        driver.quit()
+        session.stop()
+
+
+def test_server_is_loopback(demo):
+    session = demo[0]
+    assert session.server.get_host() == "127.0.0.1"
+
+
+def test_screenshot_shows_the_body(demo):
+    session, driver, canvas, _ = demo
+    find_button(driver, "left kick")
+    wait_frames(session, 30)
+    session.player.paused = True
+    try:
+        time.sleep(2.0)  # the last pose and camera reach the page and render (software WebGL)
+        shown = canvas_image(canvas)
+        session.page.body.visible = False
+        time.sleep(1.5)
+        hidden = canvas_image(canvas)
+        session.page.body.visible = True
+    finally:
+        session.player.paused = False
+    changed, total = body_pixels(shown, hidden)
+    # the follow camera frames the body in the middle of the view: it covers > 1 % of the central box
+    assert changed > 0.01 * total, f"only {changed} of {total} central pixels change when the body is hidden"
+    diff = (shown.astype(int) - hidden.astype(int)).__abs__().max(-1) > 30
+    rgb = shown[diff].mean(0)
+    assert rgb[0] > rgb[2] + 40, f"the changed pixels are not the mannequin's clay colour: mean RGB {rgb}"
+
+
+def test_impulse_button_click_reaches_the_rollout(demo):
+    session, driver, _, kicked = demo
+    button = find_button(driver, "left kick")
+    t_click = session.controls.clock()
+    button.click()
+    end = time.monotonic() + 60
+    ev = None
+    while time.monotonic() < end:
+        evs = [e for e in session.controls.events if e.kind == "impulse" and e.t >= t_click]
+        if evs and evs[0].t_played is not None:
+            ev = evs[0]
+            break
+        time.sleep(0.05)
+    assert ev is not None, "the click did not reach the server / the impulse never played"
+    assert ev.value == "left_kick" and ev.latency > 0
+    snap, prev, seg = next(k for k in kicked if ev.id in k[0].events)
+    assert snap.impulse.name == "left_kick" and seg.index == ev.segment and prev.index == seg.index - 1
+    # the segment starts from the previous one's next seed with the impulse added
+    ro = session.producer.rollout
+    expect = apply_impulse(ro.next_seed(prev, session.producer.betas), IMPULSES["left_kick"])
+    torch.testing.assert_close(seg.seed, expect, rtol=0, atol=1e-6)
