@@ -1,0 +1,166 @@
+"""Benchmark: the live demo's streaming (no browser): segment compute time, real-time factor and
+control-to-motion latency, for the ``cpu`` and ``paper`` InContext sizes at K = 10 and 50.
+
+Each run is the demo's own producer / player pair (src/primal/demo/stream.py: the producer runs
+``Rollout.segments`` ahead of playback into the frame buffer, the player pops one frame per 1/30 s
+in real time) for ``--seconds`` of wall clock, with 1 torch thread (the demo's default on a CPU),
+random weights (the cost does not depend on them), CBG steering on (projection goals, the demo's
+default weights) and all post-processing. A control thread makes a random change every 0.4-1.0 s
+(direction, speed, or an impulse button); the latency of each is the time from the control call
+to the first played frame of the first segment generated with it (``Controls.latencies``).
+
+  segment        median / p95 wall seconds per segment (14 new frames = 0.467 s of motion)
+  real time      0.467 s / median segment (> 1: faster than real time)
+  stalls         player ticks with no frame ready (the demo's "behind real time" warning)
+  latency        p50 / p95 over the controls of the run (first 2 s excluded: warm-up)
+
+Targets (issue 13, this 2-core CPU): the cpu and the paper model at K = 10 faster than real time
+with p95 control latency under 0.6 s; the paper model at K = 50 is reported as it stands.
+Writes reports/benchmarks/demo.{json,md}.
+
+  python benchmarks/demo.py                       # 4 runs of 15 s (~1.5 min)
+  python benchmarks/demo.py --sizes cpu --steps 10 --seconds 5
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import random
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import torch  # noqa: E402
+
+from primal.body.models import MannequinBody  # noqa: E402
+from primal.demo.controls import Controls, Settings  # noqa: E402
+from primal.demo.stream import Player, Producer, Stats  # noqa: E402
+from primal.diffusion.sampler import DDPMSampler  # noqa: E402
+from primal.diffusion.schedule import NoiseSchedule  # noqa: E402
+from primal.io_utils import write_json, write_text  # noqa: E402
+from primal.models.factory import num_parameters  # noqa: E402
+from primal.rollout.generator import Rollout, RolloutConfig  # noqa: E402
+from primal.rollout.impulses import load_impulses  # noqa: E402
+from rollout import build, cpu_model, initial_states, load, model_sizes  # noqa: E402  (benchmarks/rollout.py)
+
+FPS = 30.0
+LATENCY_TARGET_S = 0.6
+WARMUP_S = 2.0
+
+
+def pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(q * (len(xs) - 1))))] if xs else float("nan")
+
+
+def run(model, body, k: int, seconds: float, seed: int = 0) -> dict:
+    """One live producer/player run with random controls; returns its measurements."""
+    rollout = Rollout(model, DDPMSampler(NoiseSchedule(50)), body, RolloutConfig(num_steps=k))
+    init = initial_states(body, 1)
+    controls = Controls(load_impulses(ROOT / "conf/control/impulses.yaml"),
+                        Settings(steer=True, speed=1.0, num_steps=k))
+    stats = Stats()
+    producer = Producer(rollout, controls, lambda epoch: init, stats=stats, seed=seed)
+    player = Player(producer.buffer, controls, stats)
+    rng = random.Random(seed)
+    stop = threading.Event()
+    t0 = time.perf_counter()
+
+    def steer():
+        while not stop.wait(rng.uniform(0.4, 1.0)):
+            r = rng.random()
+            if r < 0.4:
+                controls.update(direction=rng.uniform(-180, 180))
+            elif r < 0.7:
+                controls.update(speed=rng.uniform(0.5, 2.0))
+            else:
+                controls.kick(rng.choice(sorted(controls.impulses)))
+
+    steerer = threading.Thread(target=steer, daemon=True)
+    cpu0 = time.process_time()
+    producer.start()
+    player.start()
+    steerer.start()
+    time.sleep(seconds)
+    stop.set()
+    player.stop()
+    producer.stop()
+    steerer.join()
+    cpu = time.process_time() - cpu0
+    compute = list(stats.compute)[2:] or list(stats.compute)  # first segments: warm-up
+    lat = [e.latency for e in controls.events if e.latency is not None and e.t - t0 > WARMUP_S]
+    med = statistics.median(compute)
+    return {"K": k, "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
+            "segment_median_s": med, "segment_p95_s": pct(compute, 0.95),
+            "x_real_time": (14 / FPS) / med, "stalls": stats.underflows,
+            "controls": len(lat), "latency_p50_s": pct(lat, 0.5), "latency_p95_s": pct(lat, 0.95),
+            "latency_max_s": max(lat) if lat else float("nan"), "ahead_frames_end": producer.ahead_frames(),
+            "process_cpu_s": cpu}
+
+
+def markdown(report: dict) -> str:
+    m = report["machine"]
+    lines = ["# Demo streaming benchmark (`benchmarks/demo.py`)", "",
+             f"Machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']}; 1 torch thread; load average "
+             f"before {m['load_before']}, after {m['load_after']}. {report['note']}", "",
+             "| model | parameters | K | segment median (p95) | real time | stalls | controls | latency p50 | "
+             "latency p95 | target |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in report["runs"]:
+        lines.append(f"| {r['size']} | {r['parameters'] / 1e6:.2f} M | {r['K']} | {r['segment_median_s'] * 1e3:.0f} ms "
+                     f"({r['segment_p95_s'] * 1e3:.0f} ms) | {r['x_real_time']:.2f}x | {r['stalls']} | {r['controls']} | "
+                     f"{r['latency_p50_s']:.2f} s | {r['latency_p95_s']:.2f} s | {r['target']} |")
+    lines += ["", "Segment = 14 new frames (0.467 s of motion); real time = 0.467 s / median segment; stalls = "
+              "player ticks (1/30 s) with no frame ready; latency = control call -> first played frame generated "
+              "with it. Target (issue 13): faster than real time and p95 latency < 0.6 s for K = 10 (both sizes); "
+              "K = 50 reported as it stands.", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--sizes", default="cpu,paper")
+    p.add_argument("--steps", default="10,50")
+    p.add_argument("--seconds", type=float, default=15.0, help="wall seconds per run")
+    p.add_argument("--out", default=str(ROOT / "reports/benchmarks/demo.json"))
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    sizes = model_sizes()
+    body = MannequinBody()
+    report = {"machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "torch": torch.__version__,
+                          "python": platform.python_version(), "load_before": load()},
+              "settings": {"seconds": a.seconds, "threads": 1, "controls": "random every 0.4-1.0 s",
+                           "warmup_s": WARMUP_S, "ahead": "auto", "postprocess": "reproject + snap + inertialize",
+                           "guidance": "projection, speed/direction goals"},
+              "runs": []}
+    print(f"# demo benchmark: {report['machine']['cpu']}, {os.cpu_count()} cores, load {report['machine']['load_before']}",
+          flush=True)
+    for size in [s for s in a.sizes.split(",") if s]:
+        model = build(size, sizes)
+        model.fast_inference = True
+        for k in [int(x) for x in a.steps.split(",") if x]:
+            r = {"size": size, "parameters": num_parameters(model), **run(model, body, k, a.seconds)}
+            ok = r["x_real_time"] > 1 and r["latency_p95_s"] < LATENCY_TARGET_S
+            r["target"] = ("met" if ok else "missed") if k == 10 else ("faster than real time" if r["x_real_time"] > 1
+                                                                      else "slower than real time")
+            report["runs"].append(r)
+            print(f"{size:5s} K={k:2d}: segment {r['segment_median_s'] * 1e3:6.0f} ms (p95 {r['segment_p95_s'] * 1e3:.0f}) "
+                  f"= {r['x_real_time']:.2f}x real time, {r['stalls']} stalls, latency p50 {r['latency_p50_s']:.2f} s "
+                  f"p95 {r['latency_p95_s']:.2f} s over {r['controls']} controls -> {r['target']}", flush=True)
+    report["machine"]["load_after"] = load()
+    report["note"] = ("The 2 cores were shared with other jobs during this run (see the load averages): "
+                      "wall-clock numbers are inflated accordingly; rerun on an idle machine for absolute values.")
+    write_json(a.out, report)
+    write_text(Path(a.out).with_suffix(".md"), markdown(report))
+    print(f"wrote {a.out} and {Path(a.out).with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
