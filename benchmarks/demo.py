@@ -7,7 +7,9 @@ in real time) for ``--seconds`` of wall clock, with 1 torch thread (the demo's d
 random weights (the cost does not depend on them), CBG steering on (projection goals, the demo's
 default weights) and all post-processing. A control thread makes a random change every 0.4-1.0 s
 (direction, speed, or an impulse button); the latency of each is the time from the control call
-to the first played frame of the first segment generated with it (``Controls.latencies``).
+to the first played frame of the first segment generated with it (``Controls.latencies``). Runs
+re-plan on every control (the demo's default, ``replan``); the ``--grid-steps`` K values are also
+run without re-planning (a control waits for the segments already buffered), for comparison.
 
   segment        median / p95 wall seconds per segment (14 new frames = 0.467 s of motion)
   real time      0.467 s / median segment (> 1: faster than real time)
@@ -60,14 +62,14 @@ def pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(round(q * (len(xs) - 1))))] if xs else float("nan")
 
 
-def run(model, body, k: int, seconds: float, seed: int = 0) -> dict:
+def run(model, body, k: int, seconds: float, seed: int = 0, replan: bool = True) -> dict:
     """One live producer/player run with random controls; returns its measurements."""
     rollout = Rollout(model, DDPMSampler(NoiseSchedule(50)), body, RolloutConfig(num_steps=k))
     init = initial_states(body, 1)
     controls = Controls(load_impulses(ROOT / "conf/control/impulses.yaml"),
                         Settings(steer=True, speed=1.0, num_steps=k))
     stats = Stats()
-    producer = Producer(rollout, controls, lambda epoch: init, stats=stats, seed=seed)
+    producer = Producer(rollout, controls, lambda epoch: init, stats=stats, seed=seed, replan=replan)
     player = Player(producer.buffer, controls, stats)
     rng = random.Random(seed)
     stop = threading.Event()
@@ -97,7 +99,7 @@ def run(model, body, k: int, seconds: float, seed: int = 0) -> dict:
     compute = list(stats.compute)[2:] or list(stats.compute)  # first segments: warm-up
     lat = [e.latency for e in controls.events if e.latency is not None and e.t - t0 > WARMUP_S]
     med = statistics.median(compute)
-    return {"K": k, "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
+    return {"K": k, "replan": replan, "re_plans": producer.splices, "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
             "segment_median_s": med, "segment_p95_s": pct(compute, 0.95),
             "x_real_time": (14 / FPS) / med, "stalls": stats.underflows,
             "controls": len(lat), "latency_p50_s": pct(lat, 0.5), "latency_p95_s": pct(lat, 0.95),
@@ -110,15 +112,17 @@ def markdown(report: dict) -> str:
     lines = ["# Demo streaming benchmark (`benchmarks/demo.py`)", "",
              f"Machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']}; 1 torch thread; load average "
              f"before {m['load_before']}, after {m['load_after']}. {report['note']}", "",
-             "| model | parameters | K | segment median (p95) | real time | stalls | controls | latency p50 | "
-             "latency p95 | target |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | parameters | K | re-plan | segment median (p95) | real time | stalls | controls | latency p50 | "
+             "latency p95 | target |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["runs"]:
-        lines.append(f"| {r['size']} | {r['parameters'] / 1e6:.2f} M | {r['K']} | {r['segment_median_s'] * 1e3:.0f} ms "
+        lines.append(f"| {r['size']} | {r['parameters'] / 1e6:.2f} M | {r['K']} | {'yes' if r['replan'] else 'no'} | "
+                     f"{r['segment_median_s'] * 1e3:.0f} ms "
                      f"({r['segment_p95_s'] * 1e3:.0f} ms) | {r['x_real_time']:.2f}x | {r['stalls']} | {r['controls']} | "
                      f"{r['latency_p50_s']:.2f} s | {r['latency_p95_s']:.2f} s | {r['target']} |")
     lines += ["", "Segment = 14 new frames (0.467 s of motion); real time = 0.467 s / median segment; stalls = "
               "player ticks (1/30 s) with no frame ready; latency = control call -> first played frame generated "
-              "with it. Target (issue 13): faster than real time and p95 latency < 0.6 s for K = 10 (both sizes); "
+              "with it; re-plan = the buffered frames after `ahead` are dropped and regenerated from there on a control "
+              "(the demo's default). Target (issue 13): faster than real time and p95 latency < 0.6 s for K = 10 (both sizes); "
               "K = 50 reported as it stands.", ""]
     return "\n".join(lines)
 
@@ -128,6 +132,7 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", default="cpu,paper")
     p.add_argument("--steps", default="10,50")
     p.add_argument("--seconds", type=float, default=15.0, help="wall seconds per run")
+    p.add_argument("--grid-steps", default="10", help="K values also run without re-planning (comparison)")
     p.add_argument("--out", default=str(ROOT / "reports/benchmarks/demo.json"))
     a = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -144,13 +149,19 @@ def main(argv=None) -> int:
     for size in [s for s in a.sizes.split(",") if s]:
         model = build(size, sizes)
         model.fast_inference = True
-        for k in [int(x) for x in a.steps.split(",") if x]:
-            r = {"size": size, "parameters": num_parameters(model), **run(model, body, k, a.seconds)}
+        ks = [int(x) for x in a.steps.split(",") if x]
+        grid = [int(x) for x in a.grid_steps.split(",") if x]
+        for k, replan in [(k, True) for k in ks] + [(k, False) for k in grid]:
+            r = {"size": size, "parameters": num_parameters(model), **run(model, body, k, a.seconds, replan=replan)}
             ok = r["x_real_time"] > 1 and r["latency_p95_s"] < LATENCY_TARGET_S
-            r["target"] = ("met" if ok else "missed") if k == 10 else ("faster than real time" if r["x_real_time"] > 1
-                                                                      else "slower than real time")
+            if not replan:
+                r["target"] = "(comparison)"
+            elif k == 10:
+                r["target"] = "met" if ok else "missed"
+            else:
+                r["target"] = "faster than real time" if r["x_real_time"] > 1 else "slower than real time"
             report["runs"].append(r)
-            print(f"{size:5s} K={k:2d}: segment {r['segment_median_s'] * 1e3:6.0f} ms (p95 {r['segment_p95_s'] * 1e3:.0f}) "
+            print(f"{size:5s} K={k:2d} replan={'yes' if replan else 'no '}: segment {r['segment_median_s'] * 1e3:6.0f} ms (p95 {r['segment_p95_s'] * 1e3:.0f}) "
                   f"= {r['x_real_time']:.2f}x real time, {r['stalls']} stalls, latency p50 {r['latency_p50_s']:.2f} s "
                   f"p95 {r['latency_p95_s']:.2f} s over {r['controls']} controls -> {r['target']}", flush=True)
     report["machine"]["load_after"] = load()

@@ -21,6 +21,8 @@ port: 8080                   # viser moves to the next free port when taken
 num_steps: 10                # K at start (live slider 1..50): K=10 keeps both model sizes faster than real time
 ahead: auto                  # frames kept buffered before the next segment starts: auto (1.3x the recent
                              # compute time) or a number; more = fewer stalls, slower reaction to controls
+replan: true                 # a control drops the buffered frames after `ahead` and re-plans from there
+                             # (latency ~ one segment's compute); false: it waits for the buffered segments
 auto_k: false                # lower K automatically when generation falls behind real time
 min_k: 2                     # auto_k never goes below this
 follow: true                 # camera follows the avatar

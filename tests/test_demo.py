@@ -89,7 +89,7 @@ def test_controls_apply_from_the_next_snapshot_and_queue_kicks():
 def test_producer_applies_a_control_from_the_next_segment():
     ro = tiny_rollout()
     c = Controls(IMPULSES, Settings(num_steps=2))
-    p = Producer(ro, c, init_fn(ro.body))
+    p = Producer(ro, c, init_fn(ro.body), replan=False)
     p.step()
     c.kick("run_forward")
     c.update(num_steps=3)
@@ -98,6 +98,25 @@ def test_producer_applies_a_control_from_the_next_segment():
     assert s0.impulse is None and s1.impulse.name == "run_forward" and ro.cfg.num_steps == 3
     expect = apply_impulse(ro.next_seed(seg0, p.betas), IMPULSES["run_forward"])
     torch.testing.assert_close(seg1.seed, expect, rtol=0, atol=1e-6)
+
+
+def test_replan_continues_from_the_first_dropped_frame():
+    """A control with frames buffered: the frames after ``ahead`` are dropped and the rollout
+    restarts from the first of them, which the new segment reproduces (then the impulse acts)."""
+    ro = tiny_rollout()
+    c = Controls(IMPULSES, Settings(num_steps=2))
+    p = Producer(ro, c, init_fn(ro.body), ahead=3)
+    first = p.step() + p.step()  # 28 frames buffered
+    c.kick("left_kick")
+    assert p._ready()
+    new = p.step()
+    assert p.splices == 1
+    frames = [p.buffer.pop() for _ in range(len(p.buffer))]
+    assert [f.index for f in frames] == list(range(3 + 14))  # 3 kept, then the new segment from frame 3
+    assert frames[3] is new[0] and new[0].events and c.event(new[0].events[0]).kind == "impulse"
+    np.testing.assert_allclose(new[0].transl, first[3].transl, atol=1e-5)
+    np.testing.assert_allclose(new[0].joints, first[3].joints, atol=1e-4)
+    assert not np.allclose(new[1].joints, first[4].joints, atol=1e-3)  # the kick and fresh noise
 
 
 def test_10000_frames_with_random_controls():
@@ -116,7 +135,7 @@ def test_10000_frames_with_random_controls():
     player = Player(p.buffer, c, stats)
     rng = random.Random(0)
     pelvis, lowest, rss = [], np.inf, {}
-    window = []
+    window, last = [], None
     torch.set_num_threads(1)
     while stats.played < 10_000:
         r = rng.random()
@@ -129,8 +148,14 @@ def test_10000_frames_with_random_controls():
             c.update(num_steps=rng.randint(1, 4))
         elif r < 0.31:
             p.reset()
-        p.step()
-        while (f := player.tick()) is not None:
+        if len(p.buffer) <= 20 or p._ready():
+            p.step()
+        for _ in range(rng.randint(5, 14)):  # the player drains at its own pace: re-plans drop frames
+            if (f := player.tick()) is None:
+                break
+            if last is not None and f.epoch == last.epoch:
+                assert f.index == last.index + 1, "the timeline skipped or repeated a frame"
+            last = f
             assert np.isfinite(f.joints).all() and np.isfinite(f.transl).all() and np.isfinite(f.pose).all()
             lowest = min(lowest, float(f.joints[:, 1].min()))
             window.append(f.joints)
@@ -143,7 +168,7 @@ def test_10000_frames_with_random_controls():
     assert lowest >= 0.0, f"a joint went {lowest:.4f} m below the floor"
     assert min(pelvis) > 1e-3, f"a 10 s window stood still (mean max joint step {min(pelvis):.2e} m/frame)"
     assert rss[10_000] - rss[2000] < 40, f"RSS grew {rss[10_000] - rss[2000]:.1f} MB over 8000 frames"
-    assert len(c.events) <= c.events.maxlen
+    assert len(c.events) <= c.events.maxlen and p.splices > 50
 
 
 def test_auto_k_lowers_k_when_behind():

@@ -32,7 +32,9 @@ def demo():
 
     torch.set_num_threads(1)
     ro = tiny_rollout()
-    session = DemoSession(ro, init_fn(ro.body), IMPULSES, Settings(num_steps=2), port=free_port())
+    # without re-planning the kicked segment continues the previous one, so its seed can be checked
+    # exactly against the previous segment's next seed (re-planning: tests/test_demo.py)
+    session = DemoSession(ro, init_fn(ro.body), IMPULSES, Settings(num_steps=2), port=free_port(), replan=False)
     kicked = []  # (snapshot, previous segment, segment) of every segment generated with an impulse
     last = {}
 

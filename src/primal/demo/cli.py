@@ -152,7 +152,7 @@ def build(cfg: Mapping):
     return DemoSession(rollout, init_fn, impulses, settings, weights, host=host, port=int(cfg.get("port", 8080)),
                        ahead=ahead, auto_k=bool(cfg.get("auto_k", False)), min_k=int(cfg.get("min_k", 2)),
                        seed=seed, follow=bool(cfg.get("follow", True)), record_path=record, record=bool(record),
-                       extensions=extensions, meta=meta)
+                       extensions=extensions, meta=meta, replan=bool(cfg.get("replan", True)))
 
 
 def run(cfg: Mapping) -> int:

@@ -139,6 +139,24 @@ class Controls:
             ev = self._event(kind, value, pending=False)
         return self._notify(ev)
 
+    def has_pending(self) -> bool:
+        """Whether a change or an impulse waits for its first segment."""
+        with self._lock:
+            return bool(self._pending or self._kicks)
+
+    def requeue(self, ids) -> None:
+        """Events whose segment was dropped before it played (a re-plan): they wait again."""
+        with self._lock:
+            for i in reversed(list(ids)):
+                ev = self._by_id.get(i)
+                if ev is None:
+                    continue
+                ev.segment = None
+                if ev.kind == "impulse":
+                    self._kicks.appendleft((i, self.impulses[ev.value]))
+                else:
+                    self._pending.insert(0, i)
+
     def snapshot(self, segment: int) -> Snapshot:
         """Settings and the next queued impulse for generating ``segment``; marks the events it reflects."""
         with self._lock:

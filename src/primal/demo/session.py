@@ -42,13 +42,14 @@ class DemoSession:
                  weights: GoalWeights | None = None, host: str = "127.0.0.1", port: int = 8080,
                  ahead: int | str = "auto", auto_k: bool = False, min_k: int = 2, seed: int = 0,
                  follow: bool = True, record_path: str | Path | None = None, record: bool = False,
-                 extensions: Sequence = (), meta: Mapping | None = None) -> None:
+                 extensions: Sequence = (), meta: Mapping | None = None, replan: bool = True) -> None:
         import viser
 
         self.controls = Controls(impulses, settings, weights, max_steps=int(rollout.sampler.num_train_timesteps))
         self.stats = Stats()
         self.producer = Producer(rollout, self.controls, init_fn, stats=self.stats, seed=seed, ahead=ahead,
-                                 auto_k=auto_k, min_k=min_k, conditioner=chain_conditioners(extensions))
+                                 auto_k=auto_k, min_k=min_k, conditioner=chain_conditioners(extensions),
+                                 replan=replan)
         self.player = Player(self.producer.buffer, self.controls, self.stats)
         self.recorder = Recorder(rollout.body)
         self.controls.listeners.append(self.recorder.event)

@@ -3,8 +3,11 @@
 The producer runs :meth:`primal.rollout.generator.Rollout.segments` (the one rollout loop, as
 ``primal generate``) with a per-segment impulse callable and guidance schedule that read the
 :class:`~primal.demo.controls.Snapshot` it takes right before each segment. It starts a segment
-only when the frames still to play fall to ``ahead`` frames, so a control change waits at most one
-segment plus that buffer. The player pops one frame per 1/30 s tick; when the buffer is empty the
+only when the frames still to play fall to ``ahead`` frames. A control change re-plans (``replan``,
+the default): the producer drops the buffered frames after the first ``ahead`` and starts a new
+``segments`` run from the first dropped frames, so the change shows after about one segment's
+compute time instead of waiting for the frames already generated (without ``replan``: at most one
+segment plus the buffer). The player pops one frame per 1/30 s tick; when the buffer is empty the
 body holds its pose and the stats say that generation is behind real time (with ``auto_k``, the
 producer lowers K until it keeps up).
 """
@@ -20,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from primal.body.rotations import mat_to_aa
+from primal.body.rotations import aa_to_mat, mat_to_aa
 from primal.demo.controls import Controls, Snapshot, goal_of
 from primal.motion.layout import FPS
 from primal.rollout.generator import Rollout, RolloutError, Segment
@@ -63,6 +66,15 @@ class FrameBuffer:
             self.cond.notify_all()
             return f
 
+    def truncate(self, keep: int, min_drop: int = 2) -> list[Frame]:
+        """Drop the frames after the first ``keep`` (when at least ``min_drop`` would go); returns them."""
+        with self.cond:
+            if len(self._frames) < keep + min_drop:
+                return []
+            dropped = [self._frames.pop() for _ in range(len(self._frames) - keep)][::-1]
+            self.cond.notify_all()
+            return dropped
+
     def clear(self) -> None:
         with self.cond:
             self._frames.clear()
@@ -100,12 +112,13 @@ class Stats:
         return self.real_time_factor(3) < 1.0 or now - self._last_stall < 1.0
 
 
-def segment_frames(seg: Segment, epoch: int, events: tuple[int, ...]) -> list[Frame]:
-    """Sequence 0 of a world segment -> played frames (the events ride on the first one)."""
+def segment_frames(seg: Segment, epoch: int, events: tuple[int, ...], index: int, first_frame: int) -> list[Frame]:
+    """Sequence 0 of a world segment -> played frames ``first_frame ..`` of segment ``index`` (the
+    events ride on the first one)."""
     rot = seg.rotations[0]
     aa = mat_to_aa(rot) if rot.dim() == 4 else rot
     tr, aa, jo = (t.detach().cpu().numpy().astype(np.float32) for t in (seg.transl[0], aa, seg.joints[0]))
-    return [Frame(seg.start + i, seg.index, epoch, tr[i], aa[i], jo[i], events if i == 0 else ())
+    return [Frame(first_frame + i, index, epoch, tr[i], aa[i], jo[i], events if i == 0 else ())
             for i in range(seg.num_frames)]
 
 
@@ -122,12 +135,16 @@ class Producer:
 
     def __init__(self, rollout: Rollout, controls: Controls, init_fn: InitFn, buffer: FrameBuffer | None = None,
                  stats: Stats | None = None, seed: int = 0, ahead: int | str = "auto", auto_k: bool = False,
-                 min_k: int = 2, conditioner: Callable | None = None, clock=time.perf_counter) -> None:
+                 min_k: int = 2, conditioner: Callable | None = None, replan: bool = True,
+                 clock=time.perf_counter) -> None:
         self.rollout, self.controls, self.init_fn = rollout, controls, init_fn
         self.buffer = buffer or FrameBuffer()
         self.stats = stats or Stats()
         self.seed, self.ahead, self.auto_k, self.min_k = seed, ahead, auto_k, min_k
-        self.conditioner, self.clock = conditioner, clock
+        self.conditioner, self.clock, self.replan = conditioner, clock, replan
+        self.splices = 0  # re-plans so far
+        self._gen: torch.Generator | None = None
+        self._frame0, self._keep_height, self._count = 0, False, 0
         self.epoch = -1
         self.betas: torch.Tensor | None = None
         self.recent: deque[tuple[Snapshot, Segment]] = deque(maxlen=4)  # for tests / inspection
@@ -162,37 +179,66 @@ class Producer:
         c = list(self.stats.compute)[-3:]
         return 2 if not c else max(2, math.ceil(1.3 * max(c) * FPS) + 1)
 
-    def _restart(self) -> None:
+    def _start(self, transl, rot, betas, frame0: int, keep_height: bool) -> None:
+        """A new ``Rollout.segments`` run from world frames (transl (1, H+1, 3), rot) at timeline frame ``frame0``."""
         if self._it is not None:
             self._it.close()
+        self._it = self.rollout.segments(transl, rot, betas, ENDLESS, generator=self._gen, impulse=self._impulse,
+                                         guidance_schedule=self._guidance, conditioner=self.conditioner)
+        self._frame0, self._keep_height = frame0, keep_height
+
+    def _restart(self) -> None:
         self.epoch += 1
         transl, rot, betas = self.init_fn(self.epoch)
         self.betas = betas
         self.buffer.clear()
-        self._it = self.rollout.segments(transl, rot, betas, ENDLESS,
-                                         generator=torch.Generator().manual_seed(self.seed + self.epoch),
-                                         impulse=self._impulse, guidance_schedule=self._guidance,
-                                         conditioner=self.conditioner)
-        self._next_index = 0
+        self._gen = torch.Generator().manual_seed(self.seed + self.epoch)
+        self._start(transl, rot, betas, 0, keep_height=False)
+        self._count = 0
         self._reset = False
         for fn in self.on_reset:
             fn(self.epoch, betas)
 
+    def _splice(self, keep: int) -> bool:
+        """Re-plan: drop the buffered frames after the first ``keep`` and continue the rollout from the
+        first two dropped ones (the next segment's seed is the first, exactly where playback will be)."""
+        dropped = self.buffer.truncate(keep, min_drop=self.rollout.required_frames)
+        if not dropped:
+            return False
+        n = self.rollout.required_frames
+        self.controls.requeue([i for f in dropped for i in f.events])
+        transl = torch.from_numpy(np.stack([f.transl for f in dropped[:n]]))[None]
+        rot = aa_to_mat(torch.from_numpy(np.stack([f.pose for f in dropped[:n]])))[None]
+        self.buffer.extend(dropped[:n - 2])  # a history longer than 1 frame: those frames still play
+        self._start(transl, rot, self.betas, dropped[n - 2].index, keep_height=True)
+        self.splices += 1
+        return True
+
     def step(self) -> list[Frame]:
-        """Generate one segment now (restarting first when a reset is pending); returns its frames."""
+        """Generate one segment now: after a pending reset from a new initial state, after a pending
+        control (``replan``) from the frame playback reaches once the buffered ``ahead`` frames are
+        shown; else continuing. Returns its frames."""
         if self._reset:
             self._restart()
-        snap = self.controls.snapshot(self._next_index)
+        elif self.replan and self.controls.has_pending():
+            self._splice(self.ahead_frames())
+        snap = self.controls.snapshot(self._count)
         self.rollout.cfg.num_steps = snap.settings.num_steps
         self._snap = snap
-        with torch.inference_mode():
-            seg = next(self._it)
-        self._next_index = seg.index + 1
+        height = self.rollout.cfg.initial_height
+        if self._keep_height:  # a spliced run continues the shown motion as it is (no floor re-fit)
+            self.rollout.cfg.initial_height = None
+        try:
+            with torch.inference_mode():
+                seg = next(self._it)
+        finally:
+            self.rollout.cfg.initial_height = height
         self.recent.append((snap, seg))
         for fn in self.on_segment:
             fn(snap, seg)
         self.stats.segment(seg.timing.total, seg.num_frames, snap.settings.num_steps)
-        frames = segment_frames(seg, self.epoch, snap.events)
+        frames = segment_frames(seg, self.epoch, snap.events, self._count, self._frame0 + seg.start)
+        self._count += 1
         if not self._reset:  # a reset during the step drops this epoch's frames
             self.buffer.extend(frames)
         if self.auto_k:
@@ -208,16 +254,22 @@ class Producer:
                 self.controls.update(num_steps=new)
                 self.controls.note("auto_k", {"from": k, "to": new, "real_time_factor": rtf})
 
+    def _ready(self) -> bool:
+        """Time for a segment: a reset, the buffer down to ``ahead`` frames, or a control to re-plan for."""
+        keep = self.ahead_frames()
+        return (self._reset or len(self.buffer) <= keep
+                or (self.replan and self.controls.has_pending()
+                    and len(self.buffer) >= keep + self.rollout.required_frames))
+
     def run(self) -> None:
         """Loop: wait until the buffer is down to ``ahead`` frames (or a reset), then generate."""
         try:
             while not self._stop.is_set():
                 with self.buffer.cond:
-                    self.buffer.cond.wait_for(lambda: self._stop.is_set() or self._reset
-                                              or len(self.buffer) <= self.ahead_frames(), timeout=0.5)
+                    self.buffer.cond.wait_for(lambda: self._stop.is_set() or self._ready(), timeout=0.05)
                 if self._stop.is_set():
                     break
-                if self._reset or len(self.buffer) <= self.ahead_frames():
+                if self._ready():
                     self.step()
         except RolloutError as e:  # shown on the page; the user can reset
             self.stats.error = str(e)
