@@ -6,6 +6,7 @@ import json
 import random
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -259,3 +260,76 @@ def test_cli_config_and_errors():
         "(stage pretrain@incontext_15f) or pass checkpoint=PATH"]
     out = run_cli("checkpoint=/nonexistent.ckpt", "host=0.0.0.0")
     assert "warning: serving on 0.0.0.0, not loopback" in out.stderr and out.returncode == 2
+
+
+def test_a_failed_rollout_waits_for_reset():
+    """A diverging segment is reported (not raised into the void) and Reset starts over."""
+    from primal.rollout.generator import RolloutError
+
+    ro = tiny_rollout()
+    c = Controls(IMPULSES, Settings(num_steps=2))
+    p = Producer(ro, c, init_fn(ro.body))
+    p.step()
+    real = p._it
+
+    def failing():
+        raise RolloutError("motion diverged in sequence 0 at segment 1")
+        yield
+    p._it = failing()
+    p.start()
+    try:
+        deadline = time.monotonic() + 10
+        while p.stats.error is None and time.monotonic() < deadline:
+            p.buffer.pop()
+        assert "diverged" in p.stats.error and not p._ready()
+        p.reset()
+        while p.epoch < 1 and time.monotonic() < deadline + 10:
+            p.buffer.pop()
+        assert p.epoch == 1 and p.thread.is_alive()
+    finally:
+        p.stop()
+        real.close()
+
+
+def test_stats_panel_says_when_behind():
+    from primal.demo.scene import stats_markdown
+
+    c = Controls(IMPULSES, Settings(num_steps=7))
+    s = Stats()
+    for _ in range(3):
+        s.segment(0.2, 14, 7)
+    assert "keeping up" in stats_markdown(s, c, 5, 7, now=100.0) and "K=7" in stats_markdown(s, c, 5, 7, 100.0)
+    s.segment(1.0, 14, 7)
+    s.segment(1.0, 14, 7)
+    assert "behind real time" in stats_markdown(s, c, 0, 40, now=100.0)
+
+
+def test_session_records_from_the_start_and_saves_on_stop(tmp_path):
+    from primal.demo.session import DemoSession
+
+    ro = tiny_rollout()
+    out = tmp_path / "session.npz"
+    s = DemoSession(ro, init_fn(ro.body), IMPULSES, Settings(num_steps=2), port=18711, record_path=out, record=True)
+    s.start()
+    try:
+        deadline = time.monotonic() + 30
+        while s.stats.played < 40 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        s.controls.kick("flip_back")
+        while s.stats.played < 80 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        saved = s.stop()
+    assert saved == out
+    m = load_motion(out, ro.body, fps=30.0)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert m.num_frames == meta["frames"] >= 80
+    kinds = [e["kind"] for e in meta["events"]]
+    assert kinds[0] == "record" and "impulse" in kinds
+
+
+def test_unknown_adaptor_is_a_clear_error():
+    from primal.demo.extensions import load_extension
+
+    with pytest.raises(ValueError, match="no demo controls registered for adaptor 'target'"):
+        load_extension("target", None)

@@ -60,7 +60,6 @@ class DemoPage:
     def __init__(self, server, controls: Controls, producer: Producer, player: Player, recorder=None,
                  record_path: str | Path | None = None, follow: bool = True, extensions: Sequence = (),
                  save_meta: Callable[[], dict] | None = None) -> None:
-        import viser  # noqa: F401  (the demo extra)
         from mannequin import Mannequin, add_to_scene
 
         self.server, self.controls, self.producer, self.player = server, controls, producer, player

@@ -196,6 +196,7 @@ class Producer:
         self._start(transl, rot, betas, 0, keep_height=False)
         self._count = 0
         self._reset = False
+        self.stats.error = None
         for fn in self.on_reset:
             fn(self.epoch, betas)
 
@@ -256,8 +257,12 @@ class Producer:
 
     def _ready(self) -> bool:
         """Time for a segment: a reset, the buffer down to ``ahead`` frames, or a control to re-plan for."""
+        if self._reset:
+            return True
+        if self.stats.error is not None:  # the rollout failed: wait for a reset
+            return False
         keep = self.ahead_frames()
-        return (self._reset or len(self.buffer) <= keep
+        return (len(self.buffer) <= keep
                 or (self.replan and self.controls.has_pending()
                     and len(self.buffer) >= keep + self.rollout.required_frames))
 
@@ -270,9 +275,10 @@ class Producer:
                 if self._stop.is_set():
                     break
                 if self._ready():
-                    self.step()
-        except RolloutError as e:  # shown on the page; the user can reset
-            self.stats.error = str(e)
+                    try:
+                        self.step()
+                    except RolloutError as e:  # shown on the page until the user resets
+                        self.stats.error = str(e)
         finally:
             if self._it is not None:
                 self._it.close()
