@@ -11,7 +11,8 @@ import torch
 
 from demo_fakes import init_fn, tiny_rollout
 from primal.demo.controls import Settings
-from primal.demo.headless import CHROMIUM, body_pixels, canvas_image, chrome, find_button, open_page, wait_frames
+from primal.demo.headless import (CHROMIUM, body_pixels, chrome, find_button, open_page, settled_image,
+                                  wait_frames)
 from primal.rollout.impulses import apply_impulse, load_impulses
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,20 +65,20 @@ def test_screenshot_shows_the_body(demo):
     wait_frames(session, 30)
     session.player.paused = True
     try:
-        time.sleep(2.0)  # the last pose and camera reach the page and render (software WebGL)
-        shown = canvas_image(canvas)
+        shown = settled_image(canvas)  # the last pose has reached the page and rendered
         session.page.body.visible = False
-        time.sleep(1.5)
-        hidden = canvas_image(canvas)
+        hidden = settled_image(canvas)
         session.page.body.visible = True
     finally:
         session.player.paused = False
     changed, total = body_pixels(shown, hidden)
-    # the follow camera frames the body in the middle of the view: it covers > 1 % of the central box
-    assert changed > 0.01 * total, f"only {changed} of {total} central pixels change when the body is hidden"
-    diff = (shown.astype(int) - hidden.astype(int)).__abs__().max(-1) > 30
-    rgb = shown[diff].mean(0)
-    assert rgb[0] > rgb[2] + 40, f"the changed pixels are not the mannequin's clay colour: mean RGB {rgb}"
+    # the follow camera frames the body in the middle of the view: a random-weight model's (possibly
+    # crouched) body covers 1-6 % of the central box; none of it changes without the body
+    assert changed > 0.003 * total, f"only {changed} of {total} central pixels change when the body is hidden"
+    # and the body adds pixels of the mannequin's clay colour (floor and shadow are grey; the page's
+    # other reddish pixels, e.g. the axes gizmo, are in both views)
+    clay = lambda im: int(((im[..., 0].astype(int) - im[..., 2]) > 60).sum())  # noqa: E731
+    assert clay(shown) - clay(hidden) > 200, (clay(shown), clay(hidden))
 
 
 def test_impulse_button_click_reaches_the_rollout(demo):

@@ -68,6 +68,19 @@ def canvas_image(canvas) -> np.ndarray:
     return np.asarray(iio.imread(io.BytesIO(canvas.screenshot_as_png)))[..., :3]
 
 
+def settled_image(canvas, timeout: float = 20.0, interval: float = 0.5) -> np.ndarray:
+    """A screenshot of a static scene once the page has rendered it: two in a row are equal
+    (software WebGL on a loaded machine can take seconds to catch up); the last one at ``timeout``."""
+    last, end = canvas_image(canvas), time.monotonic() + timeout
+    while time.monotonic() < end:
+        time.sleep(interval)
+        img = canvas_image(canvas)
+        if np.array_equal(img, last):
+            return img
+        last = img
+    return last
+
+
 def body_pixels(shown: np.ndarray, hidden: np.ndarray, box: float = 0.5, tol: int = 30) -> tuple[int, int]:
     """Pixels of the central ``box`` fraction that differ (any channel by > ``tol``) between a view
     with the body and the same view without it: (changed, total). The follow camera looks at the
