@@ -102,3 +102,30 @@ def test_impulse_button_click_reaches_the_rollout(demo):
     ro = session.producer.rollout
     expect = apply_impulse(ro.next_seed(prev, session.producer.betas), IMPULSES["left_kick"])
     torch.testing.assert_close(seg.seed, expect, rtol=0, atol=1e-6)
+
+
+def wait_for(pred, timeout: float = 30.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_direction_pad_and_hotkey_reach_the_controls(demo):
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    session, driver, canvas, _ = demo
+    c = session.controls
+    n = len(c.events)
+    find_button(driver, "↑").click()  # away from the camera, which looks at the body from +x, +z
+    assert wait_for(lambda: c.settings.steer), "the pad did not turn steering on"
+    cam = session.server.initial_camera
+    from primal.demo.scene import camera_yaw
+    assert abs(((c.settings.direction - camera_yaw(cam.position, cam.look_at)) + 180) % 360 - 180) <= 5
+    assert any(e.kind == "settings" and "direction" in e.value for e in list(c.events)[n:])
+    canvas.click()  # focus the page, then the hotkey of the first impulse (sorted: flip_back)
+    ActionChains(driver).send_keys("1").perform()
+    assert wait_for(lambda: any(e.kind == "impulse" and e.value == "flip_back" for e in list(c.events)[n:])), \
+        "hotkey 1 did not queue the first impulse"

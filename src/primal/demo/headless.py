@@ -32,13 +32,14 @@ def chrome(width: int = 1280, height: int = 800):
 
 
 def open_page(driver, url: str, timeout: float = 60.0):
-    """Load ``url`` and wait for the 3-D canvas; returns the canvas element."""
+    """Load ``url`` and wait for the 3-D (three.js) canvas; returns the canvas element."""
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support import expected_conditions as ec
     from selenium.webdriver.support.ui import WebDriverWait
 
     driver.get(url)
-    return WebDriverWait(driver, timeout).until(ec.presence_of_element_located((By.TAG_NAME, "canvas")))
+    return WebDriverWait(driver, timeout).until(
+        ec.presence_of_element_located((By.CSS_SELECTOR, "canvas[data-engine^='three.js']")))
 
 
 def find_button(driver, label: str, timeout: float = 60.0):
