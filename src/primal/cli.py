@@ -295,7 +295,7 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
 
 
 # --- entry point -----------------------------------------------------------------------------
-def _parse(argv: list[str]) -> tuple[bool, bool, str | None, list[str]]:
+def parse_options(argv: list[str]) -> tuple[bool, bool, str | None, list[str]]:
     show_help = print_cfg = False
     config_dir = None
     overrides = []
@@ -321,7 +321,7 @@ def _parse(argv: list[str]) -> tuple[bool, bool, str | None, list[str]]:
 def generate_main(rest: list[str]) -> int:
     """``primal generate ...``; returns the exit status."""
     try:
-        show_help, print_cfg, config_dir, overrides = _parse(rest)
+        show_help, print_cfg, config_dir, overrides = parse_options(rest)
         if show_help:
             print(USAGE)
             print("defaults (conf/generate.yaml):")
@@ -350,6 +350,7 @@ COMMANDS = {
     "render": "primal.render.cli:main",
     "export": "primal.io.export_cli:main",
     "study": "primal.study.cli:main",
+    "demo": "primal.demo.cli:main",
 }
 
 
