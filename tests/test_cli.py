@@ -103,6 +103,9 @@ def test_help_and_print_config(capsys):
     assert cli.main(["generate", "--cfg", "num_frames=7"]) == 0
     assert "num_frames: 7" in capsys.readouterr().out
     assert cli.main(["dance"]) == 2
+    assert "known: generate, render, export, study, demo" in capsys.readouterr().err
+    assert cli.main(["--help"]) == 0
+    assert all(f"  {c} " in capsys.readouterr().out for c in cli.COMMANDS)
 
 
 def test_exporter_writes_z_up_amass_layout(tmp_path, body):

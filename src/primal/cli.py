@@ -345,6 +345,16 @@ def generate_main(rest: list[str]) -> int:
 
 # command name -> "module:function" taking the remaining argv and returning the exit status;
 # each command's module is imported only when it runs
+TOP_USAGE = """\
+usage: primal <command> [options]   (primal <command> --help for its options)
+
+commands:
+  generate   roll out a trained model (impulses, goals) into an AMASS-layout npz
+  render     render any motion file into an H.264 MP4
+  export     export a motion as BVH, Meshcapade .smpl or glTF (.glb)
+  study      score perceptual-study answers into BPR (primal study score ...)
+  demo       the live browser demo (a viser page on 127.0.0.1)
+"""
 COMMANDS = {
     "generate": "primal.cli:generate_main",
     "render": "primal.render.cli:main",
@@ -358,11 +368,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``primal``; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print(USAGE, end="")
+        print(TOP_USAGE, end="")
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
     if command not in COMMANDS:
-        print(f"primal: unknown command {command!r} (known: {', '.join(COMMANDS)})\n\n{USAGE}", end="",
+        print(f"primal: unknown command {command!r} (known: {', '.join(COMMANDS)})\n\n{TOP_USAGE}", end="",
               file=sys.stderr)
         return 2
     module, func = COMMANDS[command].split(":")
