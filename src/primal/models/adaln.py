@@ -84,9 +84,14 @@ class AdaLNDenoiser(nn.Module):
             t = t.expand(seed.shape[0])
         return self.time_emb(t) + self.seed_emb(seed)  # (B, d)
 
-    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x_t (B, N, D) -> (tokens (B, N, d), condition (B, d))."""
-        return self.pos_enc(self.in_proj(x_t)), self.condition(t, seed)
+    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor,
+              cond_offset: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """x_t (B, N, D) -> (tokens (B, N, d), condition (B, d)); ``cond_offset`` (B, d), optional,
+        is added to the condition (the finetuning adaptor, docs/adaptation.md)."""
+        c = self.condition(t, seed)
+        if cond_offset is not None:
+            c = c + cond_offset
+        return self.pos_enc(self.in_proj(x_t)), c
 
     def head(self, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         return self.final(h, c)  # (B, N, D)

@@ -14,8 +14,9 @@ Design choices, pinned by the paper's 13.49 M parameters (d = 256, 10 layers, 8 
   - the timestep and positional tables are fixed sinusoids (buffers), no final LayerNorm.
   Total: 68,608 (in) + 131,584 (time) + 68,608 (seed) + 10 x 1,315,072 + 68,619 (out) = 13,488,139.
 
-Block-by-block use (ControlNet adaptors, docs/control.md#adaptation): ``embed`` -> each of ``blocks`` -> ``head``
-equals ``forward``; ``forward_features`` returns the token features before ``head``.
+Block-by-block use (adaptors, docs/adaptation.md): ``embed`` -> ``run_blocks`` -> ``head`` equals
+``forward``; ``forward_features`` returns the token features before ``head``; ``run_blocks`` takes
+an optional per-block hook that adaptors use to add their branch on either path.
 
 Inference fast path (sampling speed, benchmarks/rollout.py): PyTorch's fused encoder-layer kernel
 only takes ReLU/GELU, so with SiLU every ``TransformerEncoderLayer`` call runs its generic
@@ -71,10 +72,14 @@ class InContextDenoiser(nn.Module):
             t = t.expand(seed.shape[0])
         return self.time_emb(t) + self.seed_emb(seed)  # (B, d)
 
-    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
-        """x_t (B, N, D), t (B,), seed (B, D) -> tokens (B, N+1, d), condition token first."""
+    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor,
+              cond_offset: torch.Tensor | None = None) -> torch.Tensor:
+        """x_t (B, N, D), t (B,), seed (B, D) -> tokens (B, N+1, d), condition token first.
+        ``cond_offset`` (B, d), optional: added to the condition token (the finetuning adaptor)."""
         h = self.in_proj(x_t)  # (B, N, d)
         c = self.condition(t, seed)  # (B, d)
+        if cond_offset is not None:
+            c = c + cond_offset
         h = torch.cat([c[:, None], h], dim=1)  # (B, N+1, d)
         return self.pos_enc(h)
 
@@ -83,14 +88,25 @@ class InContextDenoiser(nn.Module):
         return self.out_proj(h[:, 1:])
 
     def forward_features(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
-        h = self.embed(x_t, t, seed)  # (B, N+1, d)
+        return self.run_blocks(self.embed(x_t, t, seed))
+
+    def run_blocks(self, h: torch.Tensor, block_hook=None) -> torch.Tensor:
+        """tokens (B, N+1, d) -> tokens after all blocks, on the fast path when it applies.
+
+        ``block_hook(i, h_in, h_out, rows) -> h`` (adaptors, primal.models.adapt): called after
+        block i with its input and output (b, N+1, d) and the batch rows (a slice) they hold, on
+        both paths; its result is the next block's input. None: the plain stack.
+        """
         if self._use_fast_path(h):
             chunk = self.FAST_CPU_CHUNK
             if h.device.type == "cpu" and h.shape[0] > chunk:
-                return torch.cat([self._blocks_fast(c) for c in h.split(chunk)])
-            return self._blocks_fast(h)
-        for block in self.blocks:
-            h = block(h)  # (B, N+1, d)
+                return torch.cat([self._blocks_fast(c, block_hook, slice(k, k + c.shape[0]))
+                                  for k, c in zip(range(0, h.shape[0], chunk), h.split(chunk))])
+            return self._blocks_fast(h, block_hook, slice(0, h.shape[0]))
+        rows = slice(0, h.shape[0])
+        for i, block in enumerate(self.blocks):
+            h_out = block(h)  # (B, N+1, d)
+            h = h_out if block_hook is None else block_hook(i, h, h_out, rows)
         return h
 
     # --- inference fast path (module docstring) ----------------------------------------------------
@@ -151,7 +167,7 @@ class InContextDenoiser(nn.Module):
     # activations stay in cache (paper size, batch 256, 2 threads: 0.89 s per forward instead of 1.11)
     FAST_CPU_CHUNK = 64
 
-    def _blocks_fast(self, h: torch.Tensor) -> torch.Tensor:
+    def _blocks_fast(self, h: torch.Tensor, block_hook=None, rows: slice | None = None) -> torch.Tensor:
         """All pre-LN encoder blocks in eval mode, on flat (B*L, d) tokens; h (B, L, d) -> (B, L, d)."""
         b, L, d = h.shape
         x = h.reshape(b * L, d)
@@ -162,7 +178,8 @@ class InContextDenoiser(nn.Module):
         def lin(y, w, bias):  # y W^T + b with W (out, in), or W^T (in, out) when small
             return torch.addmm(bias, y, w) if small else F.linear(y, w, bias)
 
-        for blk, (w_qkv, b_qkv, w_o, b_o, n1w, n1b, n2w, n2b, w_1, b_1, w_2, b_2) in zip(blocks, packed):
+        for i, (blk, (w_qkv, b_qkv, w_o, b_o, n1w, n1b, n2w, n2b, w_1, b_1, w_2, b_2)) in enumerate(zip(blocks, packed)):
+            x_in = x
             sub = blk._modules
             nh = sub["self_attn"].num_heads
             y = F.layer_norm(x, (d,), n1w, n1b, sub["norm1"].eps)
@@ -172,6 +189,8 @@ class InContextDenoiser(nn.Module):
             y = F.layer_norm(x, (d,), n2w, n2b, sub["norm2"].eps)
             y = blk.activation(lin(y, w_1, b_1))
             x = lin(y, w_2, b_2).add_(x)  # residual 2
+            if block_hook is not None:
+                x = block_hook(i, x_in.view(b, L, d), x.view(b, L, d), rows).reshape(b * L, d)
         return x.view(b, L, d)
 
     def __getstate__(self):
