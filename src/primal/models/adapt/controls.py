@@ -17,9 +17,15 @@ SMALL_RADIUS = 1e-6  # m: below it g(x) uses its Taylor expansion x (2 - |x|)
 
 
 def rescale_target(x: torch.Tensor) -> torch.Tensor:
-    """g(x) = 2 (1 - exp(-|x|)) x / |x| over the last dim; finite (value and gradient) at x = 0."""
-    r = (x * x).sum(-1, keepdim=True).clamp_min(SMALL_RADIUS ** 2).sqrt()
-    factor = torch.where(r > SMALL_RADIUS, -2.0 * torch.expm1(-r) / r, 2.0 - r)
+    """g(x) = 2 (1 - exp(-|x|)) x / |x| for x (..., 2); finite (value and gradient) at x = 0 and
+    for any finite x (|x| by hypot: no overflow)."""
+    if x.shape[-1] != 2:
+        raise ValueError(f"rescale_target expects (..., 2) XZ offsets, got shape {tuple(x.shape)}")
+    r0 = torch.hypot(x[..., :1], x[..., 1:]).detach()
+    near = r0 <= SMALL_RADIUS
+    xs = torch.where(near, torch.ones_like(x), x)  # keeps NaN out of hypot's gradient at 0
+    r = torch.hypot(xs[..., :1], xs[..., 1:])
+    factor = torch.where(near, 2.0 - r0, -2.0 * torch.expm1(-r) / r)
     return x * factor
 
 
