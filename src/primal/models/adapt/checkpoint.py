@@ -1,0 +1,105 @@
+"""Adaptor checkpoints (docs/adaptation.md#checkpoints): only what adaptation trained, plus the
+identity of the base checkpoint it was trained on.
+
+The file is a plain dict of tensors and plain values (``torch.load(weights_only=True)`` reads it;
+nothing is unpickled):
+  format "primal-adaptor/1" | method | control | labels (action names, index order) |
+  base {path, sha256, ema} | config (plain dict: training settings, for the record) |
+  weights {name: tensor} (the adaptor's trainable parameters: Ctrl_i, Zero_i and the control
+  embedding; every parameter for the finetuning baseline)
+Loading re-reads the base checkpoint, checks its sha256 and refuses a mismatch: an adaptor
+applied to other base weights than its own would silently produce different motion.
+"""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import torch
+
+from primal.io_utils import atomic_path
+from primal.models.adapt.base import Adaptor
+from primal.models.adapt.factory import build_adaptor
+
+FORMAT = "primal-adaptor/1"
+
+
+class AdaptorCheckpointError(ValueError):
+    """A one-line reason why an adaptor checkpoint cannot be used (names the file)."""
+
+
+def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save_adaptor(path: str | Path, adaptor: Adaptor, base_checkpoint: str | Path, labels=None,
+                 config: dict | None = None, ema: bool = True, weights: dict | None = None) -> None:
+    """Write ``adaptor``'s trainable weights (or ``weights``, e.g. their EMA) atomically to ``path``."""
+    weights = adaptor.trainable_state() if weights is None else weights
+    payload = {
+        "format": FORMAT,
+        "method": adaptor.method,
+        "control": adaptor.control.kind,
+        "num_actions": int(getattr(adaptor.control, "num_actions", 0)),
+        "labels": list(labels or []),
+        "base": {"path": str(base_checkpoint), "sha256": file_sha256(base_checkpoint), "ema": bool(ema)},
+        "config": dict(config or {}),
+        "weights": {k: v.detach().cpu().clone() for k, v in weights.items()},
+    }
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def read_adaptor_file(path: str | Path) -> dict:
+    """The checkpoint's dict, validated (weights_only: plain values and tensors only)."""
+    path = Path(path)
+    if not path.is_file():
+        raise AdaptorCheckpointError(f"{path}: adaptor checkpoint not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - any unreadable file gets the same one-line error
+        raise AdaptorCheckpointError(f"{path}: not a readable adaptor checkpoint ({type(err).__name__}: "
+                                     f"{str(err).splitlines()[0] if str(err) else ''})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise AdaptorCheckpointError(f"{path}: not an adaptor checkpoint (expected format {FORMAT!r})")
+    return payload
+
+
+def load_adaptor(path: str | Path, base_checkpoint: str | Path | None = None,
+                 map_location: str = "cpu") -> tuple[Adaptor, dict]:
+    """(adaptor in eval mode, checkpoint dict) from ``path`` over its base checkpoint.
+
+    ``base_checkpoint`` overrides the stored base path (a moved file); its sha256 must still be
+    the stored one.
+    """
+    from primal.train.module import load_denoiser
+
+    payload = read_adaptor_file(path)
+    base_info = payload["base"]
+    base_path = Path(base_checkpoint or base_info["path"])
+    if not base_path.is_file():
+        raise AdaptorCheckpointError(f"{path}: its base checkpoint {base_path} is missing "
+                                     f"(pass the moved file as base_checkpoint=...)")
+    digest = file_sha256(base_path)
+    if digest != base_info["sha256"]:
+        raise AdaptorCheckpointError(
+            f"{path}: base checkpoint {base_path} has sha256 {digest[:12]}..., but the adaptor was trained on "
+            f"{base_info['path']} with sha256 {base_info['sha256'][:12]}...; retrain the adaptor on this base")
+    base, _ = load_denoiser(str(base_path), ema=base_info["ema"], map_location=map_location)
+    adaptor = build_adaptor(base, payload["method"], payload["control"], payload["num_actions"] or 1)
+    expected = set(adaptor.trainable_state())
+    got = set(payload["weights"])
+    if got != expected:
+        missing, extra = sorted(expected - got)[:3], sorted(got - expected)[:3]
+        raise AdaptorCheckpointError(f"{path}: weights do not match a {payload['method']} {payload['control']} "
+                                     f"adaptor over this base (missing {missing}, unexpected {extra})")
+    try:
+        adaptor.load_state_dict(payload["weights"], strict=False)
+    except RuntimeError as err:  # shapes from another base size
+        raise AdaptorCheckpointError(f"{path}: weights do not fit this base ({str(err).splitlines()[-1].strip()})") \
+            from None
+    return adaptor.to(map_location).eval(), payload
