@@ -121,10 +121,14 @@ class MotorModule(L.LightningModule):
         seed = x0[:, 0] if seed is None else seed
         norm = normalizer_of(self.model)  # with one, the chain runs on z: L_simple in z, the FK terms raw
         z0, condition = (x0, seed) if norm is None else (norm(x0), norm(seed))
-        out = self.model(self.schedule.add_noise(z0, noise, t), t, condition)
+        out = self.denoise(self.schedule.add_noise(z0, noise, t), t, condition)
         x0_hat = out if norm is None else norm.inverse(out)
         return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale,
                                 channel_std=None if norm is None else norm.std)
+
+    def denoise(self, x_t: torch.Tensor, t: torch.Tensor, condition: torch.Tensor) -> torch.Tensor:
+        """The network call of :meth:`losses` (the adaptation module adds its control here)."""
+        return self.model(x_t, t, condition)
 
     def make_sampler(self, spacing: str = "trailing"):
         """The sampler of this model's rollouts (DDPM over the training schedule)."""

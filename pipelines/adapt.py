@@ -1,0 +1,129 @@
+"""`pipelines/adapt.py`: adapt a frozen pretrained base model to a control (docs/adaptation.md).
+
+  python pipelines/adapt.py adapt.method=controlnet adapt.control=action
+  python pipelines/adapt.py adapt.method=omnicontrolnet adapt.control=target adapt.base_variant=incontext_15f
+  python pipelines/adapt.py adapt.data_root=/path/to/my_labelled_mocap      # <root>/<label>/<files>
+
+Action control: the labelled clips (the embedded SYNTHETIC ones unless ``adapt.data_root``) are
+read, checked and split into ``adapt.store_dir`` with a data report; training draws their
+non-overlapping 16-frame windows. Target control: random windows of the prepared pretraining
+store. Training is Lightning with pretraining's machinery (per-step seeding, EMA, checkpoints every
+``adapt.ckpt_every`` steps, exact resume from ``<ckpt_dir>/last.ckpt``, MLflow). Outputs:
+``<out_dir>/adaptor.pt`` (EMA of the trainable weights + the base checkpoint's path and sha256,
+primal.models.adapt.checkpoint), ``config.yaml``; ``<report_dir>/metrics.json``, loss curve.
+"""
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from common import ROOT, body_from_cfg, save_config, tracked
+
+import lightning as L  # noqa: E402
+import torch  # noqa: E402
+from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
+from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
+
+from primal.data.labelled import labelled_report_markdown, read_labelled, write_labelled_store  # noqa: E402
+from primal.data.synthetic_actions import generate_action_dataset  # noqa: E402
+from primal.io_utils import atomic_path, write_json, write_text  # noqa: E402
+from primal.models.adapt.checkpoint import save_adaptor  # noqa: E402
+from primal.report.curves import plot_loss_curve  # noqa: E402
+from primal.train.adapt_data import LabelledWindowDataModule  # noqa: E402
+from primal.train.adapt_module import AdaptModule  # noqa: E402
+from primal.train.data_module import WindowDataModule  # noqa: E402
+
+
+def labelled_data(cfg: DictConfig, report_dir: Path) -> list[str]:
+    """Read (after synthesising, by default) and split the labelled clips; return the labels."""
+    a = cfg.adapt
+    root = Path(a.data_root) if a.data_root else ROOT / a.synthetic_dir
+    if not a.data_root:
+        generate_action_dataset(root, a.synthetic_profile, seed=cfg.seed)
+    data = read_labelled(root, body_from_cfg(cfg), fps=cfg.data.fps, min_frames=a.min_frames,
+                         test_fraction=a.test_fraction, seed=cfg.seed, on_error=a.on_error)
+    write_labelled_store(data, ROOT / a.store_dir)
+    data.report["synthetic"] = not a.data_root
+    write_json(report_dir / "data_report.json", data.report)
+    write_text(report_dir / "data_report.md", labelled_report_markdown(data.report))
+    return data.labels
+
+
+def module_kwargs(cfg: DictConfig, base_hp: dict, labels: list[str]) -> dict:
+    a, base_train = cfg.adapt, dict(base_hp["train"])
+    model = {"base_checkpoint": str(ROOT / a.base_checkpoint), "method": a.method, "control": a.control,
+             "num_actions": max(len(labels), 1), "labels": list(labels)}
+    train = {**{k: base_train[k] for k in ("shape_noise", "loss", "normalize", "vel_scale", "num_timesteps")},
+             "lr": a.lr, "adam_betas": list(cfg.train.adam_betas), "weight_decay": cfg.train.weight_decay,
+             "max_steps": a.max_steps, "ema_decay": a.ema_decay, "ema_start_frac": a.ema_start_frac,
+             "seed": cfg.seed}
+    return {"model": model, "train": train, "body": dict(base_hp["body"])}
+
+
+@hydra.main(config_path="../conf", config_name="adaptation", version_base="1.3")
+def main(cfg: DictConfig) -> float:
+    a = cfg.adapt
+    if a.control not in ("action", "target"):
+        raise SystemExit(f"adapt.control must be action or target, got {a.control!r}")
+    base_ckpt = ROOT / a.base_checkpoint
+    if not base_ckpt.is_file():
+        raise SystemExit(f"{base_ckpt}: base checkpoint not found; train it first (dvc repro pretrain@{a.base_variant})")
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    ckpt_dir, out_dir, report_dir = ROOT / a.ckpt_dir, ROOT / a.out_dir, ROOT / a.report_dir
+    last = ckpt_dir / "last.ckpt"
+    resume = str(last) if a.resume and last.exists() else None
+    if resume is None:
+        shutil.rmtree(report_dir / "log", ignore_errors=True)
+    base_hp = torch.load(base_ckpt, map_location="cpu", weights_only=False, mmap=True)["hyper_parameters"]
+    with tracked(cfg, f"adapt/{a.variant}", variant=a.variant, resumed_from=resume or "") as run:
+        labels = labelled_data(cfg, report_dir) if a.control == "action" else []
+        module = AdaptModule(**module_kwargs(cfg, base_hp, labels))
+        horizon = module.window_states
+        if a.control == "action":
+            data = LabelledWindowDataModule(str(ROOT / a.store_dir), labels, horizon, a.batch_size, a.max_steps,
+                                            cfg.seed)
+        else:
+            data = WindowDataModule(str(ROOT / cfg.data.store_dir), horizon, a.batch_size, a.max_steps, cfg.seed)
+        loggers = [CSVLogger(str(report_dir / "log"), name="")]
+        if run.enabled:
+            loggers.append(MLFlowLogger(experiment_name=cfg.experiment, tracking_uri=cfg.tracking.uri,
+                                        run_id=run.run_id))
+        trainer = L.Trainer(
+            max_steps=a.max_steps, accelerator="gpu" if str(cfg.device).startswith("cuda") else "cpu", devices=1,
+            log_every_n_steps=a.log_every_n_steps, logger=loggers, use_distributed_sampler=False,
+            deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir), max_epochs=-1,
+            callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=a.ckpt_every, save_last=True,
+                                       save_top_k=-1, filename="{step}")])
+        step0 = 0 if resume is None else int(torch.load(resume, map_location="cpu", weights_only=False,
+                                                        mmap=True)["global_step"])
+        t0 = time.perf_counter()
+        trainer.fit(module, datamodule=data, ckpt_path=resume)
+        seconds = time.perf_counter() - t0
+        ema = module.ema.model.state_dict()
+        weights = {k: ema[k] for k in module.model.trainable_state()}
+        with atomic_path(out_dir) as tmp:
+            tmp.mkdir()
+            save_adaptor(tmp / "adaptor.pt", module.model, base_ckpt, labels=labels,
+                         config=OmegaConf.to_container(a, resolve=True), ema=True, weights=weights)
+            save_config(cfg, tmp / "config.yaml")
+        metrics = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
+        trained = trainer.global_step - step0
+        metrics.update({"steps": trainer.global_step, "steps_this_run": trained,
+                        "steps_per_s": trained / seconds if trained else 0.0, "fit_seconds": seconds,
+                        "trainable_parameters": sum(v.numel() for v in weights.values()),
+                        "variant": a.variant, "profile": cfg.profile_name, "labels": labels})
+        write_json(report_dir / "metrics.json", metrics)
+        plot_loss_curve(sorted((report_dir / "log").glob("version_*/metrics.csv")), report_dir / "loss.csv",
+                        report_dir / "loss.png", title=f"adapt {a.variant} ({cfg.profile_name} profile)")
+        run.set_tags({"adaptor": str(out_dir / "adaptor.pt")})
+        print(f"adaptor {a.variant}: {trainer.global_step} steps ({metrics['steps_per_s']:.2f} steps/s), "
+              f"wrote {out_dir / 'adaptor.pt'}")
+        return metrics.get("loss", float("nan"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,50 @@
+"""pipelines/adapt.py (docs/adaptation.md#training): a smoke adaptor trains, saves, and resumes exactly."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from adapt_fakes import write_base_checkpoint
+from fakes import run_pipeline, write_fake_store
+
+from primal.models.adapt.checkpoint import load_adaptor
+
+pytestmark = pytest.mark.slow
+
+
+def adapt_args(tmp: Path, name: str, steps: int, *extra: str) -> list[str]:
+    return ["profile=smoke", f"adapt.base_checkpoint={tmp}/base.ckpt", f"adapt.synthetic_dir={tmp}/actions",
+            f"adapt.store_dir={tmp}/{name}/labelled", f"data.store_dir={tmp}/store",
+            f"adapt.ckpt_dir={tmp}/{name}/ckpt", f"adapt.out_dir={tmp}/{name}/out",
+            f"adapt.report_dir={tmp}/{name}/report", f"adapt.max_steps={steps}", "adapt.ckpt_every=2",
+            "tracking.enabled=false", f"hydra.run.dir={tmp}/{name}/hydra", *extra]
+
+
+def weights(path: Path) -> dict[str, torch.Tensor]:
+    return torch.load(path, weights_only=True)["weights"]
+
+
+@pytest.mark.parametrize("control", ["action", "target"])
+def test_train_and_resume_without_reinitialising(tmp_path, control):
+    write_base_checkpoint(tmp_path / "base.ckpt")
+    write_fake_store(tmp_path / "store")
+    extra = (f"adapt.control={control}",)
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "full", 4, *extra))
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "split", 2, *extra))  # stopped at step 2 ...
+    first = weights(tmp_path / "split/out/adaptor.pt")
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "split", 4, *extra))  # ... resumed to 4
+    full, resumed = weights(tmp_path / "full/out/adaptor.pt"), weights(tmp_path / "split/out/adaptor.pt")
+    assert full.keys() == resumed.keys() and all(k.startswith(("ctrl.", "zero.", "control.")) for k in full)
+    for k in full:
+        assert torch.equal(full[k], resumed[k]), k
+    assert any(not torch.equal(first[k], resumed[k]) for k in first)  # it did train on after the resume
+    metrics = json.loads((tmp_path / "split/report/metrics.json").read_text())
+    assert metrics["steps"] == 4 and metrics["steps_this_run"] == 2 and metrics["steps_per_s"] > 0
+    adaptor, meta = load_adaptor(tmp_path / "full/out/adaptor.pt")
+    assert meta["method"] == "controlnet" and meta["control"] == control
+    if control == "action":
+        assert meta["labels"] == ["jump", "kick", "punch", "run", "walk"]
+        report = json.loads((tmp_path / "full/report/data_report.json").read_text())
+        assert report["synthetic"] is True and report["accepted"] == 10
