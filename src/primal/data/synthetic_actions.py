@@ -74,11 +74,19 @@ def _keyed(t: np.ndarray, starts: np.ndarray, keys: np.ndarray, values) -> np.nd
 
 
 def _overlay(seq: SyntheticSequence, deltas: dict[int, list[tuple[int, np.ndarray]]]) -> SyntheticSequence:
-    """Left-multiply joint j's local rotation by R_axis(deg) for each (axis, deg (T,)) in deltas[j]."""
+    """Add deg (T,) to joint j's angle about ``axis`` for each (axis, deg) in deltas[j].
+
+    The generator composes R = Rx(x) Rz(z) Ry(y): an x term is multiplied on the left, a y term
+    on the right; z terms (right) are only used on joints without y (the shoulders). So the
+    strikes stay inside the generator's joint-angle parameterisation: no rotation channel that
+    is constant in the pretraining data varies here (a base model normalised on those data
+    would see it as hundreds of standard deviations off).
+    """
     rot = aa_to_mat(torch.from_numpy(seq.body_pose)).numpy()  # (T, 21, 3, 3), joints 1..21
     for j, terms in deltas.items():
         for axis, deg in terms:
-            rot[:, j - 1] = _rot(axis, deg) @ rot[:, j - 1]
+            r = _rot(axis, deg)
+            rot[:, j - 1] = r @ rot[:, j - 1] if axis == 0 else rot[:, j - 1] @ r
     seq.body_pose = mat_to_aa(torch.from_numpy(rot)).numpy()
     return seq
 
