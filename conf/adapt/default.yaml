@@ -35,7 +35,7 @@ by_profile:
     synthetic_profile: cpu
     lr: 1.0e-3               # as the cpu pretraining: a short run at the paper's 1e-4 barely moves
     ema_decay: 0.99
-    batch_size: {action: 16, target: 64}
+    batch_size: {action: 16, target: 16}   # target: the paper 256; 64 measured 4x slower per step (docs/adaptation.md)
     max_steps: {action: 300, target: 300}
     ckpt_every: 100
 variant: ${adapt.method}_${adapt.control}

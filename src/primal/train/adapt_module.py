@@ -29,17 +29,13 @@ class AdaptModule(MotorModule):
     def __init__(self, model: dict, train: dict, body: dict) -> None:
         train = {**train, "self_seed": {**dict(train.get("self_seed", {})), "prob": 0.0}}
         super().__init__(model, train, body)
-        self._y = None
+        self._y = self._labels = None  # the control of the current batch
 
     def build_model(self, model: dict) -> torch.nn.Module:
         from primal.train.module import load_denoiser
 
         base, _ = load_denoiser(model["base_checkpoint"], ema=True)
         return build_adaptor(base, model["method"], model["control"], int(model.get("num_actions", 5)))
-
-    @property
-    def window_states(self) -> int:
-        return self.model.horizon
 
     def on_train_batch_start(self, batch, batch_idx) -> None:
         super().on_train_batch_start(batch, batch_idx)
@@ -65,6 +61,3 @@ class AdaptModule(MotorModule):
         params = [p for p in self.model.parameters() if p.requires_grad]
         return torch.optim.AdamW(params, lr=self.cfg.lr, betas=tuple(self.cfg.adam_betas),
                                  weight_decay=self.cfg.weight_decay)
-
-    def adaptor(self, ema: bool = True):
-        return self.denoiser(ema)
