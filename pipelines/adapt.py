@@ -31,7 +31,7 @@ from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 from primal.data.labelled import labelled_report_markdown, read_labelled, write_labelled_store  # noqa: E402
 from primal.data.synthetic_actions import generate_action_dataset  # noqa: E402
 from primal.io_utils import atomic_path, write_json, write_text  # noqa: E402
-from primal.models.adapt.checkpoint import save_adaptor  # noqa: E402
+from primal.models.adapt.checkpoint import base_hyperparameters, save_adaptor  # noqa: E402
 from primal.report.curves import plot_loss_curve  # noqa: E402
 from primal.train.adapt_data import LabelledWindowDataModule  # noqa: E402
 from primal.train.adapt_module import AdaptModule  # noqa: E402
@@ -78,7 +78,7 @@ def main(cfg: DictConfig) -> float:
     resume = str(last) if a.resume and last.exists() else None
     if resume is None:
         shutil.rmtree(report_dir / "log", ignore_errors=True)
-    base_hp = torch.load(base_ckpt, map_location="cpu", weights_only=False, mmap=True)["hyper_parameters"]
+    base_hp = base_hyperparameters(base_ckpt)
     with tracked(cfg, f"adapt/{a.variant}", variant=a.variant, resumed_from=resume or "") as run:
         labels = labelled_data(cfg, report_dir) if a.control == "action" else []
         module = AdaptModule(**module_kwargs(cfg, base_hp, labels))
@@ -98,7 +98,7 @@ def main(cfg: DictConfig) -> float:
             deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir), max_epochs=-1,
             callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=a.ckpt_every, save_last=True,
                                        save_top_k=-1, filename="{step}")])
-        step0 = 0 if resume is None else int(torch.load(resume, map_location="cpu", weights_only=False,
+        step0 = 0 if resume is None else int(torch.load(resume, map_location="cpu", weights_only=True,
                                                         mmap=True)["global_step"])
         t0 = time.perf_counter()
         trainer.fit(module, datamodule=data, ckpt_path=resume)

@@ -8,12 +8,12 @@ import torch
 from adapt_fakes import write_base_checkpoint
 
 from primal.models.adapt import build_adaptor
-from primal.models.adapt.checkpoint import AdaptorCheckpointError, load_adaptor, read_adaptor_file, save_adaptor
-from primal.train.module import load_denoiser
+from primal.models.adapt.checkpoint import (AdaptorCheckpointError, load_adaptor, load_base, read_adaptor_file,
+                                            save_adaptor)
 
 
 def trained_adaptor(base_ckpt, method, control):
-    base, _ = load_denoiser(str(base_ckpt))
+    base, _ = load_base(base_ckpt)
     adaptor = build_adaptor(base, method, control)
     with torch.no_grad():  # stand-in for training: every trainable weight moves
         for p in adaptor.parameters():

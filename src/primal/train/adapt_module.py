@@ -16,6 +16,7 @@ from __future__ import annotations
 import torch
 
 from primal.models.adapt import build_adaptor
+from primal.models.adapt.checkpoint import load_base
 from primal.motion.layout import LAYOUT
 from primal.train.module import MotorModule
 
@@ -32,9 +33,7 @@ class AdaptModule(MotorModule):
         self._y = self._labels = None  # the control of the current batch
 
     def build_model(self, model: dict) -> torch.nn.Module:
-        from primal.train.module import load_denoiser
-
-        base, _ = load_denoiser(model["base_checkpoint"], ema=True)
+        base, _ = load_base(model["base_checkpoint"], ema=True)
         return build_adaptor(base, model["method"], model["control"], int(model.get("num_actions", 5)))
 
     def on_train_batch_start(self, batch, batch_idx) -> None:

@@ -36,6 +36,19 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
+def load_base(path: str | Path, ema: bool = True, map_location: str = "cpu") -> tuple[torch.nn.Module, dict]:
+    """The base denoiser (its EMA weights by default) and hyper-parameters of a pretraining
+    checkpoint: the one place adaptation reads a base model."""
+    from primal.train.module import load_denoiser
+
+    return load_denoiser(str(path), ema=ema, map_location=map_location)
+
+
+def base_hyperparameters(path: str | Path) -> dict:
+    """The ``hyper_parameters`` (model, train, body) of a pretraining checkpoint, read without unpickling."""
+    return torch.load(path, map_location="cpu", weights_only=True, mmap=True)["hyper_parameters"]
+
+
 def save_adaptor(path: str | Path, adaptor: Adaptor, base_checkpoint: str | Path, labels=None,
                  config: dict | None = None, ema: bool = True, weights: dict | None = None) -> None:
     """Write ``adaptor``'s trainable weights (or ``weights``, e.g. their EMA) atomically to ``path``."""
@@ -76,8 +89,6 @@ def load_adaptor(path: str | Path, base_checkpoint: str | Path | None = None,
     ``base_checkpoint`` overrides the stored base path (a moved file); its sha256 must still be
     the stored one.
     """
-    from primal.train.module import load_denoiser
-
     payload = read_adaptor_file(path)
     base_info = payload["base"]
     base_path = Path(base_checkpoint or base_info["path"])
@@ -89,7 +100,7 @@ def load_adaptor(path: str | Path, base_checkpoint: str | Path | None = None,
         raise AdaptorCheckpointError(
             f"{path}: base checkpoint {base_path} has sha256 {digest[:12]}..., but the adaptor was trained on "
             f"{base_info['path']} with sha256 {base_info['sha256'][:12]}...; retrain the adaptor on this base")
-    base, _ = load_denoiser(str(base_path), ema=base_info["ema"], map_location=map_location)
+    base, _ = load_base(base_path, ema=base_info["ema"], map_location=map_location)
     adaptor = build_adaptor(base, payload["method"], payload["control"], payload["num_actions"] or 1)
     expected = set(adaptor.trainable_state())
     got = set(payload["weights"])
