@@ -31,7 +31,9 @@ from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 from primal.data.labelled import labelled_report_markdown, read_labelled, write_labelled_store  # noqa: E402
 from primal.data.synthetic_actions import generate_action_dataset  # noqa: E402
 from primal.io_utils import atomic_path, write_json, write_text  # noqa: E402
+from primal.models.adapt import ADAPTORS  # noqa: E402
 from primal.models.adapt.checkpoint import base_hyperparameters, save_adaptor  # noqa: E402
+from primal.models.adapt.controls import CONTROLS  # noqa: E402
 from primal.report.curves import plot_loss_curve  # noqa: E402
 from primal.train.adapt_data import LabelledWindowDataModule  # noqa: E402
 from primal.train.adapt_module import AdaptModule  # noqa: E402
@@ -67,8 +69,10 @@ def module_kwargs(cfg: DictConfig, base_hp: dict, labels: list[str]) -> dict:
 @hydra.main(config_path="../conf", config_name="adaptation", version_base="1.3")
 def main(cfg: DictConfig) -> float:
     a = cfg.adapt
-    if a.control not in ("action", "target"):
-        raise SystemExit(f"adapt.control must be action or target, got {a.control!r}")
+    if a.control not in CONTROLS:
+        raise SystemExit(f"adapt.control must be one of {list(CONTROLS)}, got {a.control!r}")
+    if a.method not in ADAPTORS:
+        raise SystemExit(f"adapt.method must be one of {sorted(ADAPTORS)}, got {a.method!r}")
     base_ckpt = ROOT / a.base_checkpoint
     if not base_ckpt.is_file():
         raise SystemExit(f"{base_ckpt}: base checkpoint not found; train it first (dvc repro pretrain@{a.base_variant})")

@@ -12,7 +12,7 @@ store_dir: data/prepared_actions   # the labelled clips, read and split (train/,
 test_fraction: 0.25
 min_frames: 16
 on_error: skip               # skip: bad files are reported | raise: stop at the first
-gamma: 1.0                   # CFG scale at inference (0: the base model, 1: the adaptor)
+gamma: 1.0                   # CFG scale at inference (0: the base model, 1: the adaptor); stored with the adaptor's config
 # optimisation (the paper: lr 1e-4; action batch 16 for ~1000 epochs, target batch 256 for ~100 epochs)
 lr: ${oc.select:adapt.by_profile.${profile_name}.lr,1.0e-4}
 batch_size: ${oc.select:adapt.by_profile.${profile_name}.batch_size.${adapt.control},${adapt.paper_batch.${adapt.control}}}
