@@ -14,8 +14,9 @@ Design choices, pinned by the paper's 13.49 M parameters (d = 256, 10 layers, 8 
   - the timestep and positional tables are fixed sinusoids (buffers), no final LayerNorm.
   Total: 68,608 (in) + 131,584 (time) + 68,608 (seed) + 10 x 1,315,072 + 68,619 (out) = 13,488,139.
 
-Block-by-block use (ControlNet adaptors, docs/control.md#adaptation): ``embed`` -> each of ``blocks`` -> ``head``
-equals ``forward``; ``forward_features`` returns the token features before ``head``.
+Block-by-block use (adaptors, docs/adaptation.md): ``embed`` -> ``run_blocks`` -> ``head`` equals
+``forward``; ``forward_features`` returns the token features before ``head``; ``run_blocks`` takes
+an optional per-block hook that adaptors use to add their branch on either path.
 
 Inference fast path: in eval mode without autograd the blocks run through
 :class:`primal.models.fast_encoder.FastEncoder` (the same pre-LN maths on the layers' parameters,
@@ -57,10 +58,14 @@ class InContextDenoiser(nn.Module):
             t = t.expand(seed.shape[0])
         return self.time_emb(t) + self.seed_emb(seed)  # (B, d)
 
-    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
-        """x_t (B, N, D), t (B,), seed (B, D) -> tokens (B, N+1, d), condition token first."""
+    def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor,
+              cond_offset: torch.Tensor | None = None) -> torch.Tensor:
+        """x_t (B, N, D), t (B,), seed (B, D) -> tokens (B, N+1, d), condition token first.
+        ``cond_offset`` (B, d), optional: added to the condition token (the finetuning adaptor)."""
         h = self.in_proj(x_t)  # (B, N, d)
         c = self.condition(t, seed)  # (B, d)
+        if cond_offset is not None:
+            c = c + cond_offset
         h = torch.cat([c[:, None], h], dim=1)  # (B, N+1, d)
         return self.pos_enc(h)
 
