@@ -553,3 +553,15 @@ def test_long_rollout_memory_is_bounded(body):
     assert 30 * 14 + total == 10_000 and n == math.ceil(10_000 / 14)
     assert live_tensors() <= tensors0 + 2
     assert cur - base < 200_000 and peak - base < 2_000_000  # bytes of Python objects
+
+
+def test_iterating_segments_leaves_gradients_on_in_the_caller(body):
+    """The rollout runs without autograd, but a suspended or dropped segment generator must not
+    switch gradients off for its caller."""
+    transl, rot, betas = initial_frames(body, 2)
+    ro = make_rollout(body, betas)
+    segments = ro.segments(transl, rot, betas, 3 * ro.frames_per_segment)
+    next(segments)
+    assert torch.is_grad_enabled()
+    del segments
+    assert torch.is_grad_enabled()

@@ -286,7 +286,10 @@ class Rollout:
             del transl, joints
             before_seed = None  # world (transl, rot, joints, vels) of the state before the seed
 
-            for index in range(self.num_segments(num_frames)):
+        # no_grad only around each segment's work, never across a yield: a generator suspended inside
+        # `with torch.no_grad()` leaves gradients off in its caller's thread (and for good if dropped)
+        for index in range(self.num_segments(num_frames)):
+            with torch.no_grad():
                 start = index * per_seg
                 n = min(per_seg, num_frames - start)
                 timing = SegmentTiming()
@@ -352,9 +355,10 @@ class Rollout:
                 _sync(device)
                 t3 = time.perf_counter()
                 timing.canonicalize, timing.denoise, timing.postprocess = t1 - t0, t2 - t1, t3 - t2
-                yield Segment(index=index, start=start, transl=w_transl[:, :n], rotations=rot_out,
-                              joints=out_joints[:, :n], states=x, seed=seed, frame=frame, timing=timing,
-                              history=hist, next_history=new)
+                segment = Segment(index=index, start=start, transl=w_transl[:, :n], rotations=rot_out,
+                                  joints=out_joints[:, :n], states=x, seed=seed, frame=frame, timing=timing,
+                                  history=hist, next_history=new)
+            yield segment
 
     def generate(self, init_transl: torch.Tensor, init_rotmats: torch.Tensor, betas: torch.Tensor,
                  num_frames: int, generator: torch.Generator | None = None, impulse=None,
