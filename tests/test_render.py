@@ -309,3 +309,13 @@ def test_shadow_disk_lies_flat_on_the_floor():
 
     lo, hi = _disk(0.35).bounds
     assert hi[1] - lo[1] < 0.01 and hi[0] - lo[0] > 0.6 and hi[2] - lo[2] > 0.6
+
+
+def test_follow_camera_keeps_up_with_a_runner_and_filters_the_sway():
+    from primal.render.camera import smooth_track
+
+    t = np.arange(240) / 30.0
+    run = np.stack([4.0 * t, 0.1 * np.sin(2 * np.pi * 1.5 * t)], 1)  # 4 m/s forward, 10 cm sway
+    track = smooth_track(run, 30.0)
+    np.testing.assert_allclose(track[:, 0], run[:, 0], atol=1e-9)  # no lag behind a steady run
+    assert np.abs(track[30:-30, 1]).max() < 0.01  # the sway is filtered out (away from the ends)

@@ -9,7 +9,7 @@ smplx_model: null       # path to an SMPL-X .npz model file: render the SMPL-X m
 camera_distance: 4.0    # metres (horizontal) from the filtered pelvis
 camera_height: 1.4      # metres above the floor; looks at the pelvis track at 0.9 m
 camera_azimuth_deg: 35.0  # view direction from the body's initial facing (0 = from the front)
-camera_omega: 2.5       # follow filter (critically damped) stiffness in rad/s
+camera_smoothing_s: 0.5 # std (s) of the lag-free (centred) smoothing of the followed pelvis
 arrow_seconds: 0.5      # impulse arrows stay this long (0: the first frame only)
 arrow_scale: 0.3        # metres of arrow per m/s of impulse velocity
 crf: 20                 # H.264 quality (lower: better, larger)

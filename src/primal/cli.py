@@ -24,7 +24,7 @@ import importlib
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,32 +54,33 @@ class CLIError(Exception):
 
 
 # --- configuration ---------------------------------------------------------------------------
-def find_config_dir(explicit: str | None = None) -> Path:
-    """The directory holding ``generate.yaml`` (see the module docstring for the search order)."""
+def find_config_dir(explicit: str | None = None, config_name: str = "generate") -> Path:
+    """The directory holding ``<config_name>.yaml`` (see the module docstring for the search order)."""
     candidates = [explicit, os.environ.get("PRIMAL_CONFIG_DIR"), "conf",
                   Path(__file__).resolve().parents[2] / "conf"]
     for c in candidates:
-        if c and (Path(c) / "generate.yaml").is_file():
+        if c and (Path(c) / f"{config_name}.yaml").is_file():
             return Path(c).resolve()
     if explicit:
-        raise CLIError(f"{explicit}: no generate.yaml in this config directory")
-    raise CLIError("cannot find conf/generate.yaml: run from the repository root or pass --config-dir DIR")
+        raise CLIError(f"{explicit}: no {config_name}.yaml in this config directory")
+    raise CLIError(f"cannot find conf/{config_name}.yaml: run from the repository root or pass --config-dir DIR")
 
 
-def compose(overrides: Sequence[str] = (), config_dir: str | Path | None = None) -> dict:
-    """conf/generate.yaml + Hydra overrides -> a resolved plain dict (the only Hydra use here)."""
+def compose(overrides: Sequence[str] = (), config_dir: str | Path | None = None,
+            config_name: str = "generate") -> dict:
+    """conf/<config_name>.yaml + Hydra overrides -> a resolved plain dict (the only Hydra use here)."""
     from hydra import compose as hydra_compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    cdir = find_config_dir(str(config_dir) if config_dir is not None else None)
+    cdir = find_config_dir(str(config_dir) if config_dir is not None else None, config_name)
     if GlobalHydra.instance().is_initialized():
         GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(cdir), version_base="1.3"):
-            cfg = hydra_compose("generate", overrides=list(overrides))
+            cfg = hydra_compose(config_name, overrides=list(overrides))
         return OmegaConf.to_container(cfg, resolve=True)
     except (HydraException, OmegaConfBaseException) as e:
         raise CLIError(" ".join(str(e).split())) from None
@@ -318,29 +319,39 @@ def parse_options(argv: list[str]) -> tuple[bool, bool, str | None, list[str]]:
     return show_help, print_cfg, config_dir, overrides
 
 
-def generate_main(rest: list[str]) -> int:
-    """``primal generate ...``; returns the exit status."""
+def hydra_command(argv: Sequence[str], prog: str, usage: str, config_name: str,
+                  action: Callable[[dict], int], interrupted: str = "interrupted (nothing written)") -> int:
+    """A command whose options are Hydra overrides of ``conf/<config_name>.yaml`` (--help, --cfg,
+    --config-dir); ``action`` runs on the resolved config. User errors: one line, exit status 2."""
     try:
-        show_help, print_cfg, config_dir, overrides = parse_options(rest)
+        show_help, print_cfg, config_dir, overrides = parse_options(list(argv))
         if show_help:
-            print(USAGE)
-            print("defaults (conf/generate.yaml):")
-            cfg = compose([], config_dir)
+            print(usage)
+            print(f"defaults (conf/{config_name}.yaml):")
+            cfg = compose([], config_dir, config_name)
             cfg.pop("control", None)
             print(to_yaml(cfg), end="")
             return 0
-        cfg = compose(overrides, config_dir)
+        cfg = compose(overrides, config_dir, config_name)
         if print_cfg:
             print(to_yaml(cfg), end="")
             return 0
-        generate(cfg)
-        return 0
+        return action(cfg)
     except CLIError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted (nothing written)", file=sys.stderr)
+        print(f"{prog}: {interrupted}", file=sys.stderr)
         return 130
+
+
+def generate_main(rest: list[str]) -> int:
+    """``primal generate ...``; returns the exit status."""
+    def action(cfg: dict) -> int:
+        generate(cfg)
+        return 0
+
+    return hydra_command(rest, PROG, USAGE, "generate", action)
 
 
 # command name -> "module:function" taking the remaining argv and returning the exit status;

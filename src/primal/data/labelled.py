@@ -21,7 +21,7 @@ from tqdm import tqdm
 from primal.body.models import BodyModel
 from primal.data.errors import MotionFileError
 from primal.data.loading import MOTION_SUFFIXES, iter_motion_files, load_motion
-from primal.data.prepare import fk_joints, torch_threads
+from primal.data.prepare import fk_joints, notes_and_rejections, torch_threads
 from primal.data.store import SequenceRecord, write_split
 from primal.io_utils import atomic_path
 
@@ -128,9 +128,4 @@ def labelled_report_markdown(report: dict) -> str:
     for label, s in report["per_label"].items():
         lines.append(f"| {label} | {s['index']} | {s['train_clips']} | {s['test_clips']} | "
                      f"{s['train_frames'] / report['fps']:.1f} | {s['test_frames'] / report['fps']:.1f} |")
-    if report["notes"]:
-        lines.append("\nNotes: " + "; ".join(f"{k} ({v} files)" for k, v in report["notes"].items()))
-    if report["rejected"]:
-        lines += ["\n## Rejected files\n", "| file | reason |", "|---|---|"]
-        lines += [f"| {r['file']} | {r['reason']} |" for r in report["rejected"]]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + notes_and_rejections(report)) + "\n"

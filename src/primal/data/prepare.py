@@ -129,9 +129,15 @@ def report_markdown(report: dict) -> str:
     if report["excluded_subsets"]:
         lines.append("\nSubsets in neither split (left out): " +
                      ", ".join(f"{k} ({v})" for k, v in report["excluded_subsets"].items()))
+    return "\n".join(lines + notes_and_rejections(report)) + "\n"
+
+
+def notes_and_rejections(report: dict) -> list[str]:
+    """The Markdown lines of a data report's reader notes and rejected files (empty when none)."""
+    lines = []
     if report["notes"]:
         lines.append("\nNotes: " + "; ".join(f"{k} ({v} files)" for k, v in report["notes"].items()))
     if report["rejected"]:
         lines += ["\n## Rejected files\n", "| file | reason |", "|---|---|"]
         lines += [f"| {r['file']} | {r['reason']} |" for r in report["rejected"]]
-    return "\n".join(lines) + "\n"
+    return lines

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import torch
 
-from primal.cli import CLIError, parse_options, find_config_dir, initial_state, to_yaml
+from primal.cli import CLIError, hydra_command, initial_state
+from primal.cli import compose as compose_config
 from primal.motion.layout import FPS
 from primal.rollout.goals import initial_heading_deg
 from primal.rollout.guidance import W_FACING, W_MOVE
@@ -29,23 +30,7 @@ Options are Hydra overrides of conf/demo.yaml, for example:
 
 def compose(overrides: Sequence[str] = (), config_dir: str | Path | None = None) -> dict:
     """conf/demo.yaml + Hydra overrides -> a resolved plain dict."""
-    from hydra import compose as hydra_compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.errors import HydraException
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    cdir = find_config_dir(str(config_dir) if config_dir is not None else None)
-    if not (cdir / "demo.yaml").is_file():
-        raise CLIError(f"{cdir}: no demo.yaml in this config directory")
-    if GlobalHydra.instance().is_initialized():
-        GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=str(cdir), version_base="1.3"):
-            cfg = hydra_compose("demo", overrides=list(overrides))
-        return OmegaConf.to_container(cfg, resolve=True)
-    except (HydraException, OmegaConfBaseException) as e:
-        raise CLIError(" ".join(str(e).split())) from None
+    return compose_config(overrides, config_dir, "demo")
 
 
 def init_states(cfg: Mapping, body, n: int, seed: int):
@@ -179,20 +164,4 @@ def run(cfg: Mapping) -> int:
 
 def main(argv: Sequence[str]) -> int:
     """``primal demo ...``; returns the exit status."""
-    try:
-        show_help, print_cfg, config_dir, overrides = parse_options(list(argv))
-        if show_help:
-            print(USAGE)
-            cfg = compose([], config_dir)
-            cfg.pop("control", None)
-            print("defaults (conf/demo.yaml):")
-            print(to_yaml(cfg), end="")
-            return 0
-        cfg = compose(overrides, config_dir)
-        if print_cfg:
-            print(to_yaml(cfg), end="")
-            return 0
-        return run(cfg)
-    except CLIError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
+    return hydra_command(argv, PROG, USAGE, "demo", run, interrupted="stopped")

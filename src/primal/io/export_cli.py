@@ -2,20 +2,16 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from primal import file_command
 
 PROG = "primal export"
 FORMATS = (".bvh", ".smpl", ".glb", ".npz")
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise SystemExit(f"{PROG}: error: {message}")
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Export a motion (AMASS / generated npz, .smpl, BVH) as BVH (SMPL-X "
+    p = file_command.parser(PROG, "Export a motion (AMASS / generated npz, .smpl, BVH) as BVH (SMPL-X "
                                        "skeleton), Meshcapade .smpl, glTF binary (skinned mannequin + animation) "
                                        "or AMASS SMPL-X npz; the format follows the output's extension.")
     p.add_argument("motion", type=Path, help="input motion file (.npz, .smpl or .bvh)")
@@ -55,32 +51,15 @@ def export_motion(motion, out: Path, body, mesh: str = "wooden") -> Path:
 
 def main(argv: list[str]) -> int:
     """Returns the exit status (2 with one line ``primal export: error: ...`` for bad input)."""
-    from primal.body import make_body
-    from primal.data.errors import MotionFileError
-    from primal.data.loading import MOTION_SUFFIXES, load_motion
 
-    try:
+    def export() -> str:
         args = parser().parse_args(argv)
-        if args.motion.suffix.lower() not in MOTION_SUFFIXES:
-            raise ValueError(f"{args.motion}: unknown extension {args.motion.suffix!r} "
-                             f"(expected {', '.join(MOTION_SUFFIXES)})")
         if args.out.suffix.lower() not in FORMATS:
             raise ValueError(f"{args.out}: unknown output extension {args.out.suffix!r} (expected {', '.join(FORMATS)})")
         if args.out.resolve() == args.motion.resolve():
             raise ValueError(f"{args.out}: the output would overwrite the input")
-        body = make_body("smplx", args.smplx_model) if args.smplx_model else make_body()
-        motion = load_motion(args.motion, body, fps=args.fps)
+        motion, body = file_command.input_motion(args.motion, args.smplx_model, args.fps)
         path = export_motion(motion, args.out, body, args.mesh)
-    except SystemExit as e:
-        if isinstance(e.code, str):
-            print(e.code, file=sys.stderr)
-            return 2
-        return int(e.code or 0)
-    except (MotionFileError, ValueError, FileNotFoundError) as e:
-        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted (nothing written)", file=sys.stderr)
-        return 130
-    print(f"wrote {path} ({motion.num_frames} frames at {motion.fps:g} fps)")
-    return 0
+        return f"wrote {path} ({motion.num_frames} frames at {motion.fps:g} fps)"
+
+    return file_command.run(PROG, export)

@@ -1,4 +1,4 @@
-"""A follow camera: a critically damped filter on the pelvis XZ, fixed height, distance and view direction."""
+"""A follow camera: the pelvis XZ smoothed without lag, at a fixed height, distance and view direction."""
 from __future__ import annotations
 
 import math
@@ -6,25 +6,22 @@ import math
 import numpy as np
 
 
-def smooth_track(points_xz: np.ndarray, fps: float, omega: float = 2.5) -> np.ndarray:
-    """Critically damped spring following (T, 2) points (starts on the first, at rest) -> (T, 2).
+def smooth_track(points_xz: np.ndarray, fps: float, seconds: float = 0.5) -> np.ndarray:
+    """Points (T, 2) smoothed by a centred Gaussian of std ``seconds`` -> (T, 2).
 
-    ``omega`` (rad/s) sets the lag: about 1/omega s behind a steady walk, no overshoot, and no
-    jitter from the gait's sway (frequencies above omega are damped).
+    The whole motion is known when a video is rendered, so the filter can look ahead: it removes the
+    gait's sway without lagging behind (a causal filter trails a 4 m/s runner by metres and loses
+    it off the frame). The ends are padded by point reflection, which keeps a steady motion steady.
     """
-    dt = 1.0 / float(fps)
-    pos = np.array(points_xz[0], np.float64)
-    vel = np.zeros(2)
-    out = np.empty((len(points_xz), 2))
-    for t, target in enumerate(points_xz):
-        # exact-in-time update of x'' = -2 w x' - w^2 (x - target) for a constant target over dt
-        x0, v0 = pos - target, vel
-        e = math.exp(-omega * dt)
-        c = v0 + omega * x0
-        pos = target + (x0 + c * dt) * e
-        vel = (v0 - omega * c * dt) * e
-        out[t] = pos
-    return out
+    from scipy.ndimage import gaussian_filter1d
+
+    p = np.asarray(points_xz, np.float64)
+    sigma = max(float(seconds) * float(fps), 1e-6)
+    pad = min(len(p) - 1, int(math.ceil(4 * sigma)))
+    if pad < 1:
+        return p.copy()
+    ext = np.concatenate([2 * p[0] - p[pad:0:-1], p, 2 * p[-1] - p[-2:-pad - 2:-1]])
+    return gaussian_filter1d(ext, sigma, axis=0, mode="nearest")[pad:pad + len(p)]
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarray:
@@ -54,8 +51,8 @@ class FollowCamera:
 
     def __init__(self, pelvis: np.ndarray, fps: float, heading: float, distance: float = 4.0,
                  height: float = 1.4, target_height: float = 0.9, azimuth: float = math.radians(35.0),
-                 omega: float = 2.5) -> None:
-        self.track = smooth_track(np.asarray(pelvis)[:, [0, 2]], fps, omega)
+                 smoothing_s: float = 0.5) -> None:
+        self.track = smooth_track(np.asarray(pelvis)[:, [0, 2]], fps, smoothing_s)
         a = heading + azimuth
         self.offset = distance * np.array([math.sin(a), 0.0, math.cos(a)]) + np.array([0.0, height, 0.0])
         self.target_height = target_height

@@ -2,15 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
+from primal import file_command
+
 PROG = "primal render"
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit status 2
-        raise SystemExit(f"{PROG}: error: {message}")
 
 
 def _arrow(text: str):
@@ -39,7 +35,7 @@ def parser() -> argparse.ArgumentParser:
     from primal.render.renderer import RenderSettings
 
     d = RenderSettings()
-    p = _Parser(prog=PROG, description="Render a motion file (AMASS npz, generated npz, .smpl, BVH) to an MP4.")
+    p = file_command.parser(PROG, "Render a motion file (AMASS npz, generated npz, .smpl, BVH) to an MP4.")
     p.add_argument("motion", type=Path, help="motion file (.npz, .smpl or .bvh)")
     p.add_argument("out", type=Path, help="output video (.mp4)")
     p.add_argument("--width", type=int, default=d.width)
@@ -59,35 +55,18 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     """Returns the exit status (2 with one line ``primal render: error: ...`` for bad input)."""
-    from primal.body import make_body
-    from primal.data.errors import MotionFileError
-    from primal.data.loading import MOTION_SUFFIXES, load_motion
     from primal.render.gl import RenderBackendError
     from primal.render.renderer import RenderInputError, RenderSettings, render_video
 
-    try:
+    def render() -> str:
         args = parser().parse_args(argv)
-        if args.motion.suffix.lower() not in MOTION_SUFFIXES:
-            raise ValueError(f"{args.motion}: unknown extension {args.motion.suffix!r} "
-                             f"(expected {', '.join(MOTION_SUFFIXES)})")
         if args.out.suffix.lower() != ".mp4":
             raise ValueError(f"{args.out}: the output must be an .mp4 file")
         settings = RenderSettings(width=args.width, height=args.height, fps=args.fps, backend=args.backend,
                                   mesh=args.mesh, smplx_model=args.smplx_model).check()
-        body = make_body("smplx", args.smplx_model) if args.smplx_model else make_body()
-        motion = load_motion(args.motion, body, fps=None)
+        motion, _ = file_command.input_motion(args.motion, args.smplx_model)
         path = render_video(motion, args.out, settings, impulse_arrows=args.arrow, goal_direction=args.goal,
                             label=args.label, progress=not args.quiet)
-    except SystemExit as e:
-        if isinstance(e.code, str):
-            print(e.code, file=sys.stderr)
-            return 2
-        return int(e.code or 0)
-    except (MotionFileError, RenderInputError, RenderBackendError, ValueError, FileNotFoundError) as e:
-        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted (nothing written)", file=sys.stderr)
-        return 130
-    print(f"wrote {path}")
-    return 0
+        return f"wrote {path}"
+
+    return file_command.run(PROG, render, (RenderInputError, RenderBackendError))

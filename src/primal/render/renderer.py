@@ -47,7 +47,7 @@ class RenderSettings:
     camera_distance: float = 4.0      # metres, horizontal, from the filtered pelvis
     camera_height: float = 1.4        # metres above the floor
     camera_azimuth_deg: float = 35.0  # view direction from the body's initial facing (0 = from the front)
-    camera_omega: float = 2.5         # follow filter stiffness (rad/s): higher follows tighter
+    camera_smoothing_s: float = 0.5   # std (s) of the lag-free smoothing of the followed pelvis
     arrow_seconds: float = 0.5        # how long impulse arrows stay (0: the first frame only)
     arrow_scale: float = 0.3          # metres of arrow per m/s of impulse velocity
     crf: int = 20                     # H.264 quality (lower is better)
@@ -184,7 +184,7 @@ class Actor:
         pelvis = self.pelvis_track()
         self.camera = FollowCamera(pelvis, motion.fps, heading_of(motion.root_orient[0]), distance=s.camera_distance,
                                    height=s.camera_height, azimuth=math.radians(s.camera_azimuth_deg),
-                                   omega=s.camera_omega)
+                                   smoothing_s=s.camera_smoothing_s)
         self.pelvis = pelvis
         self.arrows = self._impulse_arrows(impulse_arrows) if impulse_arrows else []
         self.arrow_frames = max(1, int(round(s.arrow_seconds * motion.fps)))

@@ -8,6 +8,8 @@ control per row, so that classifier-free guidance runs both branches as one batc
 """
 from __future__ import annotations
 
+import copy
+
 import torch
 from torch import nn
 
@@ -104,3 +106,13 @@ def zero_linear(d: int) -> nn.Linear:
     nn.init.zeros_(lin.weight)
     nn.init.zeros_(lin.bias)
     return lin
+
+
+class CopiedStackAdaptor(Adaptor):
+    """An adaptor with a trainable copy Ctrl_i of every base block and a zero Linear Zero_i after it
+    (ControlNet, OmniControlNet): at initialisation its output is the base model's, exactly."""
+
+    def __init__(self, base: nn.Module, control: nn.Module):
+        super().__init__(base, control)
+        self.ctrl = nn.ModuleList([copy.deepcopy(blk).requires_grad_(True) for blk in base.blocks])
+        self.zero = nn.ModuleList([zero_linear(base.d_model) for _ in base.blocks])

@@ -7,21 +7,13 @@ and the output is the base model's, exactly. Only Ctrl_i, Zero_i and the control
 """
 from __future__ import annotations
 
-import copy
-
 import torch
-from torch import nn
 
-from primal.models.adapt.base import Adaptor, zero_linear
+from primal.models.adapt.base import CopiedStackAdaptor
 
 
-class ControlNetAdaptor(Adaptor):
+class ControlNetAdaptor(CopiedStackAdaptor):
     method = "controlnet"
-
-    def __init__(self, base: nn.Module, control: nn.Module):
-        super().__init__(base, control)
-        self.ctrl = nn.ModuleList([copy.deepcopy(blk).requires_grad_(True) for blk in base.blocks])
-        self.zero = nn.ModuleList([zero_linear(base.d_model) for _ in base.blocks])
 
     def controlled(self, x_t, t, seed, e: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         we = (w[:, None] * e)[:, None]  # (B, 1, d): broadcast to every token

@@ -7,21 +7,13 @@ model's at initialisation. Only the copied stack, the zero Linears and the embed
 """
 from __future__ import annotations
 
-import copy
-
 import torch
-from torch import nn
 
-from primal.models.adapt.base import Adaptor, zero_linear
+from primal.models.adapt.base import CopiedStackAdaptor
 
 
-class OmniControlNetAdaptor(Adaptor):
+class OmniControlNetAdaptor(CopiedStackAdaptor):
     method = "omnicontrolnet"
-
-    def __init__(self, base: nn.Module, control: nn.Module):
-        super().__init__(base, control)
-        self.ctrl = nn.ModuleList([copy.deepcopy(blk).requires_grad_(True) for blk in base.blocks])
-        self.zero = nn.ModuleList([zero_linear(base.d_model) for _ in base.blocks])
 
     def controlled(self, x_t, t, seed, e: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         we = (w[:, None] * e)[:, None]  # (B, 1, d)
