@@ -221,6 +221,7 @@ eval:
     - bvh/xia_neutral_16_000.bvh
     - bvh/xia_angry_13_000.bvh
     seed_frame: 10
+    seed_sweep: 8
     out_dir: reports/studies/fidelity
   tables:
     eval_dir: reports/eval
@@ -229,10 +230,41 @@ eval:
     - realism
     - impulses
     - cbg
+study:
+  protocol: realism
+  ours: incontext_15f
+  baselines:
+  - dip
+  - dart
+  seed: 0
+  out_dir: reports/study
+  key_dir: reports/study/keys
+  renderer: primal.render:render_pair
+  realism:
+    pairs_per_baseline: 2
+    num_frames: 60
+  impulses:
+    pairs_per_impulse: 1
+    num_frames: 45
+  render:
+    width: 320
+    height: 180
+    backend: egl
+    mesh: convex
+    smplx_model: null
+  score:
+    answers_dir: study/answers
+    out: reports/study/bpr.json
 tracking:
   uri: sqlite:///mlflow.db
   enabled: true
 profile_name: cpu
+baselines:
+  dip:
+    history: 10
+    future: 20
+  dart:
+    latent_dim: 64
 seed: 0
 device: cpu
 experiment: primal

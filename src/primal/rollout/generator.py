@@ -60,7 +60,7 @@ from primal.motion.layout import FPS, LAYOUT, StateLayout
 from primal.motion.states import joints_of_params, states_to_world, world_to_states
 from primal.rollout.guidance import Guidance, GuidanceTarget, ProjectionGuidance
 from primal.rollout.impulses import apply_impulse
-from primal.rollout.postprocess import inertialize, reproject_seed, snap_to_ground
+from primal.rollout.postprocess import FLOOR_CLEARANCE, inertialize, reproject_seed, snap_to_ground
 
 
 MIN_HIP_WIDTH = 1e-3   # m: a seed whose hips are closer horizontally defines no canonical frame
@@ -79,8 +79,8 @@ class RolloutConfig:
     reproject: bool = True           # next seed's joints = FK of its params (else predicted joints)
     snap: bool = True                # ground snapping of each segment
     inertialize: bool = True         # inertialization blending into the seed (models that re-predict it)
-    snap_height: float = 0.01        # lowest FK joint of a snapped segment (m)
-    initial_height: float | None = 0.01  # lowest joint of the input frames (None: no shift)
+    snap_height: float = FLOOR_CLEARANCE         # lowest FK joint of a snapped segment (m)
+    initial_height: float | None = FLOOR_CLEARANCE  # lowest joint of the input frames (None: no shift)
     inertial_w: float = 10.0         # decay rate w of the inertialization (1/s)
     inertial_velocity: bool = False  # also blend out the velocity offset at the seam (from the 2nd segment)
     vel_scale: float = 1.0           # state velocity unit: 1 = m/frame (released), 30 = m/s

@@ -34,7 +34,10 @@ def reproject_seed(state: torch.Tensor, body: BodyModel, betas: torch.Tensor,
     return layout.replace(state, "joints", joints_of_states(state, body, betas, layout))
 
 
-def snap_to_ground(states: torch.Tensor, body: BodyModel, betas: torch.Tensor, height=0.01,
+FLOOR_CLEARANCE = 0.01  # m: a snapped (or initial) pose's lowest joint stands this far above the floor y = 0
+
+
+def snap_to_ground(states: torch.Tensor, body: BodyModel, betas: torch.Tensor, height=FLOOR_CLEARANCE,
                    layout: StateLayout = LAYOUT, return_shift: bool = False):
     """Shift each segment (B, N, D) vertically so its lowest FK joint (over N x 22) is at ``height``.
 

@@ -9,6 +9,7 @@ import torch
 
 from primal.data.initial_states import InitialStates
 from primal.eval.protocols.settings import EvalModel, ProtocolSettings
+from primal.rollout.postprocess import FLOOR_CLEARANCE
 
 
 @dataclass
@@ -61,7 +62,7 @@ def ground_truth(states: InitialStates, num_frames: int, floor: str) -> tuple[to
     (the whole chunk when chunks are shorter than the generated motions)."""
     j = states.joints[:, :num_frames].astype(np.float64).copy()
     if floor == "initial":
-        j[..., 1] += (0.01 - j[:, :2, :, 1].reshape(len(j), -1).min(1))[:, None, None]
+        j[..., 1] += (FLOOR_CLEARANCE - j[:, :2, :, 1].reshape(len(j), -1).min(1))[:, None, None]
     elif floor == "min":
         j[..., 1] -= j[..., 1].reshape(len(j), -1).min(1)[:, None, None]
     return torch.from_numpy(j), torch.from_numpy(states.pose[:, :num_frames, 1:].astype(np.float64))
