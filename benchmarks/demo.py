@@ -165,8 +165,10 @@ def main(argv=None) -> int:
                   f"= {r['x_real_time']:.2f}x real time, {r['stalls']} stalls, latency p50 {r['latency_p50_s']:.2f} s "
                   f"p95 {r['latency_p95_s']:.2f} s over {r['controls']} controls -> {r['target']}", flush=True)
     report["machine"]["load_after"] = load()
-    report["note"] = ("The 2 cores were shared with other jobs during this run (see the load averages): "
-                      "wall-clock numbers are inflated accordingly; rerun on an idle machine for absolute values.")
+    busy = max(report["machine"]["load_before"][0], report["machine"]["load_after"][0]) > 0.5 * (os.cpu_count() or 1)
+    report["note"] = ("Other jobs shared the cores during this run (see the load averages): wall-clock numbers are "
+                      "inflated accordingly; rerun on an idle machine for absolute values." if busy else
+                      "The machine was otherwise idle (load averages above: the benchmark's own threads included).")
     write_json(a.out, report)
     write_text(Path(a.out).with_suffix(".md"), markdown(report))
     print(f"wrote {a.out} and {Path(a.out).with_suffix('.md')}")

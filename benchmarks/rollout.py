@@ -25,7 +25,7 @@ implementations are interleaved, so a change of machine load hits all of them al
 
   reference   the code as before the optimisation: ``nn.TransformerEncoderLayer`` module path
               (``model.fast_inference = False``), rollout under its own ``torch.no_grad``
-  fast        the InContext inference fast path (src/primal/models/incontext.py: flat matmuls on
+  fast        the inference fast path (src/primal/models/fast_encoder.py: flat matmuls on
               cached transposed weights, SDPA; same outputs up to float rounding, checked here)
               and ``torch.inference_mode`` around the rollout, as ``primal generate`` runs it
   bf16        (``--bf16``; approximate, NOT the default anywhere) the fast path with the denoiser

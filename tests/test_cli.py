@@ -105,7 +105,8 @@ def test_help_and_print_config(capsys):
     assert cli.main(["dance"]) == 2
     assert "known: generate, render, export, study, demo" in capsys.readouterr().err
     assert cli.main(["--help"]) == 0
-    assert all(f"  {c} " in capsys.readouterr().out for c in cli.COMMANDS)
+    out = capsys.readouterr().out
+    assert all(f"  {c} " in out for c in cli.COMMANDS)
 
 
 def test_exporter_writes_z_up_amass_layout(tmp_path, body):
