@@ -16,36 +16,18 @@ import torch
 
 from primal.body.rotations import mat_to_aa
 from primal.data.clip import Motion
-from primal.eval.protocols import (EvalModel, InitialStates, ProtocolSettings, generate_batched, random_betas)
+from primal.eval.protocols import EvalModel, InitialStates, ProtocolSettings, generate_batched, random_betas
+from primal.motion.layout import FPS
 from primal.study.sets import StudyPair
 
-FPS = 30.0
-
-
-class _Recording:
-    """A generator proxy that keeps what ``generate_batched`` drops: translations and all rotations."""
-
-    def __init__(self, inner: Any) -> None:
-        self.inner = inner
-        self.results: list[tuple[torch.Tensor, torch.Tensor]] = []
-
-    def __getattr__(self, name: str) -> Any:   # required_frames, cfg, ... of the wrapped generator
-        return getattr(self.inner, name)
-
-    def generate(self, *args, **kwargs):
-        res = self.inner.generate(*args, **kwargs)
-        self.results.append((res.transl.detach().float().cpu(), res.rotations.detach().float().cpu()))
-        return res
 
 
 def rollout_motions(model: EvalModel, states: InitialStates, index: np.ndarray, betas: torch.Tensor,
                     num_frames: int, settings: ProtocolSettings, impulse=None) -> list[Motion]:
     """``model`` from the states ``index`` (betas[index]), noise seeded with ``settings.seed`` -> Motions."""
-    rec = _Recording(model.generator)
-    generate_batched(EvalModel(model.name, rec, model.checkpoint), states, index, betas, num_frames, settings,
-                     torch.Generator(device=settings.device).manual_seed(int(settings.seed)), impulse=impulse)
-    transl = torch.cat([t for t, _ in rec.results]).numpy()
-    rot = torch.cat([r for _, r in rec.results])
+    gen = generate_batched(model, states, index, betas, num_frames, settings,
+                           torch.Generator(device=settings.device).manual_seed(int(settings.seed)), impulse=impulse)
+    transl, rot = gen.transl.numpy(), gen.rotations
     aa = (mat_to_aa(rot) if rot.shape[-2:] == (3, 3) else rot).numpy().astype(np.float32)
     return [Motion(transl=transl[i].astype(np.float32), root_orient=aa[i, :, 0], body_pose=aa[i, :, 1:],
                    betas=betas[int(r)].numpy().astype(np.float32), fps=FPS,

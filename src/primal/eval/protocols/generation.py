@@ -14,14 +14,17 @@ from primal.rollout.postprocess import FLOOR_CLEARANCE
 
 @dataclass
 class Generated:
-    joints: torch.Tensor        # (B, T, 22, 3) CPU float32
-    poses: torch.Tensor         # (B, T, 21, 3, 3) or (B, T, 21, 3) CPU float32, body joints 1..21
+    """Generated motions, CPU float32, world frame."""
+
+    joints: torch.Tensor        # (B, T, 22, 3)
+    rotations: torch.Tensor     # (B, T, 22, 3, 3) or (B, T, 22, 3): root in the world, body local
+    transl: torch.Tensor        # (B, T, 3)
     seconds: float
 
-
-def _body_poses(rotations: torch.Tensor) -> torch.Tensor:
-    """Generator rotations (B, T, 22, 3, 3) or (B, T, 22, 3) -> the 21 body joints."""
-    return rotations[:, :, 1:]
+    @property
+    def poses(self) -> torch.Tensor:
+        """The 21 body joints' rotations (B, T, 21, ...)."""
+        return self.rotations[:, :, 1:]
 
 
 def generate_batched(model: EvalModel, states: InitialStates, index: np.ndarray, betas: torch.Tensor,
@@ -34,7 +37,7 @@ def generate_batched(model: EvalModel, states: InitialStates, index: np.ndarray,
     dev = torch.device(settings.device)
     h = model.required_frames
     transl_all, rot_all = states.init_frames(h)
-    joints, poses = [], []
+    joints, rotations, transl = [], [], []
     t0 = time.perf_counter()
     for s in range(0, len(index), settings.batch_size):
         rows = index[s:s + settings.batch_size]
@@ -47,10 +50,11 @@ def generate_batched(model: EvalModel, states: InitialStates, index: np.ndarray,
         res = model.generator.generate(transl_all[rid].to(dev), rot_all[rid].to(dev), betas[rid].to(dev),
                                        num_frames, generator, **kwargs)
         joints.append(res.joints.detach().float().cpu())
-        poses.append(_body_poses(res.rotations.detach().float().cpu()))
+        rotations.append(res.rotations.detach().float().cpu())
+        transl.append(res.transl.detach().float().cpu())
     if dev.type == "cuda":
         torch.cuda.synchronize(dev)
-    return Generated(torch.cat(joints), torch.cat(poses), time.perf_counter() - t0)
+    return Generated(torch.cat(joints), torch.cat(rotations), torch.cat(transl), time.perf_counter() - t0)
 
 
 def noise_generator(settings: ProtocolSettings) -> torch.Generator:

@@ -61,7 +61,7 @@ def _rollouts(model: EvalModel, states: InitialStates, conditions: Sequence[Cond
                              guidance=c.guidance) for c in conditions]
     if len(gens) == 1:
         return gens[0]
-    return Generated(torch.cat([x.joints for x in gens]), torch.cat([x.poses for x in gens]),
+    return Generated(*(torch.cat([getattr(x, k) for x in gens]) for k in ("joints", "rotations", "transl")),
                      sum(x.seconds for x in gens))
 
 
