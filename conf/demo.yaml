@@ -44,5 +44,10 @@ goal:                        # the Steer panel's start values and the CBG settin
   w_move: 50.0
   w_facing: 25.0
 
-adaptor: null                # a registered demo extension (primal.demo.extensions) for an adaptor's controls
+adaptor: null                # an adaptor file (models/adapt/<method>_<control>/adaptor.pt, pipelines/adapt.py): its
+                             # controls (action selector + CFG scale, or a target clicked on the floor) join the page
+adaptor_cfg:
+  action: null               # the first action (null: the adaptor's first label)
+  gamma: null                # CFG scale (null: the adaptor's own, else 1)
+  target: null               # [x, z] world target to start with (null: none until a click on the floor)
 record: null                 # path.npz: record from the start, saved on exit (and by the Record button)

@@ -331,5 +331,5 @@ def test_session_records_from_the_start_and_saves_on_stop(tmp_path):
 def test_unknown_adaptor_is_a_clear_error():
     from primal.demo.extensions import load_extension
 
-    with pytest.raises(ValueError, match="no demo controls registered for adaptor 'target'"):
-        load_extension("target", None)
+    with pytest.raises(ValueError, match="no demo controls registered for adaptor 'wave'"):
+        load_extension("wave", None)

@@ -130,15 +130,21 @@ def build(cfg: Mapping):
                           str(goal.get("mode", "projection")))
     extensions = []
     if cfg.get("adaptor"):
+        from primal.models.adapt.checkpoint import read_adaptor_file
+
+        kind, adaptor_cfg = str(cfg["adaptor"]), dict(cfg.get("adaptor_cfg") or {})
         try:
-            extensions.append(load_extension(str(cfg["adaptor"]), rollout, cfg.get("adaptor_cfg")))
-        except ValueError as e:
+            if Path(kind).suffix == ".pt":  # an adaptor file: its control kind picks the controls
+                adaptor_cfg["checkpoint"] = kind
+                kind = read_adaptor_file(kind)["control"]
+            extensions.append(load_extension(kind, rollout, adaptor_cfg))
+        except ValueError as e:  # AdaptorCheckpointError included
             raise CLIError(str(e)) from None
     ahead = cfg.get("ahead", "auto")
     if ahead != "auto" and (isinstance(ahead, bool) or not isinstance(ahead, int) or ahead < 0):
         raise CLIError(f"ahead must be 'auto' or a non-negative integer, got {ahead!r}")
     record = cfg.get("record")
-    meta = {"checkpoint": str(ckpt), "seed": seed, "init_source": first.source}
+    meta = {"checkpoint": str(ckpt), "seed": seed, "init_source": first.describe(0)}
     return DemoSession(rollout, init_fn, impulses, settings, weights, host=host, port=int(cfg.get("port", 8080)),
                        ahead=ahead, auto_k=bool(cfg.get("auto_k", False)), min_k=int(cfg.get("min_k", 2)),
                        seed=seed, follow=bool(cfg.get("follow", True)), record_path=record, record=bool(record),

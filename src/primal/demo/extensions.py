@@ -4,8 +4,9 @@ The demo itself has no adaptor controls: a :class:`DemoExtension` adds them. It 
 widgets / scene callbacks (``viser`` server, :class:`~primal.demo.controls.Controls` to log its
 events through :meth:`Controls.note`) and conditions the model per segment through the rollout's
 ``conditioner(model, frame, segment_index) -> model`` hook (e.g. a world target re-expressed in
-the segment's canonical frame). ``primal demo adaptor=KIND`` looks KIND up in :data:`EXTENSIONS`
-(``"module:factory"``; the factory takes the loaded rollout and the ``adaptor`` config).
+the segment's canonical frame). ``primal demo adaptor=<adaptor.pt>`` takes the extension of the
+adaptor file's control kind (``adaptor=KIND`` names one directly) from :data:`EXTENSIONS`
+(``"module:factory"``; the factory takes the loaded rollout and the ``adaptor_cfg`` mapping).
 """
 from __future__ import annotations
 
@@ -15,15 +16,19 @@ from typing import Any, Protocol
 
 
 class DemoExtension(Protocol):
-    def add_gui(self, server: Any, controls: Any) -> None:
-        """Add widgets / scene callbacks (called once, after the demo's own GUI)."""
+    def add_gui(self, server: Any, controls: Any, page: Any) -> None:
+        """Add widgets / scene callbacks (called once, after the demo's own GUI); ``page`` is the
+        :class:`~primal.demo.scene.DemoPage` (its ``world_offset`` maps clicked points back to the world)."""
 
     def conditioner(self, model: Any, frame: Any, segment_index: int) -> Any:
         """The model to sample segment ``segment_index`` with (the rollout's ``conditioner``)."""
 
 
-# adaptor kind -> "module:factory"; factory(rollout, adaptor_cfg) -> DemoExtension
-EXTENSIONS: dict[str, str] = {}
+# control kind -> "module:factory"; factory(rollout, adaptor_cfg) -> DemoExtension
+EXTENSIONS: dict[str, str] = {
+    "action": "primal.demo.adaptor_controls:ActionControls",
+    "target": "primal.demo.adaptor_controls:TargetControls",
+}
 
 
 def load_extension(kind: str, rollout: Any, cfg: Mapping | None = None) -> DemoExtension:

@@ -81,7 +81,7 @@ class DemoPage:
         player.on_frame.append(self.show)
         self._build_gui(follow)
         for ext in extensions:
-            ext.add_gui(server, controls)
+            ext.add_gui(server, controls, self)
         self._stop = threading.Event()
         self._status = threading.Thread(target=self._status_loop, name="primal-demo-status", daemon=True)
         self._status.start()

@@ -45,6 +45,7 @@ class DemoSession:
                  extensions: Sequence = (), meta: Mapping | None = None, replan: bool = True) -> None:
         import viser
 
+        self.extensions = list(extensions)  # adaptor controls (primal.demo.extensions)
         self.controls = Controls(impulses, settings, weights, max_steps=int(rollout.sampler.num_train_timesteps))
         self.stats = Stats()
         self.producer = Producer(rollout, self.controls, init_fn, stats=self.stats, seed=seed, ahead=ahead,
