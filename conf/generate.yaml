@@ -39,6 +39,11 @@ postprocess:                 # docs/rollout.md, each switchable
 
 impulse: null                # null or a name under control.impulses (left_kick, right_kick, run_forward, flip_back, roll_forward)
 
+adaptor: null                # an adaptor file (pipelines/adapt.py, docs/adaptation.md) over this checkpoint:
+action: null                 #   action adaptor: a label (kick) or a schedule [{frame: 0, action: walk}, {frame: 90, action: punch}]
+target: null                 #   target adaptor: a world point [x, z] on the floor to walk to
+cfg_scale: null              #   classifier-free guidance scale (null: the adaptor's own, else 1)
+
 goal:                        # classifier-based guidance (docs/control.md); all null = no guidance
   speed: null                # m/s; direction null -> along the initial facing direction
   direction: null            # degrees, ABSOLUTE world yaw about +y: 0 = world +z, 90 = world +x (without a speed: facing only)

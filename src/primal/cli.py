@@ -42,6 +42,8 @@ Options are Hydra overrides of conf/generate.yaml, for example:
   primal generate impulse=left_kick
   primal generate goal.speed=1.5 goal.direction=90
   primal generate 'goal.schedule=[{frame: 0, speed: 1, direction: 0}, {frame: 120, direction: 90}]'
+  primal generate adaptor=models/adapt/controlnet_action/adaptor.pt action=kick cfg_scale=1.5
+  primal generate adaptor=models/adapt/controlnet_target/adaptor.pt 'target=[2.0, 3.0]'
   --cfg             print the resolved config and exit
   --config-dir DIR  where generate.yaml lives (default: ./conf or the checkout's conf/)
 """
@@ -149,6 +151,24 @@ def _out_paths(out: str | Path, n: int) -> list[Path]:
     return [out.with_name(f"{out.stem}_{i:03d}{out.suffix}") for i in range(n)]
 
 
+def adaptor_control(cfg: Mapping, checkpoint: Path, device: str, frames_per_segment: int):
+    """The rollout conditioner of ``cfg.adaptor`` (action / target / cfg_scale), or None without one."""
+    if not cfg.get("adaptor"):
+        for key in ("action", "target", "cfg_scale"):
+            if cfg.get(key) is not None:
+                raise CLIError(f"{key}= needs adaptor=<adaptor.pt> (an adaptor trained by pipelines/adapt.py)")
+        return None
+    from primal.models.adapt.checkpoint import load_adaptor
+    from primal.models.adapt.conditioners import adaptor_conditioner
+
+    try:
+        adaptor, payload = load_adaptor(cfg["adaptor"], base_checkpoint=checkpoint, map_location=device)
+        return adaptor_conditioner(adaptor, payload, cfg.get("action"), cfg.get("target"), cfg.get("cfg_scale"),
+                                   frames_per_segment)
+    except ValueError as e:  # AdaptorCheckpointError included
+        raise CLIError(f"adaptor: {' '.join(str(e).split())}") from None
+
+
 def _check_int(cfg: Mapping, key: str, lo: int, hi: int | None = None) -> int:
     v = cfg.get(key)
     if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi is not None and v > hi):
@@ -236,13 +256,15 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
                                      initial_heading_deg(init_transl[0], init_rot[0], torch.from_numpy(state.betas[0]), body))
     except GoalError as e:
         raise CLIError(str(e)) from None
+    conditioner = adaptor_control(cfg, ckpt, str(device), rollout.frames_per_segment)
 
     init_transl = init_transl.expand(b, n_init, 3).to(device)
     init_rot = init_rot.expand(b, n_init, 22, 3, 3).contiguous().to(device)
     nseg = rollout.num_segments(num_frames)
     say(f"{PROG}: {ckpt} | init {source} | {num_frames} frames, {nseg} segments of "
         f"{rollout.frames_per_segment}, K={num_steps}, batch {b}, device {device}"
-        + (f" | impulse {impulse.name}" if impulse is not None else "") + (" | guidance on" if schedule else ""))
+        + (f" | impulse {impulse.name}" if impulse is not None else "") + (" | guidance on" if schedule else "")
+        + (f" | adaptor {cfg['adaptor']}" if conditioner is not None else ""))
     bar = tqdm(total=num_frames, unit="frame", desc="generate", disable=not cfg.get("progress", True),
                file=sys.stderr, dynamic_ncols=True, leave=False)
 
@@ -261,7 +283,8 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
             # the body model reads its first num_betas betas (the file keeps all 16)
             model_betas = betas[:, : getattr(body, "num_betas", NUM_BETAS)].to(device)
             res = rollout.generate(init_transl, init_rot, model_betas, num_frames, torch.Generator().manual_seed(seed),
-                                   impulse=impulse, guidance_schedule=schedule, on_segment=report_segment)
+                                   impulse=impulse, guidance_schedule=schedule, conditioner=conditioner,
+                                   on_segment=report_segment)
     except GoalError as e:
         raise CLIError(str(e)) from None
     finally:
@@ -277,7 +300,8 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
 
     paths = _out_paths(cfg.get("out") or "outputs/generated.npz", b)
     settings = {k: cfg.get(k) for k in ("checkpoint", "ema", "seed", "num_frames", "num_steps", "spacing",
-                                         "init", "betas", "postprocess", "impulse", "goal", "device")}
+                                         "init", "betas", "postprocess", "impulse", "goal", "device",
+                                         "adaptor", "action", "target", "cfg_scale")}
     for i, path in enumerate(paths):
         meta = {"generator": "primal generate", "sample": i, "settings": settings, "init_source": source,
                 "timing": {k: v for k, v in timing.items() if k != "per_segment"}}

@@ -76,3 +76,22 @@ class ActionConditioner:
     def __call__(self, model, frame: cn.Frame, index: int) -> GuidedAdaptor:
         label = self.label_at(index * self.frames_per_segment)
         return GuidedAdaptor(self.adaptor, torch.tensor(label, device=frame.origin.device), self.gamma)
+
+
+def adaptor_conditioner(adaptor, payload: Mapping, action=None, target=None, gamma: float | None = None,
+                        frames_per_segment: int = 14):
+    """The conditioner of a loaded adaptor (:func:`~primal.models.adapt.checkpoint.load_adaptor`'s
+    ``(adaptor, payload)``): an action adaptor takes ``action`` (a label or a schedule; default its
+    first label), a target adaptor the world ``target`` (x, z). ``gamma``: the CFG scale (default:
+    the adaptor's own, else 1)."""
+    gamma = float(payload.get("config", {}).get("gamma", 1.0) if gamma is None else gamma)
+    if payload["control"] == "action":
+        if target is not None:
+            raise ValueError("an action adaptor takes action=..., not target=...")
+        labels = list(payload["labels"])
+        return ActionConditioner(adaptor, labels[0] if action is None else action, labels, gamma, frames_per_segment)
+    if action is not None:
+        raise ValueError("a target adaptor takes target=[x, z], not action=...")
+    if target is None:
+        raise ValueError("a target adaptor needs target=[x, z] (a world point on the floor)")
+    return TargetConditioner(adaptor, [float(v) for v in target], gamma)
