@@ -6,6 +6,7 @@ model's `history` + `future` (conf/model/{dip,dart}.yaml), not from `data.horizo
 """
 from __future__ import annotations
 
+import json
 import shutil
 
 import hydra
@@ -88,6 +89,10 @@ def main(cfg: DictConfig) -> float:
             save_config(cfg, tmp / "config.yaml")
         metrics = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items()
                    if k.startswith("train/")}
+        previous = report_dir / "metrics.json"
+        if not metrics and resume is not None and previous.is_file():  # resumed with no step left to train:
+            metrics = {k: v for k, v in json.loads(previous.read_text()).items()  # keep the last run's figures
+                       if isinstance(v, float)}
         metrics.update({"steps": trainer.global_step, "parameters": sum(p.numel() for p in module.model.parameters()),
                         "variant": t.variant, "profile": cfg.profile_name})
         write_json(report_dir / "metrics.json", metrics)

@@ -48,3 +48,17 @@ def test_sigkill_and_resume_matches_uninterrupted_run(tmp_path):
         assert torch.equal(full[k], resumed[k]), k
     assert (tmp_path / "killed/report/metrics.json").exists()
     assert (tmp_path / "killed/report/loss.png").stat().st_size > 0
+
+
+def test_a_finished_run_resumed_again_keeps_its_training_figures(tmp_path):
+    """`dvc repro` re-runs a finished pretraining stage when only its code changed: the resume has no
+    step left, so the metrics keep the figures of the run that trained (not an empty set)."""
+    import json
+
+    fake_workspace(tmp_path)
+    args = pretrain_args(tmp_path, "done", 4)
+    run_pipeline("pretrain.py", *args)
+    first = json.loads((tmp_path / "done/report/metrics.json").read_text())
+    run_pipeline("pretrain.py", *args)  # resumes from last.ckpt at the last step
+    again = json.loads((tmp_path / "done/report/metrics.json").read_text())
+    assert "loss" in first and again == first
