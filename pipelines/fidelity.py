@@ -153,8 +153,7 @@ def _seed_frame_sweep(gen, motion, body, betas, f: DictConfig, cfg: MetricConfig
     the seed frames and each continuation's pelvis speed over the last window."""
     n = gen.required_frames
     frames = sorted({int(a) for a in np.linspace(2, motion.num_frames - n, int(f.seed_sweep))})
-    states = [initial_state_from_motion(motion, body, a, n).init_frames(n) for a in frames]
-    tr, rot = torch.cat([s[0] for s in states]), torch.cat([s[1] for s in states])
+    tr, rot = initial_state_from_motion(motion, body, frames, n).init_frames(n)  # one FK of the clip
     joints = gen.generate(tr, rot, betas.expand(len(frames), -1), int(f.num_frames),
                           torch.Generator().manual_seed(seed)).joints
     return {"frames": frames, "speeds": fidelity_stats(joints, cfg)[window_key(WINDOWS_S[-1])]}

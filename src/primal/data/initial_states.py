@@ -9,7 +9,7 @@ the motion's own betas (padded / cut to ``NUM_BETAS``) at 30 fps.
 from __future__ import annotations
 
 import zlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -115,16 +115,19 @@ def _padded_betas(betas) -> np.ndarray:
     return b
 
 
-def _one_chunk(name: str, transl, pose, joints, betas, start: int, frames: int, length: int) -> InitialStates:
-    if not isinstance(start, int) or isinstance(start, bool) or start < 0:
-        raise InitialStateError(f"{name}: the start frame must be a non-negative integer, got {start!r}", "start")
-    if start + frames > length:
-        raise InitialStateError(f"{name}: an initial state from frame {start} needs frames {start}..{start + frames - 1}, "
-                                f"but it has {length} frames at {FPS:g} fps", "start")
-    sl = slice(start, start + frames)
-    return InitialStates(transl=np.array(transl[sl], np.float32)[None], pose=np.array(pose[sl], np.float32)[None],
-                         joints=np.array(joints[sl], np.float32)[None], betas=_padded_betas(betas)[None],
-                         subsets=[""], names=[name], starts=[start], chunk_frames=frames, counts={})
+def _chunks(name: str, transl, pose, joints, betas, starts, frames: int, length: int) -> InitialStates:
+    """Chunks of ``frames`` frames from each of ``starts`` of one sequence (of ``length`` frames)."""
+    for start in starts:
+        if not isinstance(start, int) or isinstance(start, bool) or start < 0:
+            raise InitialStateError(f"{name}: the start frame must be a non-negative integer, got {start!r}", "start")
+        if start + frames > length:
+            raise InitialStateError(f"{name}: an initial state from frame {start} needs frames "
+                                    f"{start}..{start + frames - 1}, but it has {length} frames at {FPS:g} fps", "start")
+    take = lambda a: np.stack([np.array(a[s:s + frames], np.float32) for s in starts])  # noqa: E731
+    n = len(starts)
+    return InitialStates(transl=take(transl), pose=take(pose), joints=take(joints),
+                         betas=np.repeat(_padded_betas(betas)[None], n, 0), subsets=[""] * n, names=[name] * n,
+                         starts=list(starts), chunk_frames=frames, counts={})
 
 
 def initial_state_from_store(store: MotionStore, index: int, start: int, frames: int) -> InitialStates:
@@ -132,17 +135,20 @@ def initial_state_from_store(store: MotionStore, index: int, start: int, frames:
     if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(store):
         raise InitialStateError(f"{store.root}: no sequence {index!r} (it has {len(store)}: 0..{len(store) - 1})", "index")
     seq = store.sequence(index)
-    return _one_chunk(f"{store.root}[{index}] ({seq['name']})", seq["transl"], seq["pose"], seq["joints"],
-                      seq["betas"], start, frames, len(seq["transl"]))
+    return _chunks(f"{store.root}[{index}] ({seq['name']})", seq["transl"], seq["pose"], seq["joints"],
+                   seq["betas"], [start], frames, len(seq["transl"]))
 
 
-def initial_state_from_motion(motion: Motion, body: Any, start: int, frames: int, name: str = "") -> InitialStates:
-    """Frames ``start .. start + frames - 1`` of a 30 fps :class:`~primal.data.readers.Motion` (joints by FK)."""
+def initial_state_from_motion(motion: Motion, body: Any, start: int | Sequence[int], frames: int,
+                              name: str = "") -> InitialStates:
+    """Frames ``start .. start + frames - 1`` of a 30 fps :class:`~primal.data.clip.Motion` (joints by
+    FK, once for the clip); ``start`` may be a list of starts: one chunk each."""
     from primal.data.prepare import fk_joints
 
+    starts = [start] if isinstance(start, int) and not isinstance(start, bool) else list(start)
     pose = np.concatenate([motion.root_orient[:, None], motion.body_pose], 1)
-    return _one_chunk(name or motion.source, motion.transl, pose, fk_joints(body, motion), motion.betas, start,
-                      frames, motion.num_frames)
+    return _chunks(name or motion.source, motion.transl, pose, fk_joints(body, motion), motion.betas, starts,
+                   frames, motion.num_frames)
 
 
 def initial_state_from_file(path: str | Path, body: Any, start: int, frames: int) -> InitialStates:

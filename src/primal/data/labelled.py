@@ -24,6 +24,7 @@ from primal.data.loading import MOTION_SUFFIXES, iter_motion_files, load_motion
 from primal.data.prepare import fk_joints, notes_and_rejections, torch_threads
 from primal.data.store import SequenceRecord, write_split
 from primal.io_utils import atomic_path
+from primal.motion.layout import FPS
 
 
 class LabelledDataError(ValueError):
@@ -61,7 +62,7 @@ def _label_files(root: Path) -> tuple[dict[str, list[Path]], list[dict]]:
 
 
 @torch_threads(1)
-def read_labelled(root: str | Path, body: BodyModel, fps: float = 30.0, min_frames: int = 16,
+def read_labelled(root: str | Path, body: BodyModel, fps: float = FPS, min_frames: int = 16,
                   test_fraction: float = 0.25, seed: int = 0, on_error: str = "skip",
                   progress: bool = True) -> LabelledData:
     """Load, validate and split the labelled clips under ``root`` (see the module docstring)."""

@@ -33,10 +33,10 @@ from primal.body.models import BodyModel, MannequinBody
 from primal.body.rotations import aa_to_mat, mat_to_aa
 from primal.data.synthetic import SyntheticSequence, amass_arrays, generate_sequence, sample_betas
 from primal.io_utils import atomic_path
+from primal.motion.layout import FPS
 
 ACTIONS: tuple[str, ...] = ("jump", "kick", "punch", "run", "walk")  # alphabetical: label index order
 MANIFEST_NAME = "synthetic_actions_manifest.json"
-FPS = 30.0
 MARGIN = 0.4  # s cut off each side of a cropped segment run (the planner's smoothing)
 _DEG = np.pi / 180.0
 # SMPL-X body joints (0-based, the root is 0)

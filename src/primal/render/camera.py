@@ -40,8 +40,10 @@ def heading_of(root_orient: np.ndarray) -> float:
     """World yaw (radians, 0 = +z, +pi/2 = +x) of the body's forward (+z) axis at one frame."""
     from primal.render.bodymesh import _axis_angle_to_matrix
 
+    from primal.rollout.goals import yaw_deg
+
     fwd = _axis_angle_to_matrix(np.asarray(root_orient, np.float64)) @ np.array([0.0, 0.0, 1.0])
-    return math.atan2(fwd[0], fwd[2])
+    return math.radians(yaw_deg(fwd[0], fwd[2]))
 
 
 class FollowCamera:
