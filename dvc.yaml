@@ -272,6 +272,142 @@ stages:
     metrics:
       - reports/study/bpr.json: {cache: false}
 
+  prepare_actions:  # the few-shot labelled clips (embedded SYNTHETIC ones unless actions_root) -> split store
+    cmd: python pipelines/prepare_actions.py profile=${profile} adapt.data_root="${actions_root}"
+    params: [profile, actions_root]
+    deps:
+      - pipelines/prepare_actions.py
+      - src/primal/data
+      - src/primal/body
+      - conf/adapt
+      - conf/data
+      - conf/body
+      - conf/profile/${profile}.yaml
+    outs:
+      - data/raw/actions
+      - data/prepared_actions
+      - reports/adapt/data/data_report.md: {cache: false}
+    metrics:
+      - reports/adapt/data/data_report.json: {cache: false}
+
+  classifier:  # the R-precision action classifier over the labelled train clips (pipelines/classifier.py)
+    cmd: python pipelines/classifier.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared_actions
+      - pipelines/classifier.py
+      - src/primal/eval/action_classifier.py
+      - conf/classifier
+      - conf/profile/${profile}.yaml
+    outs:
+      - models/classifier
+    metrics:
+      - reports/adapt/classifier/metrics.json: {cache: false}
+    plots:
+      - reports/adapt/classifier/confusion.png: {cache: false}
+
+  adapt:  # adaptors of the frozen incontext_15f: methods x controls (pipelines/adapt.py, docs/adaptation.md)
+    foreach:
+      controlnet_action: {method: controlnet, control: action, data: data/prepared_actions, extra: ""}
+      omnicontrolnet_action: {method: omnicontrolnet, control: action, data: data/prepared_actions, extra: ""}
+      finetune_action: {method: finetune, control: action, data: data/prepared_actions, extra: ""}
+      controlnet_target: {method: controlnet, control: target, data: data/prepared, extra: ""}
+      omnicontrolnet_target: {method: omnicontrolnet, control: target, data: data/prepared, extra: ""}
+      finetune_target: {method: finetune, control: target, data: data/prepared, extra: ""}
+    do:
+      cmd: >-
+        python pipelines/adapt.py profile=${profile} device=${device} adapt.method=${item.method}
+        adapt.control=${item.control} adapt.prepare_data=false ${item.extra}
+      params: [profile, device]
+      deps:
+        - ${item.data}
+        - models/incontext_15f
+        - pipelines/adapt.py
+        - pipelines/prepare_actions.py
+        - src/primal/models
+        - src/primal/diffusion
+        - src/primal/train
+        - src/primal/body
+        - src/primal/motion
+        - src/primal/data
+        - conf/adapt
+        - conf/adaptation.yaml
+        - conf/train
+        - conf/profile/${profile}.yaml
+      outs:
+        - models/adapt/${key}
+      metrics:
+        - reports/adapt/${key}/metrics.json: {cache: false}
+      plots:
+        - reports/adapt/${key}/loss.csv: {cache: false, x: step, y: loss}
+        - reports/adapt/${key}/loss.png: {cache: false}
+
+  evaluate_adapt:  # Tab. 3 (action) and target reaching: every adaptor and the base (pipelines/evaluate_adapt.py)
+    foreach:
+      action: {extra: data/prepared_actions, extra2: models/classifier, report: reports/adapt/data/data_report.json}
+      target: {extra: src/primal/eval/protocols/adaptation.py, extra2: src/primal/data/initial_states.py,
+               report: reports/data/data_report.json}
+    do:
+      cmd: python pipelines/evaluate_adapt.py profile=${profile} device=${device} eval.protocol=${key}
+      params: [profile, device]
+      deps:
+        - models/adapt/controlnet_${key}
+        - models/adapt/omnicontrolnet_${key}
+        - models/adapt/finetune_${key}
+        - models/incontext_15f
+        - data/prepared
+        - ${item.extra}
+        - ${item.extra2}
+        - ${item.report}
+        - pipelines/evaluate_adapt.py
+        - pipelines/evaluate.py
+        - src/primal/eval
+        - src/primal/rollout
+        - src/primal/models
+        - src/primal/diffusion
+        - src/primal/motion
+        - src/primal/body
+        - conf/eval/default.yaml
+        - conf/profile/${profile}.yaml
+      outs:
+        - reports/eval/${key}/per_sequence.csv: {cache: false}
+        - reports/eval/${key}/config.yaml: {cache: false}
+      metrics:
+        - reports/eval/${key}/metrics.json: {cache: false}
+      plots:
+        - reports/eval/${key}/traces.csv: {cache: false, x: frame}
+        - reports/eval/${key}/foot_height.png: {cache: false}
+        - reports/eval/${key}/speed.png: {cache: false}
+        - reports/eval/${key}/metrics.png: {cache: false}
+
+  gamma_sweep:  # R-precision and realism vs the CFG scale: a Hydra multirun under one MLflow parent (pipelines/gamma_sweep.py)
+    cmd: python pipelines/gamma_sweep.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - models/adapt/controlnet_action
+      - models/classifier
+      - models/incontext_15f
+      - data/prepared
+      - data/prepared_actions
+      - reports/adapt/data/data_report.json
+      - pipelines/gamma_sweep.py
+      - pipelines/evaluate_adapt.py
+      - pipelines/evaluate.py
+      - src/primal/eval
+      - src/primal/rollout
+      - src/primal/models
+      - src/primal/diffusion
+      - src/primal/report/tables.py
+      - conf/eval/default.yaml
+      - conf/profile/${profile}.yaml
+    outs:
+      - reports/studies/gamma_sweep/gamma_sweep.md: {cache: false}
+      - reports/studies/gamma_sweep/gamma_sweep.csv: {cache: false}
+      - reports/studies/gamma_sweep/gamma_sweep.tex: {cache: false}
+      - reports/studies/gamma_sweep/gamma_sweep.png: {cache: false}
+    metrics:
+      - reports/studies/gamma_sweep/gamma_sweep.json: {cache: false}
+
   tables:
     cmd: python pipelines/tables.py profile=${profile}
     params: [profile]
@@ -279,13 +415,22 @@ stages:
       - reports/eval/realism/metrics.json
       - reports/eval/impulses/metrics.json
       - reports/eval/cbg/metrics.json
+      - reports/eval/action/metrics.json
+      - reports/eval/target/metrics.json
       - reports/data/data_report.json
+      - reports/adapt/data/data_report.json
       - reports/study/bpr.json
       - models/incontext_15f/config.yaml
       - models/adaln_15f/config.yaml
       - models/incontext_8f/config.yaml
       - models/dip/config.yaml
       - models/dart/config.yaml
+      - models/adapt/controlnet_action/config.yaml
+      - models/adapt/omnicontrolnet_action/config.yaml
+      - models/adapt/finetune_action/config.yaml
+      - models/adapt/controlnet_target/config.yaml
+      - models/adapt/omnicontrolnet_target/config.yaml
+      - models/adapt/finetune_target/config.yaml
       - pipelines/tables.py
       - src/primal/report/tables.py
       - conf/eval/default.yaml
@@ -299,5 +444,11 @@ stages:
       - reports/tables/cbg_control.md: {cache: false}
       - reports/tables/cbg_control.csv: {cache: false}
       - reports/tables/cbg_control.tex: {cache: false}
+      - reports/tables/table3_action.md: {cache: false}
+      - reports/tables/table3_action.csv: {cache: false}
+      - reports/tables/table3_action.tex: {cache: false}
+      - reports/tables/target_reaching.md: {cache: false}
+      - reports/tables/target_reaching.csv: {cache: false}
+      - reports/tables/target_reaching.tex: {cache: false}
     plots:
       - reports/tables/figures: {cache: false}

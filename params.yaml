@@ -1,6 +1,7 @@
 # Pipeline parameters read by dvc.yaml. Change them with `dvc exp run -S profile=smoke` or edit here.
 profile: cpu        # smoke | cpu | paper (conf/profile/)
 amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS-layout SMPL-X N files
+actions_root: ""    # empty: the embedded SYNTHETIC action clips; else <root>/<label>/<motion files> (docs/adaptation.md)
 device: cpu         # cpu | cuda
 demo:                  # stages generate@{impulse,goal} (the README's `primal generate` demos)
   num_steps: 50        # K (the paper's)

@@ -1,5 +1,6 @@
-# Primary config of pipelines/adapt.py: the root config plus the adaptation group (docs/adaptation.md).
+# Primary config of pipelines/{prepare_actions,adapt}.py: the adaptation group, then the root config
+# (whose profile, composed after it, shrinks the adaptation sizes; docs/adaptation.md).
 defaults:
-  - config
   - adapt: default
+  - config
   - _self_

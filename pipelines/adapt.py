@@ -4,9 +4,10 @@
   python pipelines/adapt.py adapt.method=omnicontrolnet adapt.control=target adapt.base_variant=incontext_15f
   python pipelines/adapt.py adapt.data_root=/path/to/my_labelled_mocap      # <root>/<label>/<files>
 
-Action control: the labelled clips (the embedded SYNTHETIC ones unless ``adapt.data_root``) are
-read, checked and split into ``adapt.store_dir`` with a data report; training draws their
-non-overlapping 16-frame windows. Target control: random windows of the prepared pretraining
+Action control: the labelled store ``adapt.store_dir`` (prepared first, by
+pipelines/prepare_actions.py, unless ``adapt.prepare_data=false`` as in the DVC stages: the
+embedded SYNTHETIC clips unless ``adapt.data_root``); training draws its non-overlapping 16-frame
+windows. Target control: random windows of the prepared pretraining
 store. Training is Lightning with pretraining's machinery (per-step seeding, EMA, checkpoints every
 ``adapt.ckpt_every`` steps, exact resume from ``<ckpt_dir>/last.ckpt``, MLflow). Outputs:
 ``<out_dir>/adaptor.pt`` (EMA of the trainable weights + the base checkpoint's path and sha256,
@@ -21,16 +22,16 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, body_from_cfg, save_config, tracked
+from common import ROOT, save_config, tracked
 
 import lightning as L  # noqa: E402
 import torch  # noqa: E402
 from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
 from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 
-from primal.data.labelled import labelled_report_markdown, read_labelled, write_labelled_store  # noqa: E402
-from primal.data.synthetic_actions import generate_action_dataset  # noqa: E402
-from primal.io_utils import atomic_path, write_json, write_text  # noqa: E402
+from prepare_actions import prepare_labelled_data  # noqa: E402
+from primal.data.store import MotionStore  # noqa: E402
+from primal.io_utils import atomic_path, write_json  # noqa: E402
 from primal.models.adapt import ADAPTORS  # noqa: E402
 from primal.models.adapt.checkpoint import base_hyperparameters, save_adaptor  # noqa: E402
 from primal.models.adapt.controls import CONTROLS  # noqa: E402
@@ -40,19 +41,13 @@ from primal.train.adapt_module import AdaptModule  # noqa: E402
 from primal.train.data_module import WindowDataModule  # noqa: E402
 
 
-def labelled_data(cfg: DictConfig, report_dir: Path) -> list[str]:
-    """Read (after synthesising, by default) and split the labelled clips; return the labels."""
-    a = cfg.adapt
-    root = Path(a.data_root) if a.data_root else ROOT / a.synthetic_dir
-    if not a.data_root:
-        generate_action_dataset(root, a.synthetic_profile, seed=cfg.seed)
-    data = read_labelled(root, body_from_cfg(cfg), fps=cfg.data.fps, min_frames=a.min_frames,
-                         test_fraction=a.test_fraction, seed=cfg.seed, on_error=a.on_error)
-    write_labelled_store(data, ROOT / a.store_dir)
-    data.report["synthetic"] = not a.data_root
-    write_json(report_dir / "data_report.json", data.report)
-    write_text(report_dir / "data_report.md", labelled_report_markdown(data.report))
-    return data.labels
+def labels_of(store_dir: Path) -> list[str]:
+    """The labels of a prepared labelled store: its train split's subsets, alphabetical."""
+    train = store_dir / "train"
+    if not train.is_dir():
+        raise SystemExit(f"{store_dir}: no labelled store; run `python pipelines/prepare_actions.py` "
+                         "(or adapt.prepare_data=true)")
+    return sorted(set(MotionStore(train).meta["subsets"]))
 
 
 def module_kwargs(cfg: DictConfig, base_hp: dict, labels: list[str]) -> dict:
@@ -84,7 +79,9 @@ def main(cfg: DictConfig) -> float:
         shutil.rmtree(report_dir / "log", ignore_errors=True)
     base_hp = base_hyperparameters(base_ckpt)
     with tracked(cfg, f"adapt/{a.variant}", variant=a.variant, resumed_from=resume or "") as run:
-        labels = labelled_data(cfg, report_dir) if a.control == "action" else []
+        if a.control == "action" and a.prepare_data:
+            prepare_labelled_data(cfg)
+        labels = labels_of(ROOT / a.store_dir) if a.control == "action" else []
         module = AdaptModule(**module_kwargs(cfg, base_hp, labels))
         horizon = module.window_states
         if a.control == "action":

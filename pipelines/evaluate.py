@@ -29,26 +29,32 @@ from primal.eval.metrics import MetricConfig  # noqa: E402
 from primal.eval.protocols import (GROUND_TRUTH, ProtocolSettings, build_pose_distance, finite_or_none, load_models,  # noqa: E402
                                    merge_metrics, run_protocol, select_initial_states, traces_from_table,
                                    traces_table)
+from primal.eval.protocols.settings import CBG_KEYS  # noqa: E402
 from primal.io_utils import atomic_path  # noqa: E402
 from primal.report.tables import data_label, plot_metric_bars, plot_traces  # noqa: E402
 from primal.rollout.factory import torch_device  # noqa: E402
 from primal.rollout.impulses import load_impulses  # noqa: E402
 
 
-def settings_from_cfg(cfg: DictConfig, protocol: str) -> ProtocolSettings:
+def settings_from_cfg(cfg: DictConfig, protocol: str, subsets: dict | None = None) -> ProtocolSettings:
+    """``conf/eval``'s settings of ``protocol``; ``subsets``: initial states per subset, when not
+    the protocol's own (the action protocol's come from the labels)."""
     e = cfg.eval
     p = e[protocol]
     extra = {}
     if protocol == "impulses":
         extra = {"impulse_names": list(p.names)}
     elif protocol == "cbg":
-        extra = {k: (list(p[k]) if k in ("directions_deg", "speeds") else p[k])
-                 for k in ("directions_deg", "speeds", "facing", "w_move", "w_facing", "horizontal",
-                           "guidance_mode", "max_dv", "max_turn_deg", "guidance_final", "unguided_reference")}
-    return ProtocolSettings(protocol=protocol, subsets=OmegaConf.to_container(p.subsets), num_frames=p.num_frames,
-                            chunk_frames=p.chunk_frames, seed=e.seed, batch_size=e.batch_size, betas_std=e.betas_std,
-                            num_betas=e.num_betas, selection=e.selection, gt_floor=e.gt_floor, device=str(e.device),
-                            **extra)
+        extra = {k: (list(p[k]) if k in ("directions_deg", "speeds") else p[k]) for k in CBG_KEYS}
+    elif protocol == "action":
+        extra = {"gamma": p.gamma}
+    elif protocol == "target":
+        extra = {"gamma": p.gamma, "directions_deg": list(p.directions_deg), "distances": list(p.distances),
+                 "success_radius": p.success_radius}
+    return ProtocolSettings(protocol=protocol, subsets=subsets or OmegaConf.to_container(p.subsets),
+                            num_frames=p.num_frames, chunk_frames=p.chunk_frames, seed=e.seed, batch_size=e.batch_size,
+                            betas_std=e.betas_std, num_betas=e.num_betas, selection=e.selection, gt_floor=e.gt_floor,
+                            device=str(e.device), **extra)
 
 
 def protocols_of(value) -> list[str]:
@@ -173,7 +179,7 @@ def write_report(cfg: DictConfig, protocol: str, m: dict, per_sequence: pd.DataF
 
 
 def _print_summary(m: dict) -> None:
-    keys = ("asr", "ancr", "ard", "velocity_error", "facing_error_deg")
+    keys = ("asr", "ancr", "ard", "velocity_error", "facing_error_deg", "r_precision", "target_error", "reached")
     print(f"{m['protocol']}: {m['initial_states']['total']} initial states, {m['num_frames']} frames "
           f"({m['profile']} profile, {m['data']})")
     for name, s in {**m["models"], "ground_truth": m["ground_truth"]}.items():

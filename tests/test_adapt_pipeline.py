@@ -18,7 +18,8 @@ def adapt_args(tmp: Path, name: str, steps: int, *extra: str) -> list[str]:
     return ["profile=smoke", f"adapt.base_checkpoint={tmp}/base.ckpt", f"adapt.synthetic_dir={tmp}/actions",
             f"adapt.store_dir={tmp}/{name}/labelled", f"data.store_dir={tmp}/store",
             f"adapt.ckpt_dir={tmp}/{name}/ckpt", f"adapt.out_dir={tmp}/{name}/out",
-            f"adapt.report_dir={tmp}/{name}/report", f"adapt.max_steps={steps}", "adapt.ckpt_every=2",
+            f"adapt.report_dir={tmp}/{name}/report", f"adapt.data_report_dir={tmp}/{name}/report",
+            f"adapt.max_steps={steps}", "adapt.ckpt_every=2",
             "tracking.enabled=false", f"hydra.run.dir={tmp}/{name}/hydra", *extra]
 
 

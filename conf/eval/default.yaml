@@ -4,6 +4,7 @@
 protocol: realism            # the protocol one evaluate run computes: realism | impulses | cbg
 part: null                   # a model name: evaluate only it, into out_dir/parts/<protocol>/<model> (DVC)
 gather: false                # true: merge the parts of `models` into out_dir/<protocol> (DVC)
+sweep_out: null              # pipelines/evaluate_adapt.py: a folder = write this run as a gamma-sweep part there
 models: [incontext_15f, adaln_15f, incontext_8f, dip, dart]  # evaluated in this order
 model_dir: models            # checkpoint of model <name>: <model_dir>/<name>/model.ckpt
 skip_missing: true           # a model without a checkpoint is listed under `skipped`, not fatal
@@ -86,6 +87,33 @@ cbg:                         # classifier-based guidance: directions x speeds
   guidance_final: true       # projection: also correct the sampler's last estimate
   unguided_reference: true   # also roll out each initial state without guidance (reference row)
 
+action:                      # Tab. 3 (stage evaluate_adapt@action, pipelines/evaluate_adapt.py): each adaptor asked
+  methods: [controlnet, omnicontrolnet, finetune]   # for every action from every initial state; plus the base's row
+  base: incontext_15f        # the base the adaptors were trained on (models/<base>/model.ckpt): the reference row
+  adaptor_dir: models/adapt  # <adaptor_dir>/<method>_action/adaptor.pt
+  classifier: models/classifier/classifier.pt   # R-precision (stage classifier)
+  store_dir: data/prepared_actions              # initial states: chunks of the labelled test clips
+  data_report: reports/adapt/data/data_report.json
+  per_label: 10              # initial states per label (not stated in the paper)
+  num_frames: 90             # 3 s
+  chunk_frames: null         # null = num_frames
+  gamma: 1.0                 # CFG scale (the paper evaluates at 1)
+  sweep_gammas: [0.0, 0.5, 1.0, 2.0, 3.0]       # stage gamma_sweep (ControlNet): a Hydra multirun over eval.action.gamma
+  sweep_methods: [controlnet]
+  sweep_dir: reports/studies/gamma_sweep
+
+target:                      # target reaching (stage evaluate_adapt@target)
+  methods: [controlnet, omnicontrolnet, finetune]
+  base: incontext_15f
+  adaptor_dir: models/adapt  # <adaptor_dir>/<method>_target/adaptor.pt
+  subsets: {SFU: 45}         # initial states from the pretraining test split (as CBG's; not stated in the paper)
+  directions_deg: [0, 90, 180, 270]   # relative to the initial facing; 90 = its left
+  distances: [1.0, 1.5]      # m
+  num_frames: 60             # 2 s
+  chunk_frames: null
+  success_radius: 0.3        # m: a run "reaches" when the pelvis comes this close
+  gamma: 1.0
+
 cbg_weights:                 # stage cbg_weights: CBG control errors vs weight and K (same goals as cbg)
   models: [incontext_15f, adaln_15f]
   num_steps: [10, 50]        # K
@@ -121,3 +149,4 @@ tables:
   eval_dir: ${eval.out_dir}
   out_dir: reports/tables
   protocols: [realism, impulses, cbg]
+  adapt_protocols: [action, target]

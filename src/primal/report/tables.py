@@ -473,13 +473,18 @@ def plot_traces(curves: Mapping[str, Mapping[str, np.ndarray]], key: str, path: 
     _save(fig, path)
 
 
+PROTOCOL_METRICS = {"cbg": ["velocity_error", "facing_error_deg"], "action": ["r_precision"],
+                    "target": ["target_error", "reached"]}
+
+
 def plot_metric_bars(m: Mapping[str, Any], path: str | Path, title: str = "") -> None:
-    """Bars of ASR, ANCR, ARD (and CBG errors) per model, with the ground truth."""
+    """Bars of ASR, ANCR, ARD (and the protocol's own: CBG errors, R-precision, target errors) per
+    model, with the ground truth."""
     plt = _plt()
     rows = {label(k): v for k, v in ordered(m).items()}
     rows.update({f"{label(k)} (no CBG)": v for k, v in ordered(m, "unguided").items()})
     rows["ground truth"] = m.get("ground_truth", {})
-    keys = ["asr", "ancr", "ard"] + (["velocity_error", "facing_error_deg"] if m.get("protocol") == "cbg" else [])
+    keys = ["asr", "ancr", "ard"] + PROTOCOL_METRICS.get(m.get("protocol"), [])
     fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.4), squeeze=False)
     names = list(rows)
     for ax, k in zip(axes[0], keys):

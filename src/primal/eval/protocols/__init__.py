@@ -1,8 +1,10 @@
-"""Evaluation protocols (docs/evaluation.md): realism (Tab. 1), responsiveness to impulses (Tab. 2), CBG control.
+"""Evaluation protocols (docs/evaluation.md): realism (Tab. 1), responsiveness to impulses (Tab. 2), CBG control,
+and for adapted models actions (Tab. 3) and target reaching (docs/adaptation.md#evaluation).
 
 Modules: ``settings`` (what a run is given), ``generation`` (batched rollouts, the real chunks),
 ``scoring`` (metrics, summaries, curves), ``runs`` (the one run loop and the three protocols as its
-conditions), ``results`` (rows, metrics JSON, merging per-model parts).
+conditions), ``adaptation`` (the action and target protocols on the same loop), ``results`` (rows,
+metrics JSON, merging per-model parts).
 
 Every protocol follows the same steps, batched (a protocol is a few ``generate`` calls of up to
 ``batch_size`` sequences per model):
@@ -37,6 +39,7 @@ about +Y: 0 = forward, 90 = the body's left, 180 = backwards, 270 = its right. T
 ``speed * direction`` (y = 0) and, with ``facing``, the facing goal is that direction.
 """
 from primal.data.initial_states import InitialStates, select_initial_states
+from primal.eval.protocols.adaptation import adaptor_path, load_adapted_models, run_action, run_target, target_goals
 from primal.eval.protocols.generation import Generated, generate_batched
 from primal.eval.protocols.results import (ProtocolResult, finite_or_none, merge_metrics, traces_from_table,
                                            traces_table)
@@ -44,11 +47,12 @@ from primal.eval.protocols.runs import (CONTROL_METRICS, GROUND_TRUTH, cbg_goals
                                         run_impulses, run_protocol, run_realism)
 from primal.eval.protocols.scoring import (ard_unit, build_pose_distance, describe_pose_distance, score_realism,
                                            summarize, traces)
-from primal.eval.protocols.settings import (PROTOCOLS, EvalModel, ProtocolSettings, checkpoint_path, load_models,
+from primal.eval.protocols.settings import (ADAPT_PROTOCOLS, PROTOCOLS, EvalModel, ProtocolSettings, checkpoint_path, load_models,
                                             random_betas)
 
 __all__ = [
-    "CONTROL_METRICS", "GROUND_TRUTH", "PROTOCOLS", "EvalModel", "Generated", "InitialStates", "ProtocolResult",
+    "ADAPT_PROTOCOLS", "CONTROL_METRICS", "GROUND_TRUTH", "PROTOCOLS", "adaptor_path", "load_adapted_models",
+    "run_action", "run_target", "target_goals", "EvalModel", "Generated", "InitialStates", "ProtocolResult",
     "ProtocolSettings", "ard_unit", "build_pose_distance", "cbg_goals", "checkpoint_path", "describe_pose_distance",
     "finite_or_none", "generate_batched", "initial_facing", "load_models", "merge_metrics", "random_betas",
     "run_cbg", "run_impulses", "run_protocol", "run_realism", "score_realism", "select_initial_states", "summarize",

@@ -29,11 +29,13 @@ class Generated:
 
 def generate_batched(model: EvalModel, states: InitialStates, index: np.ndarray, betas: torch.Tensor,
                      num_frames: int, settings: ProtocolSettings, generator: torch.Generator,
-                     impulse=None, guidance=None) -> Generated:
+                     impulse=None, guidance=None, control=None) -> Generated:
     """Roll out ``model`` from the initial states ``index`` (with ``betas[index]``) in batches.
 
     ``guidance``: None or a callable ``(positions) -> GuidanceTarget`` given the positions in
-    ``index`` of the rows of a batch (e.g. CBG condition numbers)."""
+    ``index`` of the rows of a batch (e.g. CBG condition numbers). ``control``: likewise
+    ``(positions) -> controls`` for an adapted model (:attr:`EvalModel.control`; ignored by a model
+    without one, e.g. the unadapted base)."""
     dev = torch.device(settings.device)
     h = model.required_frames
     transl_all, rot_all = states.init_frames(h)
@@ -47,6 +49,8 @@ def generate_batched(model: EvalModel, states: InitialStates, index: np.ndarray,
             kwargs["impulse"] = impulse
         if guidance is not None:
             kwargs["guidance_schedule"] = guidance(np.arange(s, s + len(rows)))
+        if control is not None and model.control is not None:
+            kwargs["conditioner"] = model.control(control(np.arange(s, s + len(rows))))
         res = model.generator.generate(transl_all[rid].to(dev), rot_all[rid].to(dev), betas[rid].to(dev),
                                        num_frames, generator, **kwargs)
         joints.append(res.joints.detach().float().cpu())

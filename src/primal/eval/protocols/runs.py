@@ -29,11 +29,13 @@ CONTROL_METRICS = ("velocity_error", "facing_error_deg")
 
 @dataclass
 class Condition:
-    """One batch of rollouts: initial state ``index`` per sequence, an impulse or a guidance factory."""
+    """One batch of rollouts: initial state ``index`` per sequence, an impulse, a guidance or a
+    control factory (positions in ``index`` -> their guidance target / adaptor controls)."""
 
     index: np.ndarray
     impulse: Any = None
     guidance: Callable[[np.ndarray], Any] | None = None
+    control: Callable[[np.ndarray], Any] | None = None
 
 
 @dataclass
@@ -49,6 +51,7 @@ class ProtocolRun:
     variant: str | None = None                  # the rows' "variant" column (CBG: guided / unguided / real)
     gt_variant: str | None = None
     scores: Callable[[torch.Tensor], dict[str, np.ndarray]] = lambda joints: {}
+    gt_scores: Callable[[torch.Tensor], dict[str, np.ndarray]] = lambda joints: {}
     curves: Callable[[torch.Tensor], dict[str, np.ndarray]] = lambda joints: {}
     tolerant: bool = False                      # unsupported / diverged models are reported, not fatal
     reference: Callable[[EvalModel, dict, list], None] | None = None  # after each model (CBG: unguided)
@@ -58,7 +61,7 @@ def _rollouts(model: EvalModel, states: InitialStates, conditions: Sequence[Cond
               settings: ProtocolSettings) -> Generated:
     g = noise_generator(settings)
     gens = [generate_batched(model, states, c.index, betas, settings.num_frames, settings, g, impulse=c.impulse,
-                             guidance=c.guidance) for c in conditions]
+                             guidance=c.guidance, control=c.control) for c in conditions]
     if len(gens) == 1:
         return gens[0]
     return Generated(*(torch.cat([getattr(x, k) for x in gens]) for k in ("joints", "rotations", "transl")),
@@ -96,14 +99,14 @@ def run(spec: ProtocolRun, models: Sequence[EvalModel], states: InitialStates, s
         if spec.reference is not None:
             spec.reference(m, metrics, rows)
     gj, gp = ground_truth(states, t, settings.gt_floor)
-    vals = score_realism(gj, gp, cfg, pose_distance)
+    vals = {**score_realism(gj, gp, cfg, pose_distance), **spec.gt_scores(gj)}
     metrics[GROUND_TRUTH] = spec.gt_summary(vals, int(gj.shape[1]))
     rows += result_rows(GROUND_TRUTH, spec.gt_info, vals, spec.gt_variant)
     curves[GROUND_TRUTH] = traces(gj, cfg)
     return ProtocolResult(metrics, rows, curves)
 
 
-def _state_info(states: InitialStates, index: Sequence[int] | None = None) -> dict[str, list]:
+def state_info(states: InitialStates, index: Sequence[int] | None = None) -> dict[str, list]:
     idx = range(len(states)) if index is None else index
     return {"subset": [states.subsets[i] for i in idx], "sequence": [states.names[i] for i in idx],
             "start": [states.starts[i] for i in idx]}
@@ -115,8 +118,8 @@ def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: Pr
     check_models(models, states, settings)
     n = len(states)
     groups = {"subset": states.subsets}
-    spec = ProtocolRun(conditions=[Condition(np.arange(n))], info=_state_info(states), groups=groups,
-                       gt_info=_state_info(states),
+    spec = ProtocolRun(conditions=[Condition(np.arange(n))], info=state_info(states), groups=groups,
+                       gt_info=state_info(states),
                        gt_summary=lambda vals, frames: {**summarize(vals, groups), "num_frames": frames})
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
@@ -134,7 +137,7 @@ def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: P
         raise ValueError(f"unknown impulses {missing}; defined: {sorted(impulses)}")
     n = len(states)
     labels = [k for k in names for _ in range(n)]
-    base = _state_info(states)
+    base = state_info(states)
     spec = ProtocolRun(conditions=[Condition(np.arange(n), impulse=impulses[k]) for k in names],
                        info={"impulse": labels, **{k: v * len(names) for k, v in base.items()}},
                        groups={"impulse": labels}, gt_info={"impulse": ["none"] * n, **base},
@@ -199,7 +202,7 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
 
     groups = {"speed": [f"{s:g}" for s in goals["speed"]], "direction": [f"{d:g}" for d in goals["direction_deg"]]}
     info = {"direction_deg": goals["direction_deg"].tolist(), "speed": goals["speed"].tolist(),
-            **_state_info(states, st)}
+            **state_info(states, st)}
 
     def unguided(m: EvalModel, metrics: dict, rows: list) -> None:
         if not settings.unguided_reference:
@@ -214,7 +217,7 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
 
     spec = ProtocolRun(
         conditions=[Condition(st, guidance=guidance)], info=info, groups=groups,
-        gt_info={"direction_deg": [None] * n, "speed": [None] * n, **_state_info(states)},
+        gt_info={"direction_deg": [None] * n, "speed": [None] * n, **state_info(states)},
         gt_summary=lambda vals, frames: {**summarize(vals), **{k: None for k in CONTROL_METRICS},
                                          "num_frames": frames,
                                          "note": "real motion has no goal: control errors are not defined"},

@@ -119,3 +119,13 @@ def speed_by_goal(joints: torch.Tensor, speeds: np.ndarray, cfg: MetricConfig) -
         m = torch.as_tensor(speeds == s)
         out[f"speed@{s:g}"] = traces(joints[m], cfg)["speed"]
     return out
+
+
+def target_errors(joints: torch.Tensor, targets: np.ndarray, cfg: MetricConfig, radius: float) -> dict[str, np.ndarray]:
+    """Per-sequence target reaching against world targets (B, 2) (x, z): ``target_error`` = the
+    closest the pelvis comes (min over frames of the horizontal distance, m), ``final_distance``
+    at the last frame, ``reached`` = 1.0 when the closest is within ``radius`` m."""
+    pel = joints.to(torch.float64)[:, :, cfg.pelvis_joint][..., list(cfg.horizontal_axes)].numpy()   # (B, T, 2)
+    dist = np.linalg.norm(pel - np.asarray(targets, np.float64)[:, None], axis=-1)                   # (B, T)
+    closest = dist.min(1)
+    return {"target_error": closest, "final_distance": dist[:, -1], "reached": (closest <= radius).astype(np.float64)}

@@ -1,7 +1,7 @@
 """What a protocol run is given: its settings and the models under evaluation."""
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +12,9 @@ from primal.body.skeleton import NUM_BETAS
 from primal.rollout.guidance import W_FACING, W_MOVE
 
 PROTOCOLS = ("realism", "impulses", "cbg")
+ADAPT_PROTOCOLS = ("action", "target")      # adapted models (primal.eval.protocols.adaptation)
+CBG_KEYS = ("directions_deg", "speeds", "facing", "w_move", "w_facing", "horizontal", "guidance_mode", "max_dv",
+            "max_turn_deg", "guidance_final", "unguided_reference")
 
 
 @dataclass
@@ -43,10 +46,14 @@ class ProtocolSettings:
     max_turn_deg: float = 45.0           # projection: degrees of turn per segment at most
     guidance_final: bool = True          # projection: also correct the sampler's last estimate
     unguided_reference: bool = True
+    # action / target: the adaptors' CFG scale; target: distances (m) and the success radius (m)
+    gamma: float = 1.0
+    distances: list[float] = field(default_factory=lambda: [1.0, 1.5])
+    success_radius: float = 0.3
 
     def __post_init__(self) -> None:
-        if self.protocol not in PROTOCOLS:
-            raise ValueError(f"unknown protocol {self.protocol!r}; known: {', '.join(PROTOCOLS)}")
+        if self.protocol not in PROTOCOLS + ADAPT_PROTOCOLS:
+            raise ValueError(f"unknown protocol {self.protocol!r}; known: {', '.join(PROTOCOLS + ADAPT_PROTOCOLS)}")
         if self.selection not in ("random", "first"):
             raise ValueError(f"selection must be 'random' or 'first', got {self.selection!r}")
         if self.gt_floor not in ("none", "initial", "min"):
@@ -66,20 +73,28 @@ class ProtocolSettings:
         d["chunk_frames"] = self.chunk
         if self.protocol != "impulses":
             d.pop("impulse_names")
+        drop = set()
         if self.protocol != "cbg":
-            for k in ("directions_deg", "speeds", "facing", "w_move", "w_facing", "horizontal",
-                      "guidance_mode", "max_dv", "max_turn_deg", "guidance_final", "unguided_reference"):
-                d.pop(k)
+            drop |= set(CBG_KEYS) - ({"directions_deg"} if self.protocol == "target" else set())
+        if self.protocol not in ADAPT_PROTOCOLS:
+            drop.add("gamma")
+        if self.protocol != "target":
+            drop |= {"distances", "success_radius"}
+        for k in drop:
+            d.pop(k)
         return d
 
 
 @dataclass
 class EvalModel:
-    """A generator under evaluation: anything with ``.generate(...)`` and ``required_frames``."""
+    """A generator under evaluation: anything with ``.generate(...)`` and ``required_frames``.
+    ``control``: for an adapted model, per-sequence controls (labels (B,) or world targets (B, 2))
+    -> the rollout's conditioner (the adaptor bound to them); None: the model takes no control."""
 
     name: str
     generator: Any
     checkpoint: str = ""
+    control: Callable[[Any], Any] | None = None
 
     @property
     def required_frames(self) -> int:

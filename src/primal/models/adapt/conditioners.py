@@ -11,6 +11,8 @@ control (:class:`~primal.models.adapt.guided.GuidedAdaptor`, with classifier-fre
 - :class:`ActionConditioner`: an action label, or a schedule over time
   ``[{frame: 0, action: walk}, {frame: 90, action: punch}]``: each segment takes the action in
   force at its first frame.
+- :class:`LabelConditioner`: one fixed action per sequence (the evaluation protocols;
+  :func:`row_conditioner` picks it or the target one from the adaptor's control).
 """
 from __future__ import annotations
 
@@ -41,6 +43,29 @@ class TargetConditioner:
 
     def __call__(self, model, frame: cn.Frame, index: int) -> GuidedAdaptor:
         return GuidedAdaptor(self.adaptor, target_in_frame(self.target, frame), self.gamma)
+
+
+class LabelConditioner:
+    """Drive ``adaptor`` (an action adaptor) with a fixed action per sequence: label indices (B,)."""
+
+    def __init__(self, adaptor, labels, gamma: float = 1.0):
+        self.adaptor, self.gamma = adaptor, gamma
+        self.labels = torch.as_tensor(labels, dtype=torch.long)
+        if self.labels.dim() != 1:
+            raise ValueError(f"labels must be one index per sequence (B,), got shape {tuple(self.labels.shape)}")
+
+    def __call__(self, model, frame: cn.Frame, index: int) -> GuidedAdaptor:
+        return GuidedAdaptor(self.adaptor, self.labels.to(frame.origin.device), self.gamma)
+
+
+def row_conditioner(adaptor, control: str, gamma: float = 1.0):
+    """Per-sequence controls -> conditioner, for evaluation: label indices (B,) for an action
+    adaptor, world targets (B, 2) for a target adaptor."""
+    if control == "action":
+        return lambda labels: LabelConditioner(adaptor, labels, gamma)
+    if control == "target":
+        return lambda targets: TargetConditioner(adaptor, targets, gamma)
+    raise ValueError(f"unknown control {control!r}; known: action, target")
 
 
 def parse_schedule(schedule, labels: Sequence[str]) -> list[tuple[int, int]]:
