@@ -33,3 +33,9 @@ eval:                  # moderate protocols: all models x 3 protocols in a few m
   realism: {subsets: {HumanEva: 16, SFU: 32}, num_frames: 240}
   impulses: {subsets: {SFU: 15}, num_frames: 90}
   cbg: {subsets: {SFU: 8}, num_frames: 90}
+classifier:            # the R-precision classifier: ~400 steps in well under a minute on 2 cores
+  steps: 400
+  d_model: 64
+  depth: 4
+  heads: 4
+  ff: 128

@@ -22,3 +22,9 @@ eval:                  # docs/evaluation.md exactly (the defaults of conf/eval/d
   realism: {subsets: {HumanEva: 80, SFU: 160}, num_frames: 240}
   impulses: {subsets: {SFU: 45}, names: [left_kick, right_kick, run_forward, flip_back, roll_forward], num_frames: 90}
   cbg: {subsets: {SFU: 45}, directions_deg: [0, 90, 180, 270], speeds: [1.0, 4.0], num_frames: 90}
+classifier:            # the R-precision classifier (4 layers, as the paper's)
+  steps: 4000
+  d_model: 256
+  depth: 4
+  heads: 8
+  ff: 512

@@ -34,3 +34,10 @@ study:                 # seconds: tests
   realism: {pairs_per_baseline: 2, num_frames: 12}
   impulses: {pairs_per_impulse: 1, num_frames: 12}
   render: {width: 160, height: 90}
+classifier:            # seconds: tests
+  steps: 4
+  batch_size: 8
+  d_model: 16
+  depth: 1
+  heads: 2
+  ff: 32
