@@ -89,7 +89,37 @@ def test_dvc_repro_smoke_then_noop(repo):
         assert summary["timing"]["frames"] == 240 and len(summary["motion"]) == 1
     assert json.loads((repo / "reports/generate/impulse.json").read_text())["impulse"] == "left_kick"
     assert json.loads((repo / "reports/generate/goal.json").read_text())["config"]["goal"]["speed"] == 1.0
+    check_adaptation(repo, runs)
     again = sh(["dvc", "repro"], repo)
     assert "Running stage" not in again, again
     metrics = sh(["dvc", "metrics", "show"], repo)
     assert "incontext_15f" in metrics and "accepted" in metrics
+
+
+def check_adaptation(repo: Path, runs: dict[str, str]) -> None:
+    """The adaptation stages: labelled data, classifier, six adaptors, both protocols, the sweep, the tables."""
+    from primal.eval.action_classifier import load_classifier
+    from primal.models.adapt.checkpoint import load_adaptor
+
+    data = json.loads((repo / "reports/adapt/data/data_report.json").read_text())
+    assert data["synthetic"] is True and data["labels"] == ["jump", "kick", "punch", "run", "walk"]
+    _, clf = load_classifier(repo / "models/classifier/classifier.pt")
+    assert clf["labels"] == data["labels"]
+    base = repo / "models/incontext_15f/model.ckpt"
+    for method in ("controlnet", "omnicontrolnet", "finetune"):
+        for control in ("action", "target"):
+            _, meta = load_adaptor(repo / f"models/adapt/{method}_{control}/adaptor.pt", base_checkpoint=base)
+            assert (meta["method"], meta["control"]) == (method, control)
+    for protocol, key in (("action", "r_precision"), ("target", "target_error")):
+        m = json.loads((repo / f"reports/eval/{protocol}/metrics.json").read_text())
+        assert m["order"] == ["controlnet", "omnicontrolnet", "finetune", "base"], m["order"]
+        assert all(m["models"][k][key] is not None for k in m["order"])
+    sweep = json.loads((repo / "reports/studies/gamma_sweep/gamma_sweep.json").read_text())
+    assert [(r["gamma"], r["method"]) for r in sweep["rows"]] == [(0.0, "controlnet"), (1.0, "controlnet")]
+    for table in ("table3_action", "target_reaching"):
+        text = (repo / f"reports/tables/{table}.md").read_text()
+        assert "ControlNet (ours)" in text and "Base model (no adaptor)" in text and "Profile: smoke" in text
+    for stage in ("prepare_actions", "classifier", "adapt/controlnet_action", "adapt/finetune_target",
+                  "evaluate/action", "evaluate/target", "sweep/evaluate_adapt", "gamma_sweep/gamma_0",
+                  "gamma_sweep/gamma_1", "gamma_sweep/report"):
+        assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)

@@ -27,7 +27,7 @@ from primal.io_utils import atomic_path, write_text
 from primal.motion.layout import FPS
 
 # ----------------------------------------------------------------------------------------------
-# the paper's numbers (docs/evaluation.md; paper Tab. 1 and 2). ARD is x1e-3 in NRDF units; BPR in percent.
+# the paper's numbers (docs/evaluation.md; paper Tab. 1, 2 and 3). ARD is x1e-3 in NRDF units; BPR in percent.
 # ----------------------------------------------------------------------------------------------
 
 PAPER_NUMBERS: dict[str, dict[str, dict[str, Any]]] = {
@@ -49,10 +49,17 @@ PAPER_NUMBERS: dict[str, dict[str, dict[str, Any]]] = {
         "incontext_8f": {"label": "InContext-8f", "asr": 0.172, "ancr": 0.995, "ard": 7.903, "bpr": 30.66},
     },
     "cbg": {},  # the paper reports CBG only in its supplementary material (not available)
+    "action": {  # Tab. 3 (ASR / ARD / R-precision)
+        "controlnet": {"label": "Ours (ControlNet)", "asr": 0.215, "ard": 0.064, "r_precision": 0.96},
+        "omnicontrolnet": {"label": "OmniControlNet", "asr": 0.299, "ard": 0.063, "r_precision": 0.90},
+        "finetune": {"label": "Finetuning", "asr": 0.253, "ard": 0.060, "r_precision": 0.87},
+    },
+    "target": {},  # the paper shows target reaching qualitatively; no numbers to compare with
 }
 
 MODEL_LABELS = {"incontext_15f": "InContext", "adaln_15f": "AdaLN", "incontext_8f": "InContext-8f",
-                "dip": "DiP-style", "dart": "DART-style"}
+                "dip": "DiP-style", "dart": "DART-style", "controlnet": "ControlNet (ours)",
+                "omnicontrolnet": "OmniControlNet", "finetune": "Finetuning", "base": "Base model (no adaptor)"}
 GT_LABEL = "Ground truth"
 
 
@@ -177,7 +184,7 @@ def _latex_escape(s: str) -> str:
 # captions
 # ----------------------------------------------------------------------------------------------
 
-def _counts(m: Mapping[str, Any]) -> str:
+def counts_text(m: Mapping[str, Any]) -> str:
     init = m.get("initial_states", {})
     parts = []
     for sub, c in init.get("subsets", {}).items():
@@ -243,7 +250,7 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
     ard = (m.get("ard_model") or {}).get("unit_note", "not computed")
     parts = [f"Profile: {profile or m.get('profile', '?')}", f"data: {data or m.get('data', '?')}",
              f"sampler: DDPM, denoising steps per segment {steps or 'n/a'} ({m.get('spacing', '?')} spacing, "
-             f"EMA weights: {m.get('ema', '?')})", f"checkpoints: {ckpts or 'none'}", _counts(m),
+             f"EMA weights: {m.get('ema', '?')})", f"checkpoints: {ckpts or 'none'}", counts_text(m),
              f"{m.get('num_frames', '?')} generated frames per sequence at 30 fps, betas ~ N(0, I), seed {m.get('seed', '?')}"]
     if protocol == "impulses":
         parts.append(f"impulses: {', '.join(m.get('impulses', []))} (each applied to every initial state)")
@@ -263,7 +270,7 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
     if paper_k:
         parts.append(f"sampler steps below the paper's 50 for {', '.join(paper_k)}")
     parts.append(f"ARD (ours) printed x1e3, unit {ard}; the paper's ARD column is NRDF x1e-3 (not comparable)")
-    parts.append("ASR/ANCR thresholds: " + _thresholds(m.get("metric_config", {})))
+    parts.append("ASR/ANCR thresholds: " + thresholds_text(m.get("metric_config", {})))
     bad = {label(k): v["non_finite"] for k, v in ordered(m).items() if v.get("non_finite")}
     bad.update({f"{label(k)} unguided": v["non_finite"] for k, v in m.get("unguided", {}).items() if v.get("non_finite")})
     parts.append("sequences with a NaN/inf metric (left out of that metric's mean): "
@@ -282,7 +289,7 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
     return "; ".join(parts) + "."
 
 
-def _thresholds(c: Mapping[str, Any]) -> str:
+def thresholds_text(c: Mapping[str, Any]) -> str:
     if not c:
         return "?"
     return (f"feet {c.get('foot_joints')} |h| < {c.get('contact_height')} m and speed > {c.get('skate_speed')} m/s; "
@@ -307,7 +314,7 @@ def notes(m: Mapping[str, Any], data: str | None, profile: str | None) -> list[s
 # the three tables
 # ----------------------------------------------------------------------------------------------
 
-def _ard(v: Any, scale: float) -> Any:
+def ard_cell(v: Any, scale: float) -> Any:
     return None if v is None else float(v) * scale
 
 
@@ -341,7 +348,7 @@ def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, 
     for name, s in ordered(m).items():
         p = paper.get(name, {})
         rows.append([label(name), s.get("asr"), p.get("asr"), s.get("ancr"), p.get("ancr"),
-                     _ard(s.get("ard"), ard_scale), p.get("ard"), bpr_percent(study, name), p.get("bpr"),
+                     ard_cell(s.get("ard"), ard_scale), p.get("ard"), bpr_percent(study, name), p.get("bpr"),
                      s.get("asr_gmd"), s.get("num_sequences")])
     for name in m.get("skipped", {}):
         p = paper.get(name, {})
@@ -353,7 +360,7 @@ def realism_table(protocol: str, m: Mapping[str, Any], data: str | None = None, 
             rows.append([f"{p['label']} (paper only)", None, p["asr"], None, p["ancr"], None, p["ard"], None, p["bpr"],
                          None, None])
     g = m.get("ground_truth", {})
-    rows.append([gt_label(data), g.get("asr"), None, g.get("ancr"), None, _ard(g.get("ard"), ard_scale), None, None,
+    rows.append([gt_label(data), g.get("asr"), None, g.get("ancr"), None, ard_cell(g.get("ard"), ard_scale), None, None,
                  None, g.get("asr_gmd"), g.get("num_sequences")])
     return Table(TABLE_NAMES[protocol], TITLES[protocol], cols, rows, fmts,
                  caption(protocol, m, data, profile, deviations, [bpr_caption(study, study_reason)]),
@@ -373,7 +380,7 @@ def cbg_table(m: Mapping[str, Any], data: str | None = None, profile: str | None
         by = s.get("by_speed", {})
         return ([name, guidance] + [by.get(sp, {}).get("velocity_error") for sp in speeds] +
                 [s.get("velocity_error"), s.get("facing_error_deg"), s.get("asr"), s.get("ancr"),
-                 _ard(s.get("ard"), ard_scale), "n/a (Sup. Mat.)", s.get("num_sequences")])
+                 ard_cell(s.get("ard"), ard_scale), "n/a (Sup. Mat.)", s.get("num_sequences")])
 
     rows = []
     for name, s in ordered(m).items():
@@ -533,6 +540,22 @@ def plot_paper_bars(protocol: str, m: Mapping[str, Any], path: str | Path, title
                                rotation=30, ha="right", fontsize=8)
             ax.set_title(k.upper(), fontsize=9)
             ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_gamma_sweep(rows: Sequence[Mapping[str, Any]], path: str | Path, title: str = "") -> None:
+    """R-precision and ASR against the CFG scale gamma, one line per method (stage gamma_sweep)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    for ax, key, name in zip(axes, ("r_precision", "asr"), ("R-precision ↑", "ASR ↓")):
+        for method in dict.fromkeys(r["method"] for r in rows):
+            pts = sorted((r["gamma"], r[key]) for r in rows if r["method"] == method and r[key] is not None)
+            ax.plot([g for g, _ in pts], [v for _, v in pts], "o-", label=label(method))
+        ax.set_xlabel("CFG scale γ")
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=8)
     fig.tight_layout()
     _save(fig, path)
