@@ -1,9 +1,12 @@
 """Headless Chromium for the demo page (selenium, the ``browser`` extra): tests and the screenshot.
 
   python -m primal.demo.headless --out reports/demo/screenshot.png [--seconds 6] [key=value ...]
+  python -m primal.demo.headless --out reports/demo/target_adaptor.png --click 0.3,0.85 adaptor=<target adaptor.pt>
 
 serves ``primal demo`` with the overrides, opens it in headless Chromium (software WebGL), lets
-the avatar move, pauses it and saves a screenshot of the 3-D view.
+the avatar move, pauses it and saves a screenshot of the 3-D view. ``--click FX,FY`` first clicks
+the view there (fractions of its width and height: a target adaptor's floor target) and lets the
+avatar move ``--after`` more seconds.
 """
 from __future__ import annotations
 
@@ -50,6 +53,22 @@ def find_button(driver, label: str, timeout: float = 60.0):
 
     xpath = f"//button[normalize-space(.)='{label}']"
     return WebDriverWait(driver, timeout).until(ec.element_to_be_clickable((By.XPATH, xpath)))
+
+
+def click_canvas(driver, canvas, fx: float, fy: float) -> tuple[int, int]:
+    """A real mouse click (pointer move, down, up at one spot) on the 3-D view at fraction (fx, fy)
+    of its width and height (x right, y down); returns the clicked canvas pixel (CSS px)."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    w, h = canvas.size["width"], canvas.size["height"]
+    x, y = int(fx * w), int(fy * h)
+    on_top = driver.execute_script("const [c, x, y] = arguments, r = c.getBoundingClientRect();"
+                                   "const e = document.elementFromPoint(r.left + x, r.top + y);"
+                                   "return e === c ? null : e.outerHTML.slice(0, 200);", canvas, x, y)
+    if on_top is not None:
+        raise RuntimeError(f"canvas pixel ({x}, {y}) is covered by {on_top}")
+    ActionChains(driver).move_to_element_with_offset(canvas, x - w // 2, y - h // 2).click().perform()
+    return x, y
 
 
 def dismiss_notifications(driver) -> int:
@@ -108,6 +127,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="reports/demo/screenshot.png")
     p.add_argument("--seconds", type=float, default=6.0, help="motion before the screenshot")
+    p.add_argument("--click", help="FX,FY: click the 3-D view there (fractions, y down) after --seconds")
+    p.add_argument("--after", type=float, default=2.0, help="motion after the click")
     p.add_argument("overrides", nargs="*", help="conf/demo.yaml overrides")
     a = p.parse_args(argv)
     session = build(compose(a.overrides)).start()
@@ -117,6 +138,11 @@ def main(argv=None) -> int:
         find_button(driver, "Reset (new initial state)")  # the GUI is up
         wait_frames(session, int(30 * a.seconds))
         dismiss_notifications(driver)
+        if a.click:
+            fx, fy = (float(v) for v in a.click.split(","))
+            print(f"clicked canvas pixel {click_canvas(driver, canvas, fx, fy)}")
+            wait_frames(session, int(30 * a.after))
+            print("targets:", [(e.kind, e.value) for e in session.controls.events if e.kind == "target"] or "none")
         session.player.paused = True
         time.sleep(2.0)  # let the last pose and camera reach the page and render
         with atomic_path(a.out) as tmp:
