@@ -433,6 +433,7 @@ stages:
       - models/adapt/finetune_target/config.yaml
       - pipelines/tables.py
       - src/primal/report/tables.py
+      - src/primal/report/adapt_tables.py
       - conf/eval/default.yaml
     outs:
       - reports/tables/table1_realism.md: {cache: false}

@@ -68,7 +68,7 @@ def action_table(m: Mapping[str, Any], data: str | None = None, profile: str | N
              + [None] * (len(labels) + 2) for k in m.get("skipped", {})]
     rows.append(row(gt_label(data), m.get("ground_truth", {}), {}))
     clf = m.get("classifier") or {}
-    acc = (clf.get("metrics") or {}).get("test_accuracy")
+    acc = (clf.get("metrics") or {}).get("top1")
     extra = [f"actions asked: {', '.join(labels)} (each from every initial state)",
              f"R-precision: top-1 of the action classifier {clf.get('path', '?')} (test accuracy "
              f"{'?' if acc is None else f'{acc:.2f}'} on the labelled test chunks) on each generated sequence, "
