@@ -39,12 +39,11 @@ stages:
 
   pretrain:
     foreach:
-      incontext_15f: {model: incontext, horizon: 15, extra: ""}
+      incontext_15f: {model: incontext, horizon: 15, extra: train.keep_steps=true}  # steps/: the fidelity study's budget rows
       adaln_15f: {model: adaln, horizon: 15, extra: ""}
       incontext_8f: {model: incontext, horizon: 8, extra: ""}
       dip: {model: dip, horizon: 15, extra: ""}      # baselines: window sizes come from conf/model/<model>.yaml
       dart: {model: dart, horizon: 15, extra: ""}
-      incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false train.keep_steps=true}  # fidelity study: the release's recipe
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
@@ -182,7 +181,6 @@ stages:
     deps:
       - data/prepared
       - models/incontext_15f
-      - models/incontext_15f_release
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/data/initial_states.py

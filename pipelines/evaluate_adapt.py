@@ -87,7 +87,8 @@ def main(cfg: DictConfig) -> None:
         states, settings = action_states(cfg, labels, lambda subsets: settings_from_cfg(cfg, protocol, subsets))
         result = run_action(models, states, settings, metric_cfg, clf, labels, pose_distance, skipped)
         data = data_label(ROOT / p.data_report)
-        result.metrics["classifier"] = {"path": str(p.classifier), **{k: clf_payload.get(k) for k in ("config", "metrics")}}
+        result.metrics["classifier"] = {"path": str(p.classifier), "config": clf_payload.get("config"),
+                                        "metrics": clf_payload.get("metrics")}
     else:
         settings = settings_from_cfg(cfg, protocol)
         states = select_initial_states(MotionStore(ROOT / e.store_dir / "test"), settings.subsets, settings.chunk,

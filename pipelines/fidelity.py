@@ -2,12 +2,14 @@
 
     python pipelines/fidelity.py profile=cpu
 
-From the realism protocol's initial states (test split, random betas, seed 0), InContext rolls out
+From the realism protocol's initial states (or ``eval.fidelity.subsets``; test split, random betas,
+seed 0), InContext rolls out
 ``eval.fidelity.num_frames`` frames under one change per row, grouped by cause:
 
-- training recipe: the same network trained as released (raw states) vs the profile's recipe
-  (``train.normalize``: standardised states);
-- training budget: the checkpoints saved during the released recipe's pretraining, EMA vs raw weights;
+- training recipe (``eval.fidelity.compare_models``, none by default): other checkpoints of the same
+  network, e.g. trained on raw states as released, vs the profile's recipe (docs/state.md);
+- training budget: the checkpoints saved during the model's own pretraining (``steps/``, from
+  ``train.keep_steps``), EMA vs raw weights;
 - sampler: K and the timestep spacing;
 - post-processing: reprojection, snapping, inertialization (and its velocity term) switched off;
 - seed velocity: the next seed's velocity from the predicted channel vs from FK differences;
@@ -60,6 +62,8 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     for name in f.compare_models:
         rows.append(row("training recipe", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
     steps = sorted((model_dir / f.steps_model / "steps").glob("step=*.ckpt"), key=lambda p: int(p.stem.split("=")[1]))
+    if f.steps_model == f.model:
+        steps = steps[:-1]  # the last one is the evaluated model itself: the pipeline row
     rows += [row("training budget", f"{f.steps_model} after {p.stem.split('=')[1]} steps", checkpoint=p) for p in steps]
     rows.append(row("training budget", "raw weights (no EMA)", ema=False))
     rows += [row("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
@@ -169,7 +173,7 @@ def main(cfg: DictConfig) -> None:
     torch.manual_seed(int(e.seed))
     metric_cfg = MetricConfig(**OmegaConf.to_container(e.metrics, resolve=True))
     test = MotionStore(ROOT / e.store_dir / "test")
-    subsets = OmegaConf.to_container(e.realism.subsets)
+    subsets = OmegaConf.to_container(f.subsets if f.subsets is not None else e.realism.subsets)
     states = select_initial_states(test, subsets, int(f.num_frames), int(e.seed), e.selection)
     betas = random_betas(len(states), int(f.num_betas), float(e.betas_std), int(e.seed))
     ref = summarize_fidelity(fidelity_stats(states.joints[:, : int(f.num_frames)], metric_cfg))

@@ -49,7 +49,8 @@ def sweep_rows(parts: dict[float, dict]) -> list[dict]:
 
 def sweep_table(rows: list[dict], m: dict, ard_scale: float) -> Table:
     labels = list(m.get("labels", []))
-    cols = ["γ", "Method", "R-prec. ↑", *[f"R-prec. {a}" for a in labels], "ASR ↓", "ANCR ↑", "ARD ×1e-3 ↓ (ours)", "N"]
+    cols = ["γ", "Method", "R-prec. ↑", *[f"R-prec. {a}" for a in labels], "ASR ↓", "ANCR ↑", "ARD ×1e-3 ↓ (ours)",
+            "N"]
     fmts = [".2f", "", ".3f", *[".2f"] * len(labels), ".3f", ".3f", ".3f", "d"]
     body = [[r["gamma"], label(r["method"]), r["r_precision"], *[r.get(f"r_precision_{a}") for a in labels], r["asr"],
              r["ancr"], None if r["ard"] is None else r["ard"] * ard_scale, r["num_sequences"]] for r in rows]
@@ -57,7 +58,8 @@ def sweep_table(rows: list[dict], m: dict, ard_scale: float) -> Table:
                f"the action protocol (Tab. 3: {m['initial_states']['total']} initial states x {len(labels)} actions, "
                f"{m.get('num_frames')} frames, K = {m.get('num_steps')}) at each classifier-free guidance scale γ: "
                f"x0 = x0(w=0) + γ (x0(w=1) - x0(w=0)); γ = 0 is the frozen base model, 1 the adaptor (the paper's "
-               f"evaluation setting), > 1 extrapolates; one Hydra multirun job per γ, grouped under one MLflow parent run; "
+               f"evaluation setting), > 1 extrapolates; one Hydra multirun job per γ, grouped under one MLflow "
+               f"parent run; "
                f"R-precision: top-1 of the action classifier against the asked action.")
     return Table("gamma_sweep", "CFG scale sweep of the action adaptor", cols, body, fmts, caption,
                  notes(m, m.get("data"), m.get("profile")))

@@ -69,7 +69,8 @@ def adapt_tables(cfg: DictConfig, run) -> list:
     for protocol in t.adapt_protocols:
         path = ROOT / t.eval_dir / protocol / "metrics.json"
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: no metrics for protocol {protocol!r} (run `dvc repro evaluate_adapt@{protocol}`)")
+            raise FileNotFoundError(f"{path}: no metrics for protocol {protocol!r} "
+                                    f"(run `dvc repro evaluate_adapt@{protocol}`)")
         m = json.loads(path.read_text())
         p = cfg.eval[protocol]
         base = model_deviations([str(p.base)], ROOT / cfg.eval.model_dir).get(str(p.base), [])

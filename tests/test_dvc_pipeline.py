@@ -78,9 +78,11 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert set(long) == {"gradient", "projection"}
     assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
     fid = json.loads((repo / "reports/studies/fidelity/fidelity.json").read_text())
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe", "training budget", "sampler",
-                                                 "post-processing", "seed velocity", "exposure"}
-    assert sum(r["group"] == "training budget" for r in fid["rows"]) == 4  # steps 2, 4, 6 of a 6-step run + raw
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler", "post-processing",
+                                                 "seed velocity", "exposure"}
+    budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
+    assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
+    # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
     assert all(r["num_sequences"] > 0 for r in fid["rows"]) and "not found" in fid["real_seeds_note"]
     for demo in ("impulse", "goal"):  # the README's `primal generate` demos: 8 s, read back by our reader
         motion = load_motion(repo / f"reports/generate/{demo}.npz", MannequinBody())

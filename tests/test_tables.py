@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from adapt_fakes import action_metrics, target_metrics
 from primal.eval.metrics import MetricConfig
 from primal.report.tables import (GT_LABEL, NOT_PAPER, PAPER_NUMBERS, build_table, deviations_text, gt_label,
                                   render_tables, setting_deviations)
@@ -127,7 +128,7 @@ def test_amass_data_has_no_warning_and_paper_profile_no_profile_note():
 
 
 def test_tables_stage_reads_metric_files(tmp_path):
-    for protocol, m in metric_files().items():
+    for protocol, m in {**metric_files(), "action": action_metrics(), "target": target_metrics()}.items():
         (tmp_path / "eval" / protocol).mkdir(parents=True)
         (tmp_path / "eval" / protocol / "metrics.json").write_text(json.dumps(m))
     (tmp_path / "data_report.json").write_text(json.dumps({"data": DATA}))
@@ -137,20 +138,30 @@ def test_tables_stage_reads_metric_files(tmp_path):
                                                "normalize": True, "self_seed": {"prob": 0.0}},
            "body": {"kind": "mannequin", "num_betas": 16}}
     (tmp_path / "models" / "incontext_15f" / "config.yaml").write_text(json.dumps(cfg))
+    adaptor = tmp_path / "adapt" / "controlnet_action"  # a cpu-profile adaptation config
+    adaptor.mkdir(parents=True)
+    (adaptor / "config.yaml").write_text(json.dumps({"adapt": {"lr": 1e-3, "batch_size": 16, "max_steps": 500,
+                                                               "ema_decay": 0.99}, "body": cfg["body"]}))
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     cmd = [sys.executable, str(ROOT / "pipelines/tables.py"), "profile=cpu", f"eval.out_dir={tmp_path}/eval",
            f"eval.model_dir={tmp_path}/models",
            f"eval.tables.out_dir={tmp_path}/tables", f"eval.data_report={tmp_path}/data_report.json",
+           f"eval.action.adaptor_dir={tmp_path}/adapt", f"eval.target.adaptor_dir={tmp_path}/adapt",
            "tracking.enabled=false", f"hydra.run.dir={tmp_path}/hydra"]
     out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-3000:]
-    for name in ("table1_realism", "table2_impulses", "cbg_control"):
+    for name in ("table1_realism", "table2_impulses", "cbg_control", "table3_action", "target_reaching"):
         for ext in ("md", "csv", "tex"):
             assert (tmp_path / "tables" / f"{name}.{ext}").stat().st_size > 0
     assert "Motion realism" in out.stdout
     md = (tmp_path / "tables" / "table1_realism.md").read_text()
     assert "training steps 1500 (paper 1000000)" in md and "lr 0.001 (paper 0.0001)" in md
     assert "standardised states True (paper False)" in md and "width 128 (paper 256)" in md
+    tab3 = (tmp_path / "tables" / "table3_action.md").read_text()  # the base model's departures reach Tab. 3 too
+    assert "Few-shot action adaptation" in tab3 and "base training steps 1500 (paper 1000000)" in tab3
+    assert "adaptation lr 0.001 (paper 0.0001)" in tab3 and "adaptation steps 500 (paper 16000)" in tab3
+    assert tab3.count("betas drawn as 16") == 1
+    assert (tmp_path / "tables" / "figures" / "target_reaching_bars.png").stat().st_size > 0
 
 
 def test_setting_deviations_list_every_difference_once():

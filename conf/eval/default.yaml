@@ -131,9 +131,11 @@ cbg_long:                    # stage cbg_long: CBG over 8 s, errors at the end (
 
 fidelity:                    # stage fidelity: why rollouts lose speed or jitter (pipelines/fidelity.py)
   model: incontext_15f       # the pipeline's model (the profile's training recipe)
-  compare_models: [incontext_15f_release]   # the same network trained as released: raw states, real seeds only
-  steps_model: incontext_15f_release        # whose steps/ checkpoints give the training-budget rows
-  num_frames: 240            # 8 s from the realism protocol's initial states (eval.realism.subsets)
+  compare_models: []         # "training recipe" rows: other checkpoints of the same network, e.g. [incontext_15f_release]
+                             # (trained on raw states as released; docs/state.md#the-release-recipe says how)
+  steps_model: incontext_15f # whose steps/ checkpoints (train.keep_steps) give the training-budget rows
+  subsets: null              # initial states per test subset; null: the realism protocol's (eval.realism.subsets)
+  num_frames: 240            # 8 s
   num_steps: ${sampler.num_steps}
   sweep_steps: [5, 10, 20, 50]
   spacing_steps: 10          # the spacing row: trailing vs linspace differ only for K < T

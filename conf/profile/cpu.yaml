@@ -21,11 +21,11 @@ train:                 # lr and EMA sized for a short run: at the paper's lr 1e-
   log_every_n_steps: 25
   normalize: true      # standardised states: on raw ones these short-trained models ignore their noise and
                        # stall (pelvis 6-8 s at 0.37x the data's; reports/studies/fidelity, docs/state.md)
-adapt:                 # a short adaptation (docs/adaptation.md#training): each adaptor in ~1 min on 2 cores
+adapt:                 # a short adaptation (docs/adaptation.md#training): each adaptor in under a minute on 2 cores
   lr: 1.0e-3           # as the cpu pretraining: a short run at the paper's 1e-4 barely moves
   ema_decay: 0.99
   batch: {action: 16, target: 32}      # the paper's target batch is 256
-  steps: {action: 600, target: 600}
+  steps: {action: 500, target: 500}
   ckpt_every: 200
 sampler:
   num_steps: 50        # the paper's K for evaluation (at K = 10 the same models keep 0.7x the data's speed)
@@ -39,5 +39,8 @@ eval:                  # moderate protocols: all models x 3 protocols in a few m
   realism: {subsets: {HumanEva: 16, SFU: 32}, num_frames: 240}
   impulses: {subsets: {SFU: 15}, num_frames: 90}
   cbg: {subsets: {SFU: 8}, num_frames: 90}
+  cbg_weights: {models: [incontext_15f]}   # AdaLN's CBG: evaluate@cbg (the time budget of a fresh dvc repro)
+  cbg_long: {models: [incontext_15f]}
+  fidelity: {subsets: {HumanEva: 8, SFU: 16}}
   action: {per_label: 4}
   target: {subsets: {SFU: 8}}

@@ -81,6 +81,7 @@ eval:
   protocol: realism
   part: null
   gather: true
+  sweep_out: null
   models:
   - incontext_15f
   - adaln_15f
@@ -170,6 +171,50 @@ eval:
     max_turn_deg: 45.0
     guidance_final: true
     unguided_reference: true
+  action:
+    methods:
+    - controlnet
+    - omnicontrolnet
+    - finetune
+    base: incontext_15f
+    adaptor_dir: models/adapt
+    classifier: models/classifier/classifier.pt
+    store_dir: data/prepared_actions
+    data_report: reports/adapt/data/data_report.json
+    per_label: 4
+    num_frames: 90
+    chunk_frames: null
+    gamma: 1.0
+    sweep_gammas:
+    - 0.0
+    - 0.5
+    - 1.0
+    - 2.0
+    - 3.0
+    sweep_methods:
+    - controlnet
+    sweep_dir: reports/studies/gamma_sweep
+  target:
+    methods:
+    - controlnet
+    - omnicontrolnet
+    - finetune
+    base: incontext_15f
+    adaptor_dir: models/adapt
+    subsets:
+      SFU: 8
+    directions_deg:
+    - 0
+    - 90
+    - 180
+    - 270
+    distances:
+    - 1.0
+    - 1.5
+    num_frames: 60
+    chunk_frames: null
+    success_radius: 0.3
+    gamma: 1.0
   cbg_weights:
     models:
     - incontext_15f
@@ -230,6 +275,9 @@ eval:
     - realism
     - impulses
     - cbg
+    adapt_protocols:
+    - action
+    - target
 study:
   protocol: realism
   ours: incontext_15f
@@ -265,6 +313,16 @@ baselines:
     future: 20
   dart:
     latent_dim: 64
+adapt:
+  lr: 0.001
+  ema_decay: 0.99
+  batch:
+    action: 16
+    target: 32
+  steps:
+    action: 600
+    target: 600
+  ckpt_every: 200
 seed: 0
 device: cpu
 experiment: primal

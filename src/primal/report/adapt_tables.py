@@ -34,7 +34,8 @@ def adapt_caption(m: Mapping[str, Any], data: str | None, profile: str | None,
              f"({m.get('spacing', '?')} spacing, EMA weights), classifier-free guidance scale {m.get('gamma', '?')}",
              counts_text(m).replace("of the test split", "of the test split" if m.get("protocol") == "target"
                                     else "of the labelled test clips"),
-             f"{m.get('num_frames', '?')} generated frames per sequence at 30 fps, betas ~ N(0, I), seed {m.get('seed', '?')}"]
+             f"{m.get('num_frames', '?')} generated frames per sequence at 30 fps, betas ~ N(0, I), "
+             f"seed {m.get('seed', '?')}"]
     parts += list(extra)
     if deviations is not None:
         parts.append(deviations_text(deviations))

@@ -223,7 +223,7 @@ def setting_deviations(ours: Mapping[str, Any], paper: Mapping[str, Any],
         if a != b and not (a is None and b is None):
             out.append(f"{name} {a:g} (paper {b:g})" if isinstance(a, float) and isinstance(b, float)
                        else f"{name} {a} (paper {b})")
-    if _get(ours, "body.kind") == "mannequin":
+    if "body.kind" in keys and _get(ours, "body.kind") == "mannequin":
         out.append("betas drawn as 16 N(0, 1) values, of which the mannequin uses the first 10")
     return out
 

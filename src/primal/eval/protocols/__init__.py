@@ -47,8 +47,8 @@ from primal.eval.protocols.runs import (CONTROL_METRICS, GROUND_TRUTH, cbg_goals
                                         run_impulses, run_protocol, run_realism)
 from primal.eval.protocols.scoring import (ard_unit, build_pose_distance, describe_pose_distance, score_realism,
                                            summarize, traces)
-from primal.eval.protocols.settings import (ADAPT_PROTOCOLS, PROTOCOLS, EvalModel, ProtocolSettings, checkpoint_path, load_models,
-                                            random_betas)
+from primal.eval.protocols.settings import (ADAPT_PROTOCOLS, PROTOCOLS, EvalModel, ProtocolSettings, checkpoint_path,
+                                            load_models, random_betas)
 
 __all__ = [
     "ADAPT_PROTOCOLS", "CONTROL_METRICS", "GROUND_TRUTH", "PROTOCOLS", "adaptor_path", "load_adapted_models",

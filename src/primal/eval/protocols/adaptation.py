@@ -97,7 +97,8 @@ def run_action(models: Sequence[EvalModel], states: InitialStates, settings: Pro
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
 
 
-def target_goals(states: InitialStates, directions_deg: Sequence[float], distances: Sequence[float]) -> dict[str, np.ndarray]:
+def target_goals(states: InitialStates, directions_deg: Sequence[float],
+                 distances: Sequence[float]) -> dict[str, np.ndarray]:
     """The target conditions, direction-major then distance then state: :func:`cbg_goals`' rows with
     ``offset`` (x, z) = distance x direction and the world ``target`` = initial pelvis + offset."""
     g = cbg_goals(states, directions_deg, distances)
