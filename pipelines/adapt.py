@@ -22,7 +22,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, save_config, tracked
+from common import ROOT, resume_point, save_config, tracked
 
 import lightning as L  # noqa: E402
 import torch  # noqa: E402
@@ -73,8 +73,7 @@ def main(cfg: DictConfig) -> float:
         raise SystemExit(f"{base_ckpt}: base checkpoint not found; train it first (dvc repro pretrain@{a.base_variant})")
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ckpt_dir, out_dir, report_dir = ROOT / a.ckpt_dir, ROOT / a.out_dir, ROOT / a.report_dir
-    last = ckpt_dir / "last.ckpt"
-    resume = str(last) if a.resume and last.exists() else None
+    resume = resume_point(ckpt_dir, a.resume, a.max_steps)
     if resume is None:
         shutil.rmtree(report_dir / "log", ignore_errors=True)
     base_hp = base_hyperparameters(base_ckpt)

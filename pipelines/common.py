@@ -33,6 +33,25 @@ def save_config(cfg: DictConfig, path: str | Path) -> None:
     write_text(path, OmegaConf.to_yaml(cfg, resolve=True))
 
 
+def resume_point(ckpt_dir: Path, resume: bool, max_steps: int) -> str | None:
+    """The checkpoint a training run resumes from: ``<ckpt_dir>/last.ckpt`` when resuming is on and
+    it has not gone past ``max_steps``. One from a longer run is not resumed (its weights are not
+    this run's result): the folder is cleared and training starts afresh."""
+    import shutil
+
+    import torch
+
+    last = Path(ckpt_dir) / "last.ckpt"
+    if not (resume and last.exists()):
+        return None
+    step = int(torch.load(last, map_location="cpu", weights_only=True, mmap=True)["global_step"])
+    if step <= int(max_steps):
+        return str(last)
+    print(f"{last}: {step} steps trained, more than max_steps={max_steps}: not resumed, training afresh")
+    shutil.rmtree(ckpt_dir)
+    return None
+
+
 def parent_run_id() -> str | None:
     """In a Hydra multirun, the sweep's parent MLflow run (written by the sweep callback)."""
     try:

@@ -244,8 +244,8 @@ def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, fr
         body.append([r["group"], r["setting"], r[a], r[b], r["speed_ratio"], r["stopped"], r["peak_speed_max"],
                      r["jitter_ratio_pelvis"], r["jitter_ratio_feet"], r["turn_rate"], r["turn_bias"], 100 * r["spread_m"], r["asr"], r["ancr"],
                      mark(r["targets"]) + bad])
-    caption = (f"Profile: {profile}; data: {data}; {n} initial states of the realism protocol (first two frames of "
-               f"test chunks, random betas N(0, I), seed 0), {frames} frames. Data jitter (mean |acceleration|): "
+    caption = (f"Profile: {profile}; data: {data}; {n} initial states (first two frames of "
+               f"non-overlapping test chunks, eval.fidelity.subsets, random betas N(0, I), seed 0), {frames} frames. Data jitter (mean |acceleration|): "
                f"pelvis {ref['jitter_pelvis']:.1f} m/s², feet {ref['jitter_feet']:.1f} m/s². 'Stopped': share of "
                f"sequences slower than 0.2 m/s over seconds 6-8. Peak speed: the fastest frame-to-frame pelvis speed of the worst sequence (a jump that the means hide). Spread: how far the pelvis at the end of the first segment varies over 8 noise draws from the same seed (std, mean over states; near 0: the model ignores its noise and returns one mean future, which slows down segment after segment). Turn bias: signed yaw rate (the data's own bias comes from its finite number of left and right turns). Targets: speed 6-8 s within 25 % of the data's, "
                f"jitter within 1.5x, ASR <= max(2x the data's, 0.05). Every row changes one thing against the first "

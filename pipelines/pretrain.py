@@ -12,7 +12,7 @@ import shutil
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, save_config, tracked
+from common import ROOT, resume_point, save_config, tracked
 
 import lightning as L  # noqa: E402
 from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
@@ -52,7 +52,7 @@ def main(cfg: DictConfig) -> float:
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ckpt_dir, out_dir, report_dir = ROOT / t.ckpt_dir, ROOT / t.out_dir, ROOT / t.report_dir
     last = ckpt_dir / "last.ckpt"
-    resume = str(last) if t.resume and last.exists() else None
+    resume = resume_point(ckpt_dir, t.resume, t.max_steps)
     if resume is None:
         shutil.rmtree(report_dir / "log", ignore_errors=True)  # a fresh run's curve starts clean
     with tracked(cfg, f"pretrain/{t.variant}", variant=t.variant, resumed_from=resume or "") as run:

@@ -49,3 +49,17 @@ def test_train_and_resume_without_reinitialising(tmp_path, control):
         assert meta["labels"] == ["jump", "kick", "punch", "run", "walk"]
         report = json.loads((tmp_path / "full/report/data_report.json").read_text())
         assert report["synthetic"] is True and report["accepted"] == 10
+
+
+def test_a_checkpoint_past_max_steps_is_not_resumed(tmp_path):
+    """A run asked for fewer steps than its checkpoint holds trains afresh (not the longer run's weights)."""
+    write_base_checkpoint(tmp_path / "base.ckpt")
+    write_fake_store(tmp_path / "store")
+    extra = ("adapt.control=target",)
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "short", 2, *extra))
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "long", 4, *extra))
+    out = run_pipeline("adapt.py", *adapt_args(tmp_path, "long", 2, *extra))  # asked for 2 after training 4
+    assert "not resumed, training afresh" in out
+    short, again = weights(tmp_path / "short/out/adaptor.pt"), weights(tmp_path / "long/out/adaptor.pt")
+    assert all(torch.equal(short[k], again[k]) for k in short)
+    assert json.loads((tmp_path / "long/report/metrics.json").read_text())["steps"] == 2

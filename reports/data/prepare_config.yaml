@@ -218,7 +218,6 @@ eval:
   cbg_weights:
     models:
     - incontext_15f
-    - adaln_15f
     num_steps:
     - 10
     - 50
@@ -233,7 +232,6 @@ eval:
   cbg_long:
     models:
     - incontext_15f
-    - adaln_15f
     num_frames: 240
     window_frames: 30
     directions_deg:
@@ -246,9 +244,11 @@ eval:
     out_dir: reports/studies/cbg_long
   fidelity:
     model: incontext_15f
-    compare_models:
-    - incontext_15f_release
-    steps_model: incontext_15f_release
+    compare_models: []
+    steps_model: incontext_15f
+    subsets:
+      HumanEva: 8
+      SFU: 16
     num_frames: 240
     num_steps: 50
     sweep_steps:
@@ -320,8 +320,8 @@ adapt:
     action: 16
     target: 32
   steps:
-    action: 600
-    target: 600
+    action: 500
+    target: 500
   ckpt_every: 200
 seed: 0
 device: cpu
