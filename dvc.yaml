@@ -44,6 +44,7 @@ stages:
       incontext_8f: {model: incontext, horizon: 8, extra: ""}
       dip: {model: dip, horizon: 15, extra: ""}      # baselines: window sizes come from conf/model/<model>.yaml
       dart: {model: dart, horizon: 15, extra: ""}
+      incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false}  # fidelity study: the release's recipe
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
@@ -181,6 +182,7 @@ stages:
     deps:
       - data/prepared
       - models/incontext_15f
+      - models/incontext_15f_release
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/data/initial_states.py

@@ -6,8 +6,8 @@ From the realism protocol's initial states (or ``eval.fidelity.subsets``; test s
 seed 0), InContext rolls out
 ``eval.fidelity.num_frames`` frames under one change per row, grouped by cause:
 
-- training recipe (``eval.fidelity.compare_models``, none by default): other checkpoints of the same
-  network, e.g. trained on raw states as released, vs the profile's recipe (docs/state.md);
+- training recipe (``eval.fidelity.compare_models``): the same network trained on raw states, as
+  released, vs the profile's recipe (``train.normalize``: standardised states; docs/state.md);
 - training budget: the checkpoints saved during the model's own pretraining (``steps/``, from
   ``train.keep_steps``), EMA vs raw weights;
 - sampler: K and the timestep spacing;

@@ -78,8 +78,8 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert set(long) == {"gradient", "projection"}
     assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
     fid = json.loads((repo / "reports/studies/fidelity/fidelity.json").read_text())
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler", "post-processing",
-                                                 "seed velocity", "exposure"}
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe", "training budget", "sampler",
+                                                 "post-processing", "seed velocity", "exposure"}
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights

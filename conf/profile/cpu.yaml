@@ -41,6 +41,5 @@ eval:                  # moderate protocols: all models x 3 protocols in a few m
   cbg: {subsets: {SFU: 8}, num_frames: 90}
   cbg_weights: {models: [incontext_15f]}   # AdaLN's CBG: evaluate@cbg (the time budget of a fresh dvc repro)
   cbg_long: {models: [incontext_15f]}
-  fidelity: {subsets: {HumanEva: 8, SFU: 16}}
   action: {per_label: 4}
   target: {subsets: {SFU: 8}}
