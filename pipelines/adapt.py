@@ -22,7 +22,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, resume_point, save_config, tracked
+from common import ROOT, resume_point, save_config, tracked, training_figures
 
 import lightning as L  # noqa: E402
 import torch  # noqa: E402
@@ -110,11 +110,12 @@ def main(cfg: DictConfig) -> float:
             save_adaptor(tmp / "adaptor.pt", module.model, base_ckpt, labels=labels,
                          config=OmegaConf.to_container(a, resolve=True), ema=True, weights=weights)
             save_config(cfg, tmp / "config.yaml")
-        metrics = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
+        metrics = training_figures(trainer, report_dir, resume is not None)
         trained = trainer.global_step - step0
-        metrics.update({"steps": trainer.global_step, "steps_this_run": trained,
-                        "steps_per_s": trained / seconds if trained else 0.0, "fit_seconds": seconds,
-                        "trainable_parameters": sum(v.numel() for v in weights.values()),
+        if trained or "steps_per_s" not in metrics:  # else: the figures of the run that trained
+            metrics.update({"steps_this_run": trained, "steps_per_s": trained / seconds if trained else 0.0,
+                            "fit_seconds": seconds})
+        metrics.update({"steps": trainer.global_step, "trainable_parameters": sum(v.numel() for v in weights.values()),
                         "variant": a.variant, "profile": cfg.profile_name, "labels": labels})
         write_json(report_dir / "metrics.json", metrics)
         plot_loss_curve(sorted((report_dir / "log").glob("version_*/metrics.csv")), report_dir / "loss.csv",

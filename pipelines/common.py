@@ -52,6 +52,19 @@ def resume_point(ckpt_dir: Path, resume: bool, max_steps: int) -> str | None:
     return None
 
 
+def training_figures(trainer, report_dir: Path, resumed: bool) -> dict:
+    """The run's ``train/`` figures; a resumed run with no step left to train keeps the numbers of
+    the run that trained (``<report_dir>/metrics.json``) instead of emptying them."""
+    import json
+
+    figures = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
+    previous = Path(report_dir) / "metrics.json"
+    if not figures and resumed and previous.is_file():
+        figures = {k: v for k, v in json.loads(previous.read_text()).items()
+                   if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return figures
+
+
 def parent_run_id() -> str | None:
     """In a Hydra multirun, the sweep's parent MLflow run (written by the sweep callback)."""
     try:

@@ -6,13 +6,12 @@ model's `history` + `future` (conf/model/{dip,dart}.yaml), not from `data.horizo
 """
 from __future__ import annotations
 
-import json
 import shutil
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, resume_point, save_config, tracked
+from common import ROOT, resume_point, save_config, tracked, training_figures
 
 import lightning as L  # noqa: E402
 from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
@@ -87,12 +86,7 @@ def main(cfg: DictConfig) -> float:
                 for p in ckpt_dir.glob("step=*.ckpt"):
                     shutil.copy(p, tmp / "steps" / p.name)
             save_config(cfg, tmp / "config.yaml")
-        metrics = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items()
-                   if k.startswith("train/")}
-        previous = report_dir / "metrics.json"
-        if not metrics and resume is not None and previous.is_file():  # resumed with no step left to train:
-            metrics = {k: v for k, v in json.loads(previous.read_text()).items()  # keep the last run's figures
-                       if isinstance(v, float)}
+        metrics = training_figures(trainer, report_dir, resume is not None)
         metrics.update({"steps": trainer.global_step, "parameters": sum(p.numel() for p in module.model.parameters()),
                         "variant": t.variant, "profile": cfg.profile_name})
         write_json(report_dir / "metrics.json", metrics)

@@ -269,8 +269,9 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
         a, b = (pd.read_csv(tmp_path / d / protocol / "per_sequence.csv") for d in ("eval", "eval_parts"))
         pd.testing.assert_frame_equal(a.drop(columns=[c for c in a if c in timing]), b.drop(columns=[c for c in b if c in timing]))
 
-    run_pipeline("tables.py", *common, f"eval.out_dir={tmp_path}/eval",
-          f"eval.tables.out_dir={tmp_path}/tables", f"hydra.run.dir={tmp_path}/hydra/tables")
+    run_pipeline("tables.py", *common, f"eval.out_dir={tmp_path}/eval",  # the adaptation tables: test_tables.py
+          f"eval.tables.out_dir={tmp_path}/tables", "eval.tables.adapt_protocols=[]",
+          f"hydra.run.dir={tmp_path}/hydra/tables")
     for name in ("table1_realism", "table2_impulses", "cbg_control"):
         for ext in ("md", "csv", "tex"):
             text = (tmp_path / "tables" / f"{name}.{ext}").read_text()
