@@ -244,11 +244,10 @@ eval:
     out_dir: reports/studies/cbg_long
   fidelity:
     model: incontext_15f
-    compare_models: []
+    compare_models:
+    - incontext_15f_release
     steps_model: incontext_15f
-    subsets:
-      HumanEva: 8
-      SFU: 16
+    subsets: null
     num_frames: 240
     num_steps: 50
     sweep_steps:

@@ -88,6 +88,16 @@ PER_MODEL_KEYS = ("models", "unguided", "diverged", "unsupported", "skipped")
 SHARED_KEYS = ("protocol", "num_frames", "seed", "initial_states", "settings", "metric_config", "ground_truth")
 
 
+def _rounded(x: Any, digits: int = 9) -> Any:
+    """``x`` with every float to ``digits`` significant digits: parts computed in separate processes
+    agree only to float noise (BLAS code paths differ by ~1e-12 between processes)."""
+    if isinstance(x, dict):
+        return {k: _rounded(v, digits) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_rounded(v, digits) for v in x]
+    return float(f"{x:.{digits}g}") if isinstance(x, float) else x
+
+
 def merge_metrics(parts: Sequence[Mapping[str, Any]], order: Sequence[str]) -> dict[str, Any]:
     """One protocol's metrics from per-model runs (each ``run_protocol`` on one model): the
     per-model entries united, models in ``order``; raises when the parts disagree on what they share."""
@@ -95,8 +105,8 @@ def merge_metrics(parts: Sequence[Mapping[str, Any]], order: Sequence[str]) -> d
         raise ValueError("no evaluation parts to merge")
     out = {k: v for k, v in parts[0].items() if k not in PER_MODEL_KEYS and k != "order"}
     for i, p in enumerate(parts[1:], 1):
-        diff = [k for k in SHARED_KEYS if json.dumps(p.get(k), sort_keys=True, default=str)
-                != json.dumps(out.get(k), sort_keys=True, default=str)]
+        diff = [k for k in SHARED_KEYS if json.dumps(_rounded(p.get(k)), sort_keys=True, default=str)
+                != json.dumps(_rounded(out.get(k)), sort_keys=True, default=str)]
         if diff:
             raise ValueError(f"evaluation part {i} ({', '.join(p.get('order', []))}) differs from part 0 in "
                              f"{', '.join(diff)}: re-run its evaluation")
