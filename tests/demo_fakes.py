@@ -38,3 +38,12 @@ def standing_init(body, seed: int = 0, speed: float = 1.0):
 def init_fn(body):
     """``epoch -> initial state`` (a new random body per reset)."""
     return lambda epoch: standing_init(body, seed=epoch)
+
+
+def free_port() -> int:
+    """A free loopback TCP port."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -2,17 +2,15 @@
 the body is drawn, and a click on an impulse button reaches the rollout."""
 from __future__ import annotations
 
-import socket
 import time
 from pathlib import Path
 
 import pytest
 import torch
 
-from demo_fakes import init_fn, tiny_rollout
+from demo_fakes import free_port, init_fn, tiny_rollout
 from primal.demo.controls import Settings
-from primal.demo.headless import (CHROMIUM, body_pixels, chrome, find_button, open_page, settled_image,
-                                  wait_frames)
+from primal.demo.headless import CHROMIUM, body_pixels, browsing, find_button, settled_image, wait_frames
 from primal.rollout.impulses import apply_impulse, load_impulses
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,11 +18,6 @@ pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM}
                                                                      "chromium-driver; .ci/run does)")
 IMPULSES = load_impulses(ROOT / "conf/control/impulses.yaml")
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -44,14 +37,8 @@ def demo():
             kicked.append((snap, last.get("seg"), seg))
         last["seg"] = seg
     session.producer.on_segment.append(watch)
-    session.start()
-    driver = chrome(1024, 700)
-    try:
-        canvas = open_page(driver, session.url)
+    with browsing(session) as (driver, canvas):
         yield session, driver, canvas, kicked
-    finally:
-        driver.quit()
-        session.stop()
 
 
 def test_server_is_loopback(demo):

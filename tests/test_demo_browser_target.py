@@ -4,7 +4,6 @@ segment samples the target adaptor bound to that target."""
 from __future__ import annotations
 
 import math
-import socket
 import time
 from pathlib import Path
 
@@ -13,10 +12,10 @@ import pytest
 import torch
 
 from adapt_fakes import write_base_checkpoint
-from demo_fakes import init_fn
+from demo_fakes import free_port, init_fn
 from primal.demo.adaptor_controls import TargetControls, floor_point
 from primal.demo.controls import Settings
-from primal.demo.headless import CHROMIUM, chrome, click_canvas, find_button, open_page, wait_frames
+from primal.demo.headless import CHROMIUM, browsing, click_canvas, find_button, wait_frames
 from primal.models.adapt.checkpoint import load_base, save_adaptor
 from primal.models.adapt.conditioners import target_in_frame
 from primal.models.adapt.factory import build_adaptor
@@ -75,11 +74,6 @@ def wait_for(pred, timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
@@ -95,14 +89,8 @@ def demo(tmp_path_factory):
     controls = RecordingTargetControls(rollout, {"checkpoint": str(tmp / "target.pt")})
     session = DemoSession(rollout, init_fn(rollout.body), load_impulses(ROOT / "conf/control/impulses.yaml"),
                           Settings(num_steps=2), port=free_port(), extensions=[controls])
-    session.start()
-    driver = chrome(1024, 700)
-    try:
-        canvas = open_page(driver, session.url)
+    with browsing(session) as (driver, canvas):
         yield session, controls, driver, canvas
-    finally:
-        driver.quit()
-        session.stop()
 
 
 def test_a_click_on_the_floor_sets_the_target_of_the_next_segment(demo):

@@ -10,6 +10,10 @@ avatar move ``--after`` more seconds.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+from collections.abc import Iterator
+from typing import Any
+
 import argparse
 import io
 import sys
@@ -32,6 +36,19 @@ def chrome(width: int = 1280, height: int = 800):
               "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", f"--window-size={width},{height}"):
         opts.add_argument(a)
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+
+
+@contextmanager
+def browsing(session, width: int = 1024, height: int = 700) -> Iterator[tuple[Any, Any]]:
+    """Start ``session`` and open its page in headless Chromium -> (driver, canvas); both are
+    closed afterwards."""
+    session.start()
+    driver = chrome(width, height)
+    try:
+        yield driver, open_page(driver, session.url)
+    finally:
+        driver.quit()
+        session.stop()
 
 
 def open_page(driver, url: str, timeout: float = 60.0):
