@@ -45,6 +45,7 @@ stages:
       dip: {model: dip, horizon: 15, extra: ""}      # baselines: window sizes come from conf/model/<model>.yaml
       dart: {model: dart, horizon: 15, extra: ""}
       incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false}  # fidelity study: the release's recipe
+      incontext_15f_fk_unscaled: {model: incontext, horizon: 15, extra: train.loss.standardised_fk_scale=1.0}  # fidelity study: FK terms at 1
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
@@ -183,6 +184,7 @@ stages:
       - data/prepared
       - models/incontext_15f
       - models/incontext_15f_release
+      - models/incontext_15f_fk_unscaled
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/data/initial_states.py
@@ -200,6 +202,9 @@ stages:
       - reports/studies/fidelity/real_seeds.md: {cache: false}
       - reports/studies/fidelity/real_seeds.csv: {cache: false}
       - reports/studies/fidelity/real_seeds.tex: {cache: false}
+      - reports/studies/fidelity/skating.md: {cache: false}
+      - reports/studies/fidelity/skating.csv: {cache: false}
+      - reports/studies/fidelity/skating.tex: {cache: false}
       - reports/studies/fidelity/speed.png: {cache: false}
     metrics:
       - reports/studies/fidelity/fidelity.json: {cache: false}

@@ -39,14 +39,15 @@ from primal.data.errors import MotionFileError  # noqa: E402
 from primal.data.initial_states import initial_state_from_motion  # noqa: E402
 from primal.data.loading import load_motion  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
-from primal.eval.fidelity import (WINDOWS_S, fidelity_stats, meets_targets, pace_outcomes,  # noqa: E402
-                                  summarize_fidelity, window_key)
+from primal.eval.fidelity import (WINDOWS_S, fidelity_stats, joint_angles_deg, meets_targets,  # noqa: E402
+                                  pace_outcomes, skating_breakdown, summarize_fidelity, unseen_joints, window_key)
 from primal.eval.metrics import MetricConfig  # noqa: E402
 from evaluate import _relative  # noqa: E402
 from primal.eval.protocols import finite_or_none, random_betas, select_initial_states, traces  # noqa: E402
 from primal.io_utils import atomic_path  # noqa: E402
 from primal.motion.layout import FPS  # noqa: E402
 from primal.body.rotations import aa_to_mat  # noqa: E402
+from primal.body.skeleton import JOINT_NAMES  # noqa: E402
 from primal.report.tables import NOT_PAPER, Table, data_label, plot_traces  # noqa: E402
 from primal.rollout.factory import load_generator  # noqa: E402
 
@@ -92,20 +93,20 @@ def _teacher_forced(gen, states, betas, num_frames: int, generator) -> torch.Ten
     return torch.cat(out, 1)
 
 
-def _rollout(spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple, float]:
-    """World joints (B, T, 22, 3) of one study row, the frames where the motion restarts, and the
-    spread of one segment over noise draws (:func:`_spread`)."""
+def _rollout(spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple, float, int]:
+    """World joints (B, T, 22, 3) of one study row, the frames where the motion restarts, the
+    spread of one segment over noise draws (:func:`_spread`) and the frames per segment."""
     gen = load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
                          spacing=spec["spacing"], **spec["overrides"])
     spread = _spread(gen, states, betas, seed)
     g = torch.Generator().manual_seed(seed)
+    per = gen.frames_per_segment
     if spec["teacher"]:
-        return (_teacher_forced(gen, states, betas, num_frames, g), range(0, num_frames, gen.frames_per_segment),
-                spread)
+        return _teacher_forced(gen, states, betas, num_frames, g), range(0, num_frames, per), spread, per
     tr, rot = states.init_frames(gen.required_frames)
     parts = [gen.generate(tr[i:i + batch], rot[i:i + batch], betas[i:i + batch], num_frames, g).joints
              for i in range(0, len(tr), batch)]
-    return torch.cat(parts), (), spread
+    return torch.cat(parts), (), spread, per
 
 
 def _spread(gen, states, betas, seed: int, draws: int = 8) -> float:
@@ -118,8 +119,10 @@ def _spread(gen, states, betas, seed: int, draws: int = 8) -> float:
     return float(ends.std(0).norm(dim=-1).mean())
 
 
-def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, seed: int) -> tuple[list[dict], str]:
-    """Continuations of real clips: the clip's own speed vs the continuation's (0-2 s, 6-8 s)."""
+def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, seed: int,
+                   training_max_deg: np.ndarray) -> tuple[list[dict], str]:
+    """Continuations of real clips: the clip's own speed vs the continuation's (0-2 s, 6-8 s), and
+    the clip's joints that rotate beyond anything in the training data (``training_max_deg``)."""
     root = (ROOT / f.seed_dir).resolve()
     if not root.is_dir():
         return [], f"real seeds skipped: {f.seed_dir} not found"
@@ -144,7 +147,9 @@ def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, see
         joints = gen.generate(tr, rot, betas, int(f.num_frames), torch.Generator().manual_seed(seed)).joints
         st = summarize_fidelity(fidelity_stats(joints, cfg))
         sweep = _seed_frame_sweep(gen, m, body, betas, f, cfg, seed)
+        pose = np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
         rows.append({"clip": name, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
+                     "unseen_joints": unseen_joints(pose, training_max_deg),
                      "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
                      and st[window_key(WINDOWS_S[-1])] >= 0.5 * clip_speed,
                      "sweep_frames": sweep.pop("frames"), **{f"sweep_{k}": v for k, v in
@@ -179,29 +184,36 @@ def main(cfg: DictConfig) -> None:
     ref = summarize_fidelity(fidelity_stats(states.joints[:, : int(f.num_frames)], metric_cfg))
     data_joints = torch.from_numpy(states.joints[:, : int(f.num_frames)]).double()
     rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
+    skating = {"data": skating_breakdown(data_joints, metric_cfg)}
     with tracked(cfg, "fidelity") as run:
         for spec in settings(f, ROOT / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
                 rows.append({**_public(spec), "missing": f"{_relative(spec['checkpoint'])} not found"})
                 print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
                 continue
-            joints, breaks, spread = _rollout(spec, states, betas, int(f.num_frames), int(e.seed), int(e.batch_size))
+            joints, breaks, spread, per = _rollout(spec, states, betas, int(f.num_frames), int(e.seed),
+                                                   int(e.batch_size))
             s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
             ok = meets_targets(s, ref)
             rows.append({**_public(spec), **s, "targets": ok})
             if spec["group"] in ("pipeline", "training recipe"):
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
+            if spec["group"] == "pipeline":
+                skating["model"] = skating_breakdown(joints, metric_cfg, per)
             print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {_fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
                   f"(x{_fmt(s['speed_ratio'], '.2f')}), jitter feet x{_fmt(s['jitter_ratio_feet'], '.2f')}, "
                   f"ASR {_fmt(s['asr'], '.3f')}", flush=True)
+        training_max = joint_angles_deg(MotionStore(ROOT / e.store_dir / "train").pose).max(0)
         seeds, seed_note = real_seed_rows(f, body_from_cfg(cfg), ROOT / e.model_dir / f.model / "model.ckpt",
-                                          metric_cfg, int(e.seed))
+                                          metric_cfg, int(e.seed), training_max)
         data = data_label(ROOT / e.data_report)
         report = finite_or_none({"profile": cfg.profile_name, "data": data, "reference": ref, "rows": rows,
-                                 "real_seeds": seeds, "real_seeds_note": seed_note,
+                                 "real_seeds": seeds, "real_seeds_note": seed_note, "skating": skating,
                                  "states": len(states), "num_frames": int(f.num_frames), "seed": int(e.seed)})
         tables = [study_table(rows, ref, cfg.profile_name, data, len(states), int(f.num_frames)),
-                  seeds_table(seeds, seed_note, cfg.profile_name, f)]
+                  seeds_table(seeds, seed_note, cfg.profile_name, f, training_max)]
+        if "model" in skating:
+            tables.append(skating_table(skating, f.model, cfg.profile_name, data, len(states)))
         out_dir = ROOT / f.out_dir
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()
@@ -254,22 +266,43 @@ def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, fr
     return Table("fidelity", "Rollout fidelity: speed, jitter and skating by cause", cols, body, fm, caption, notes)
 
 
-def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig) -> Table:
+def skating_table(skating: dict, model: str, profile: str, data: str, n: int) -> Table:
+    """Where the pipeline model's skating frames are, against the data's (:func:`skating_breakdown`)."""
+    cols = ["Where", "Frames (share)", "Skating rate", "Share of all skating frames", "Data: frames", "Data: skating rate"]
+    ref = skating["data"]["speed"]
+    band = lambda r: f"pelvis {r['low']:g}-{r['high']:g} m/s" if np.isfinite(r["high"]) else f"pelvis above {r['low']:g} m/s"  # noqa: E731
+    body = [[band(r), r["frames"], r["rate"], r["share"], d["frames"], d["rate"]]
+            for r, d in zip(skating["model"]["speed"], ref)]
+    body += [[f"segment frame {r['position']}" + (" (the next seed)" if r["position"] == 0 else ""),
+              r["frames"], r["rate"], r["share"], None, None] for r in skating["model"]["position"]]
+    caption = (f"Profile: {profile}; data: {data}; {model} as evaluated, the study's {n} initial states. A frame "
+               f"skates when both feet are below the contact height and both move faster than the skating speed "
+               f"(ASR's definition). Segment frame k: the k-th frame of each segment, the step into it included "
+               f"(frame 0 is the seed, the previous segment's last predicted state). The speed bands say in which "
+               f"motion the skating happens, the positions whether it grows along the predicted horizon.")
+    return Table("skating", f"Where {model} skates", cols, body, ["", ".3f", ".3f", ".2f", ".3f", ".3f"], caption, [])
+
+
+def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig, training_max_deg: np.ndarray) -> Table:
     a, b = (window_key(w) for w in WINDOWS_S)
+    narrow = [f"{JOINT_NAMES[j + 1]} {m:.0f}°" for j, m in enumerate(training_max_deg) if m < 10]
+    range_note = f" (the training data rotates these joints by at most: {', '.join(narrow)})" if narrow else ""
     cols = ["Clip", "Clip speed (m/s)", "Speed 0-2 s", "Speed 6-8 s", "Jitter pelvis (m/s²)", "Jitter feet (m/s²)",
             "Turn rate (deg/s)", "ASR", "Keeps moving (6-8 s >= half the clip's)",
-            "Seed frames swept", "Stopped", "At the clip's pace", "Runs away"]
-    fm = ["", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", "", "", ".2f", ".2f", ".2f"]
-    body = [[r["clip"], *[None] * 7, r["error"], None, None, None, None] if "error" in r else
+            "Seed frames swept", "Stopped", "At the clip's pace", "Runs away", "Joints beyond the training range"]
+    fm = ["", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", "", "", ".2f", ".2f", ".2f", ""]
+    body = [[r["clip"], *[None] * 7, r["error"], None, None, None, None, None] if "error" in r else
             [r["clip"], r["clip_speed"], r[a], r[b], r["jitter_pelvis"], r["jitter_feet"], r["turn_rate"], r["asr"],
              "yes" if r["keeps_moving"] else "no", len(r["sweep_frames"]), r["sweep_stopped"], r["sweep_at_pace"],
-             r["sweep_runs_away"]] for r in rows]
+             r["sweep_runs_away"], ", ".join(r["unseen_joints"]) or "none"] for r in rows]
     caption = (f"Profile: {profile}; model {f.model}, K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
                f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames. "
                f"Sweep: the same from {f.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped (6-8 s below 0.2 m/s), kept the clip's pace (0.5x-1.5x its speed) or ran away "
                f"(above 2x): where these are not 'at pace', the model falls into the modes of its (synthetic) training "
-               f"data, standing or running, from poses it never saw. "
+               f"data, standing or running, from poses it never saw. Joints beyond the training range: those whose "
+               f"local rotation exceeds the largest the training data has for that joint in over half the clip's "
+               f"frames{range_note}. "
                + (note or "Clip speed: its mean pelvis speed over the whole clip."))
     return Table("real_seeds", "Continuations of real motion the model never saw", cols, body, fm, caption, [])
 

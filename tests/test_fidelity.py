@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from primal.eval.fidelity import fidelity_stats, meets_targets, pace_outcomes, summarize_fidelity, window_key
+from primal.eval.fidelity import (fidelity_stats, joint_angles_deg, meets_targets, pace_outcomes, skating_breakdown,
+                                  summarize_fidelity, unseen_joints, window_key)
 from primal.rollout.postprocess import inertialize
 
 
@@ -75,3 +76,34 @@ def test_pace_outcomes_split_continuations_into_stopped_at_pace_and_runaway():
     out = pace_outcomes(np.array([0.05, 0.1, 0.9, 1.1, 1.4, 3.5, np.nan]), clip_speed=1.0)
     assert out == {"stopped": pytest.approx(2 / 6), "at_pace": pytest.approx(3 / 6), "runs_away": pytest.approx(1 / 6)}
     assert all(math.isnan(v) for v in pace_outcomes(np.array([np.nan]), 1.0).values())
+
+
+def test_unseen_joints_are_those_rotating_beyond_the_training_range_in_most_frames():
+    training = np.zeros((50, 22, 3))
+    training[:, 4, 0] = np.radians(np.linspace(0, 60, 50))  # left knee up to 60 deg; everything else still
+    top = joint_angles_deg(training).max(0)
+    assert top.shape == (21,) and top[3] == pytest.approx(60.0)  # index 3 = joint 4 (the pelvis is not a body joint)
+    clip = np.zeros((10, 22, 3))
+    clip[:, 4, 0] = np.radians(50.0)      # within the knee's range
+    clip[:, 9, 1] = np.radians(20.0)      # spine3 bent: never seen
+    clip[:3, 20, 2] = np.radians(30.0)    # left wrist in 3 of 10 frames only
+    clip[:, 0, 1] = np.radians(170.0)     # the root's heading is not a body pose
+    assert unseen_joints(clip, top) == ["spine3"]
+    assert unseen_joints(clip, top, share=0.2) == ["spine3", "left_wrist"]
+
+
+def test_skating_breakdown_locates_a_slide_by_speed_band_and_segment_position():
+    j = walk(29, 0.0)
+    j[..., 1] = 0.01                              # every joint (feet included) on the floor
+    slide = np.zeros(29)
+    slide[15:22] = 0.4 / 30 * np.arange(1, 8)     # frames 15..21 glide at 0.4 m/s, feet down
+    slide[22:] = slide[21]
+    j[..., 2] += slide[None, :, None]
+    out = skating_breakdown(j, frames_per_segment=14)
+    band = {(r["low"], r["high"]): r for r in out["speed"]}
+    assert band[(0.3, 0.6)]["rate"] == pytest.approx(1.0) and band[(0.3, 0.6)]["share"] == pytest.approx(1.0)
+    assert band[(0.0, 0.1)]["rate"] == 0.0
+    assert sum(r["frames"] for r in out["speed"]) == pytest.approx(1.0)
+    pos = {r["position"]: r for r in out["position"]}
+    assert [p for p, r in pos.items() if r["rate"]] == [1, 2, 3, 4, 5, 6, 7]  # the steps into frames 15..21
+    assert "position" not in skating_breakdown(j)

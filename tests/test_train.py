@@ -8,7 +8,7 @@ from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
 from primal.motion.states import make_windows
 from primal.train.ema import EMA
-from primal.train.losses import diffusion_losses
+from primal.train.losses import LossWeights, diffusion_losses
 from primal.train.module import MotorModule
 
 TINY = {"kind": "incontext", "d_model": 32, "depth": 2, "heads": 2, "ff": 64, "dropout": 0.0}
@@ -30,6 +30,21 @@ def test_fk_losses_zero_when_prediction_is_target():
     losses = diffusion_losses(x0, x0, batch["betas"], body)
     for k in ("simple", "fk", "fkv"):
         assert losses[k].item() < 1e-10, k
+
+
+def test_the_standardised_fk_scale_weighs_the_fk_terms_only_on_standardised_states():
+    body = MannequinBody()
+    batch = fake_batch()
+    x0 = make_windows(body, batch["betas"], batch["transl"], aa_to_mat(batch["pose"]))
+    x0_hat = x0 + 0.01 * torch.randn(x0.shape, generator=torch.Generator().manual_seed(1))
+    w = LossWeights(fk=1.0, fkv=2.0, standardised_fk_scale=30.0)
+    raw = diffusion_losses(x0_hat, x0, batch["betas"], body, w)
+    assert raw["loss"] == pytest.approx(float(raw["simple"] + raw["fk"] + 2 * raw["fkv"]))  # raw states: the paper's
+    std = torch.full((x0.shape[-1],), 0.5)
+    z = diffusion_losses(x0_hat, x0, batch["betas"], body, w, channel_std=std)
+    assert z["simple"] == pytest.approx(4 * float(raw["simple"]))
+    assert z["fk"] == pytest.approx(float(raw["fk"])) and z["fkv"] == pytest.approx(float(raw["fkv"]))
+    assert z["loss"] == pytest.approx(float(z["simple"] + 30 * (z["fk"] + 2 * z["fkv"])))
 
 
 def test_ema_update_rule():

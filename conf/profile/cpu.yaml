@@ -20,7 +20,10 @@ train:                 # lr and EMA sized for a short run: at the paper's lr 1e-
   ckpt_every: 250
   log_every_n_steps: 25
   normalize: true      # standardised states: on raw ones these short-trained models ignore their noise and
-                       # stall (pelvis 6-8 s at 0.37x the data's; reports/studies/fidelity, docs/state.md)
+                       # stall (pelvis 6-8 s at 0.34x the data's; reports/studies/fidelity, docs/state.md)
+  loss:                # on standardised states L_simple is ~30x its raw size and the FK terms (metres) fall
+    standardised_fk_scale: 30.0   # to 4 % of it: x30 restores the paper's balance; at 1 the model skates (ASR
+                                  # 0.096 vs the data's 0.006, docs/diffusion.md#losses)
 adapt:                 # a short adaptation (docs/adaptation.md#training): each adaptor in under a minute on 2 cores
   lr: 1.0e-3           # as the cpu pretraining: a short run at the paper's 1e-4 barely moves
   ema_decay: 0.99

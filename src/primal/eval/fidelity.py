@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
+from primal.body.skeleton import JOINT_NAMES
 from primal.eval.metrics import MetricConfig, ancr, asr, facing_directions
 
 WINDOWS_S: tuple[tuple[float, float], ...] = ((0.0, 2.0), (6.0, 8.0))
@@ -84,6 +85,35 @@ def fidelity_stats(joints, cfg: MetricConfig | None = None,
     return out
 
 
+SPEED_BANDS = (0.0, 0.1, 0.3, 0.6, 1.0, 1.5, 2.0, 3.0, math.inf)  # m/s, pelvis (for :func:`skating_breakdown`)
+
+
+def _rates(skate: np.ndarray, where: np.ndarray) -> dict[str, float | None]:
+    n = int(where.sum())
+    return {"frames": n / where.size, "rate": float(skate[where].mean()) if n else None,
+            "share": float(skate[where].sum() / max(skate.sum(), 1))}
+
+
+def skating_breakdown(joints, cfg: MetricConfig | None = None, frames_per_segment: int | None = None,
+                      bands: Sequence[float] = SPEED_BANDS) -> dict[str, list[dict]]:
+    """Where ASR's skating frames are. ``speed``: per pelvis-speed band, the share of frames in it,
+    their skating rate and their share of all skating frames; ``position`` (with
+    ``frames_per_segment``): the same per frame position within a segment (0: the seed, whose
+    step in is the previous segment's last predicted one)."""
+    cfg = cfg or MetricConfig()
+    j = torch.as_tensor(np.asarray(joints), dtype=torch.float64)
+    skate = asr(j, cfg).frames.numpy()  # (B, T-1): frame t + 1 skates
+    hor = list(cfg.horizontal_axes)
+    pel = j[:, :, cfg.pelvis_joint]
+    speed = ((pel[:, 1:, hor] - pel[:, :-1, hor]).norm(dim=-1) * cfg.fps).numpy()
+    out = {"speed": [{"low": lo, "high": hi, **_rates(skate, (speed >= lo) & (speed < hi))}
+                     for lo, hi in zip(bands[:-1], bands[1:])]}
+    if frames_per_segment:
+        pos = np.broadcast_to(np.arange(1, skate.shape[1] + 1) % frames_per_segment, skate.shape)
+        out["position"] = [{"position": p, **_rates(skate, pos == p)} for p in range(frames_per_segment)]
+    return out
+
+
 def _finite_mean(x: np.ndarray) -> float | None:
     x = np.asarray(x, np.float64)
     ok = np.isfinite(x)
@@ -129,6 +159,19 @@ def pace_outcomes(speeds, clip_speed: float, pace: tuple[float, float] = (0.5, 1
     return {"stopped": float((v < STOPPED_SPEED).mean()),
             "at_pace": float(((v >= pace[0] * clip_speed) & (v <= pace[1] * clip_speed)).mean()),
             "runs_away": float((v > runaway * clip_speed).mean())}
+
+
+def joint_angles_deg(pose_aa) -> np.ndarray:
+    """Local rotation angle (deg) of every body joint (1..21) per frame: (T, 21) from axis-angle (T, 22, 3)."""
+    return np.degrees(np.linalg.norm(np.asarray(pose_aa, np.float64)[:, 1:], axis=-1))
+
+
+def unseen_joints(pose_aa, training_max_deg, share: float = 0.5) -> list[str]:
+    """The body joints whose local rotation is larger than anything in the training data
+    (``training_max_deg`` (21,): the largest angle per joint there) in more than ``share`` of a
+    clip's frames: poses the model never saw, in the order of ``JOINT_NAMES``."""
+    beyond = (joint_angles_deg(pose_aa) > np.asarray(training_max_deg)[None]).mean(0)
+    return [JOINT_NAMES[j + 1] for j in np.flatnonzero(beyond > share)]
 
 
 def meets_targets(summary: Mapping[str, float | None], reference: Mapping[str, float | None],

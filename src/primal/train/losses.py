@@ -1,4 +1,5 @@
-"""Training losses (docs/diffusion.md): L = L_simple + w_fk L_FK + w_fkv L_FKV."""
+"""Training losses (docs/diffusion.md): L = L_simple + s (w_fk L_FK + w_fkv L_FKV), s = 1 on raw states
+(the paper) and ``standardised_fk_scale`` when L_simple is taken on standardised states."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,6 +16,9 @@ from primal.motion.states import joints_of_states
 class LossWeights:
     fk: float = 1.0
     fkv: float = 1.0
+    # On standardised states L_simple is ~30x larger than on raw ones while the FK terms stay in
+    # metres: this factor on both FK terms restores the paper's balance (docs/diffusion.md#losses)
+    standardised_fk_scale: float = 1.0
 
 
 def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor, body: BodyModel,
@@ -25,12 +29,14 @@ def diffusion_losses(x0_hat: torch.Tensor, x0: torch.Tensor, betas: torch.Tensor
     L_simple: MSE over all channels; L_FK: FK of the predicted params vs the GT joint channel
     (all N states); L_FKV: forward differences of those FK joints (N-1) vs the first N-1 GT
     velocities, in m/frame (the GT velocities are divided by ``vel_scale``). ``channel_std`` (D,):
-    L_simple on standardised states (error / std), as a model that normalises sees them.
+    L_simple on standardised states (error / std), as a model that normalises sees them, and the FK
+    terms scaled by ``weights.standardised_fk_scale``.
     """
     simple = F.mse_loss(x0_hat, x0) if channel_std is None else ((x0_hat - x0) / channel_std).square().mean()
+    scale = 1.0 if channel_std is None else weights.standardised_fk_scale
     joints_hat = joints_of_states(x0_hat, body, betas, layout)
     fk = F.mse_loss(joints_hat, layout.get_joints(x0))
     # in m/frame whatever the state's unit, so that the unit changes the velocity channel's weight
     # in L_simple only (an m/s L_FKV is 900x larger and swamps L_FK: the root yaw then goes astray)
     fkv = F.mse_loss(joints_hat[:, 1:] - joints_hat[:, :-1], layout.get_vels(x0)[:, :-1] / vel_scale)
-    return {"loss": simple + weights.fk * fk + weights.fkv * fkv, "simple": simple, "fk": fk, "fkv": fkv}
+    return {"loss": simple + scale * (weights.fk * fk + weights.fkv * fkv), "simple": simple, "fk": fk, "fkv": fkv}
