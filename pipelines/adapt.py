@@ -22,7 +22,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, resume_point, save_config, tracked, training_figures
+from common import ROOT, resume_point, save_config, tracked, training_figures, without_max_steps
 
 import lightning as L  # noqa: E402
 import torch  # noqa: E402
@@ -31,7 +31,7 @@ from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 
 from prepare_actions import prepare_labelled_data  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
-from primal.io_utils import atomic_path, write_json  # noqa: E402
+from primal.io_utils import atomic_path, file_sha256, folder_sha256, write_json  # noqa: E402
 from primal.models.adapt import ADAPTORS  # noqa: E402
 from primal.models.adapt.checkpoint import base_hyperparameters, save_adaptor  # noqa: E402
 from primal.models.adapt.controls import CONTROLS  # noqa: E402
@@ -73,15 +73,19 @@ def main(cfg: DictConfig) -> float:
         raise SystemExit(f"{base_ckpt}: base checkpoint not found; train it first (dvc repro pretrain@{a.base_variant})")
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ckpt_dir, out_dir, report_dir = ROOT / a.ckpt_dir, ROOT / a.out_dir, ROOT / a.report_dir
-    resume = resume_point(ckpt_dir, a.resume, a.max_steps)
-    if resume is None:
-        shutil.rmtree(report_dir / "log", ignore_errors=True)
     base_hp = base_hyperparameters(base_ckpt)
-    with tracked(cfg, f"adapt/{a.variant}", variant=a.variant, resumed_from=resume or "") as run:
+    with tracked(cfg, f"adapt/{a.variant}", variant=a.variant) as run:
         if a.control == "action" and a.prepare_data:
             prepare_labelled_data(cfg)
         labels = labels_of(ROOT / a.store_dir) if a.control == "action" else []
-        module = AdaptModule(**module_kwargs(cfg, base_hp, labels))
+        kwargs = module_kwargs(cfg, base_hp, labels)
+        data_dir = ROOT / (a.store_dir if a.control == "action" else cfg.data.store_dir) / "train"
+        identity = {"module": without_max_steps(kwargs), "base": file_sha256(base_ckpt), "data": folder_sha256(data_dir)}
+        resume = resume_point(ckpt_dir, a.resume, a.max_steps, identity)
+        run.set_tags({"resumed_from": resume or ""})
+        if resume is None:
+            shutil.rmtree(report_dir / "log", ignore_errors=True)
+        module = AdaptModule(**kwargs)
         horizon = module.window_states
         if a.control == "action":
             data = LabelledWindowDataModule(str(ROOT / a.store_dir), labels, horizon, a.batch_size, a.max_steps,

@@ -33,23 +33,40 @@ def save_config(cfg: DictConfig, path: str | Path) -> None:
     write_text(path, OmegaConf.to_yaml(cfg, resolve=True))
 
 
-def resume_point(ckpt_dir: Path, resume: bool, max_steps: int) -> str | None:
-    """The checkpoint a training run resumes from: ``<ckpt_dir>/last.ckpt`` when resuming is on and
-    it has not gone past ``max_steps``. One from a longer run is not resumed (its weights are not
-    this run's result): the folder is cleared and training starts afresh."""
+RUN_IDENTITY = "run.json"  # in a checkpoint folder: what its checkpoints were trained as (resume_point)
+
+
+def resume_point(ckpt_dir: Path, resume: bool, max_steps: int, identity: dict) -> str | None:
+    """The checkpoint a training run resumes from: ``<ckpt_dir>/last.ckpt`` when resuming is on, it
+    has not gone past ``max_steps`` and it was trained as this run (``identity``: its settings
+    without ``max_steps``, and whatever else makes its result, e.g. the base weights' hash; kept in
+    ``<ckpt_dir>/run.json``). Otherwise the folder is cleared and training starts afresh: a longer
+    run's or a differently configured run's weights are not this run's result."""
+    import json
     import shutil
 
     import torch
 
-    last = Path(ckpt_dir) / "last.ckpt"
-    if not (resume and last.exists()):
-        return None
-    step = int(torch.load(last, map_location="cpu", weights_only=True, mmap=True)["global_step"])
-    if step <= int(max_steps):
-        return str(last)
-    print(f"{last}: {step} steps trained, more than max_steps={max_steps}: not resumed, training afresh")
-    shutil.rmtree(ckpt_dir)
+    ckpt_dir = Path(ckpt_dir)
+    last, marker = ckpt_dir / "last.ckpt", ckpt_dir / RUN_IDENTITY
+    identity = json.loads(json.dumps(identity, sort_keys=True, default=str))
+    if resume and last.exists():
+        step = int(torch.load(last, map_location="cpu", weights_only=True, mmap=True)["global_step"])
+        same = marker.is_file() and json.loads(marker.read_text()) == identity
+        if step <= int(max_steps) and same:
+            return str(last)
+        why = (f"{step} steps trained, more than max_steps={max_steps}" if step > int(max_steps) else
+               f"trained with other settings than this run's ({marker.name} {'differs' if marker.is_file() else 'missing'})")
+        print(f"{last}: {why}: not resumed, training afresh")
+    shutil.rmtree(ckpt_dir, ignore_errors=True)
+    ckpt_dir.mkdir(parents=True)
+    marker.write_text(json.dumps(identity, indent=1, sort_keys=True) + "\n")
     return None
+
+
+def without_max_steps(kwargs: dict) -> dict:
+    """Module kwargs as a run's identity (:func:`resume_point`): a resumed run may train longer."""
+    return {**kwargs, "train": {k: v for k, v in kwargs["train"].items() if k != "max_steps"}}
 
 
 def training_figures(trainer, report_dir: Path, resumed: bool) -> dict:

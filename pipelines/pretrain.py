@@ -11,7 +11,7 @@ import shutil
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from common import ROOT, resume_point, save_config, tracked, training_figures
+from common import ROOT, resume_point, save_config, tracked, training_figures, without_max_steps
 
 import lightning as L  # noqa: E402
 from lightning.pytorch.callbacks import ModelCheckpoint  # noqa: E402
@@ -19,7 +19,7 @@ from lightning.pytorch.loggers import CSVLogger, MLFlowLogger  # noqa: E402
 
 from primal.data.dataset import window_statistics  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
-from primal.io_utils import atomic_path, write_json  # noqa: E402
+from primal.io_utils import atomic_path, folder_sha256, write_json  # noqa: E402
 from primal.motion.normalization import normalizer_of  # noqa: E402
 from primal.report.curves import plot_loss_curve  # noqa: E402
 from primal.train.data_module import WindowDataModule  # noqa: E402
@@ -51,7 +51,9 @@ def main(cfg: DictConfig) -> float:
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ckpt_dir, out_dir, report_dir = ROOT / t.ckpt_dir, ROOT / t.out_dir, ROOT / t.report_dir
     last = ckpt_dir / "last.ckpt"
-    resume = resume_point(ckpt_dir, t.resume, t.max_steps)
+    kwargs = module_kwargs(cfg)
+    identity = {"module": without_max_steps(kwargs), "data": folder_sha256(ROOT / cfg.data.store_dir / "train")}
+    resume = resume_point(ckpt_dir, t.resume, t.max_steps, identity)
     if resume is None:
         shutil.rmtree(report_dir / "log", ignore_errors=True)  # a fresh run's curve starts clean
     with tracked(cfg, f"pretrain/{t.variant}", variant=t.variant, resumed_from=resume or "") as run:
@@ -68,7 +70,7 @@ def main(cfg: DictConfig) -> float:
             deterministic=True, enable_model_summary=False, default_root_dir=str(ckpt_dir),
             max_epochs=-1, callbacks=[ModelCheckpoint(dirpath=str(ckpt_dir), every_n_train_steps=t.ckpt_every,
                                                      save_last=True, save_top_k=-1, filename="{step}")])
-        module = training_module(cfg.model.kind)(**module_kwargs(cfg))
+        module = training_module(cfg.model.kind)(**kwargs)
         if resume is None and normalizer_of(module.model) is not None:  # a resumed run restores its statistics
             module.fit_normalizer(*window_statistics(MotionStore(ROOT / cfg.data.store_dir / "train"), module.window_states,
                                                      module.body, cfg.data.shape_noise, module.cfg.vel_scale,

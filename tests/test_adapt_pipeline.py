@@ -67,3 +67,21 @@ def test_a_checkpoint_past_max_steps_is_not_resumed(tmp_path):
     again = json.loads((tmp_path / "long/report/metrics.json").read_text())
     assert again["steps"] == 2 and again["steps_this_run"] == 2 and again["steps_per_s"] > 0  # the training run's
     assert all(torch.equal(short[k], w) for k, w in weights(tmp_path / "long/out/adaptor.pt").items())
+
+
+def test_a_checkpoint_over_another_base_or_with_other_settings_is_not_resumed(tmp_path):
+    """`dvc repro` after the base model was retrained (same path, new weights) or a setting changed
+    must train the adaptor afresh, not resume a finished run over the old base."""
+    write_base_checkpoint(tmp_path / "base.ckpt")
+    write_fake_store(tmp_path / "store")
+    extra = ("adapt.control=target",)
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "run", 2, *extra))
+    assert "not resumed" in run_pipeline("adapt.py", *adapt_args(tmp_path, "run", 2, "adapt.lr=0.5", *extra))
+    assert "not resumed" not in run_pipeline("adapt.py", *adapt_args(tmp_path, "run", 2, "adapt.lr=0.5", *extra))
+    write_base_checkpoint(tmp_path / "base.ckpt", seed=1)  # retrained in place
+    assert "trained with other settings" in run_pipeline("adapt.py", *adapt_args(tmp_path, "run", 2, "adapt.lr=0.5", *extra))
+    write_base_checkpoint(tmp_path / "other.ckpt", seed=1)  # the same new base elsewhere, trained from scratch
+    run_pipeline("adapt.py", *adapt_args(tmp_path, "other", 2, "adapt.lr=0.5", *extra),
+                 f"adapt.base_checkpoint={tmp_path}/other.ckpt")
+    again, fresh = weights(tmp_path / "run/out/adaptor.pt"), weights(tmp_path / "other/out/adaptor.pt")
+    assert again.keys() == fresh.keys() and all(torch.equal(again[k], fresh[k]) for k in again)

@@ -62,3 +62,17 @@ def test_a_finished_run_resumed_again_keeps_its_training_figures(tmp_path):
     run_pipeline("pretrain.py", *args)  # resumes from last.ckpt at the last step
     again = json.loads((tmp_path / "done/report/metrics.json").read_text())
     assert "loss" in first and again == first
+
+
+def test_a_finished_run_with_other_settings_or_data_trains_afresh(tmp_path):
+    """A changed setting (or training data) with the same checkpoint folder is a new run: resuming
+    the finished one would hand back the old weights as the new settings' result."""
+    fake_workspace(tmp_path)
+    run_pipeline("pretrain.py", *pretrain_args(tmp_path, "run", 4))
+    out = run_pipeline("pretrain.py", *pretrain_args(tmp_path, "run", 4, "train.loss.fk=3.0"))
+    assert "trained with other settings than this run's (run.json differs): not resumed" in out
+    run_pipeline("pretrain.py", *pretrain_args(tmp_path, "fresh", 4, "train.loss.fk=3.0"))
+    assert weights(tmp_path / "run/out/model.ckpt").keys() == weights(tmp_path / "fresh/out/model.ckpt").keys()
+    for k, v in weights(tmp_path / "fresh/out/model.ckpt").items():
+        assert torch.equal(v, weights(tmp_path / "run/out/model.ckpt")[k]), k
+    assert "not resumed" not in run_pipeline("pretrain.py", *pretrain_args(tmp_path, "run", 6, "train.loss.fk=3.0"))

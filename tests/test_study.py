@@ -13,7 +13,8 @@ import pytest
 from study_fakes import fake_motion, write_pair_video
 from primal.study.cli import main as study_main
 from primal.study.scoring import AnswersError, load_set, score_answers, wilson_interval
-from primal.study.sets import PAGE_FILES, StudyPair, assign_sides, build_study_set, pair_ids, sha256_file
+from primal.io_utils import file_sha256
+from primal.study.sets import PAGE_FILES, StudyPair, assign_sides, build_study_set, pair_ids
 
 METHOD_NAMES = ("incontext", "adaln", "dip", "dart", "baseline", "ours", "primal")
 
@@ -57,7 +58,7 @@ def test_set_layout_checksums_and_key(study):
     assert f'"{key["manifest_sha256"]}"' in (set_dir / "manifest.js").read_text()
     assert manifest["protocol"] == "impulses" and manifest["labels"] == ["A", "B"] and len(manifest["pairs"]) == 10
     for p in manifest["pairs"]:
-        assert sha256_file(set_dir / p["video"]) == p["sha256"] and p["video"] == f"{p['id']}.mp4"
+        assert file_sha256(set_dir / p["video"]) == p["sha256"] and p["video"] == f"{p['id']}.mp4"
         assert p["initial_state"]["subset"] == "SFU" and p["seed"] == 0 and p["condition"] == {"impulse": "left_kick"}
     for b in ("dip", "dart"):
         ours_left = [k["A"] == "incontext_15f" for k in key["pairs"].values() if k["baseline"] == b]
@@ -313,7 +314,7 @@ def test_a_tiny_set_with_the_real_renderer(tmp_path):
     assert manifest["video"]["width"] == 160 and len(manifest["pairs"]) == 2
     for p in manifest["pairs"]:
         video = tmp_path / "realism" / p["video"]
-        assert sha256_file(video) == p["sha256"]
+        assert file_sha256(video) == p["sha256"]
         frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
         assert frames == 8
         text = video.read_bytes().decode("latin-1").lower()  # 5+ letters: see test_no_method_name_in_the_pages_files

@@ -1,6 +1,7 @@
 """Atomic writes: an interrupted stage never leaves a half-written output."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -41,3 +42,20 @@ def write_text(path: str | Path, text: str) -> None:
     """Write text atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    """Hex SHA-256 of one file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def folder_sha256(path: str | Path) -> str:
+    """Hex SHA-256 over a folder's files (relative names and contents, sorted by name)."""
+    root, h = Path(path), hashlib.sha256()
+    for f in sorted(p for p in root.rglob("*") if p.is_file()):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + file_sha256(f).encode())
+    return h.hexdigest()

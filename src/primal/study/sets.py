@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from primal.data.clip import Motion
-from primal.io_utils import atomic_path, write_json
+from primal.io_utils import atomic_path, file_sha256, write_json
 
 PAGE_VERSION = "1"                      # the page's answer format; study.js states the same
 SET_FORMAT = "motion-study-set/1"
@@ -51,14 +51,6 @@ class StudyPair:
     initial_state: dict[str, Any]       # JSON-ready: subset, sequence, start (frame)
     seed: int
     condition: dict[str, Any] = field(default_factory=dict)   # e.g. {"impulse": "left_kick"}
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def assign_sides(baselines: Sequence[str], seed: int) -> np.ndarray:
@@ -130,7 +122,7 @@ def build_study_set(pairs: Sequence[StudyPair], out_dir: str | Path, key_path: s
             a, b = (p.ours, p.theirs) if left[i] else (p.theirs, p.ours)
             video = tmp / f"{pid}.mp4"
             render(a, b, video, settings, labels=LABELS, progress=False)
-            entries.append({"id": pid, "video": video.name, "sha256": sha256_file(video), "labels": list(LABELS),
+            entries.append({"id": pid, "video": video.name, "sha256": file_sha256(video), "labels": list(LABELS),
                             "initial_state": dict(p.initial_state), "seed": int(p.seed),
                             "condition": dict(p.condition), "num_frames": int(a.num_frames), "fps": float(a.fps)})
             key_pairs[pid] = {"baseline": p.baseline, "A": ours if left[i] else p.baseline,

@@ -12,12 +12,11 @@ applied to other base weights than its own would silently produce different moti
 """
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import torch
 
-from primal.io_utils import atomic_path
+from primal.io_utils import atomic_path, file_sha256
 from primal.models.adapt.base import Adaptor
 from primal.models.adapt.factory import build_adaptor
 from primal.models.checkpoint import load_trained, read_checkpoint
@@ -27,14 +26,6 @@ FORMAT = "primal-adaptor/1"
 
 class AdaptorCheckpointError(ValueError):
     """A one-line reason why an adaptor checkpoint cannot be used (names the file)."""
-
-
-def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def load_base(path: str | Path, ema: bool = True, map_location: str = "cpu") -> tuple[torch.nn.Module, dict]:
