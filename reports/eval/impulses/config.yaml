@@ -55,6 +55,7 @@ train:
   loss:
     fk: 1.0
     fkv: 1.0
+    standardised_fk_scale: 30.0
   normalize: true
   self_seed:
     prob: 0.0
@@ -246,6 +247,7 @@ eval:
     model: incontext_15f
     compare_models:
     - incontext_15f_release
+    - incontext_15f_fk_unscaled
     steps_model: incontext_15f
     subsets: null
     num_frames: 240
