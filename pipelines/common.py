@@ -50,17 +50,18 @@ def resume_point(ckpt_dir: Path, resume: bool, max_steps: int, identity: dict) -
     ckpt_dir = Path(ckpt_dir)
     last, marker = ckpt_dir / "last.ckpt", ckpt_dir / RUN_IDENTITY
     identity = json.loads(json.dumps(identity, sort_keys=True, default=str))
+    same = marker.is_file() and json.loads(marker.read_text()) == identity
     if resume and last.exists():
         step = int(torch.load(last, map_location="cpu", weights_only=True, mmap=True)["global_step"])
-        same = marker.is_file() and json.loads(marker.read_text()) == identity
         if step <= int(max_steps) and same:
             return str(last)
         why = (f"{step} steps trained, more than max_steps={max_steps}" if step > int(max_steps) else
                f"trained with other settings than this run's ({marker.name} {'differs' if marker.is_file() else 'missing'})")
         print(f"{last}: {why}: not resumed, training afresh")
-    shutil.rmtree(ckpt_dir, ignore_errors=True)
-    ckpt_dir.mkdir(parents=True)
-    marker.write_text(json.dumps(identity, indent=1, sort_keys=True) + "\n")
+    if last.exists() or not same:  # a second DDP rank starting the same fresh run leaves it alone
+        shutil.rmtree(ckpt_dir, ignore_errors=True)
+        ckpt_dir.mkdir(parents=True)
+        marker.write_text(json.dumps(identity, indent=1, sort_keys=True) + "\n")
     return None
 
 

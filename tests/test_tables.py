@@ -174,6 +174,8 @@ def test_setting_deviations_list_every_difference_once():
                        "history frames 10 (paper 20)"]
     assert "body model mannequin (paper smplx)" in dev and any("first 10" in d for d in dev)
     assert not any(d.startswith("lr") for d in dev)
+    older = {**ours, "train": {k: v for k, v in ours["train"].items() if k != "normalize"}}  # predates the key
+    assert not any("standardised" in d for d in setting_deviations(older, paper))
     text = deviations_text({"incontext_15f": dev[:2], "dip": dev})
     assert text.startswith("departures from the paper's training setting: training steps 1500")
     assert "DiP-style: history frames 10 (paper 20)" in text and text.count("training steps") == 1

@@ -217,11 +217,11 @@ def _get(cfg: Mapping[str, Any], dotted: str) -> Any:
 def setting_deviations(ours: Mapping[str, Any], paper: Mapping[str, Any],
                        keys: Mapping[str, str] = SETTING_KEYS) -> list[str]:
     """'<label> <ours> (paper <theirs>)' for every key of ``keys`` whose value differs between two
-    resolved run configs (keys absent from both are skipped)."""
+    resolved run configs (keys absent from either are skipped: an older run's config may predate one)."""
     out = []
     for key, name in keys.items():
         a, b = _get(ours, key), _get(paper, key)
-        if a != b and not (a is None and b is None):
+        if a != b and a is not None and b is not None:
             out.append(f"{name} {a:g} (paper {b:g})" if isinstance(a, float) and isinstance(b, float)
                        else f"{name} {a} (paper {b})")
     if "body.kind" in keys and _get(ours, "body.kind") == "mannequin":
