@@ -42,6 +42,13 @@ def _accel(p: torch.Tensor, fps: float, keep: torch.Tensor) -> torch.Tensor:
     return (p[:, 2:] - 2 * p[:, 1:-1] + p[:, :-2]).norm(dim=-1)[:, keep].mean(1) * fps ** 2
 
 
+def _pelvis_speed(j: torch.Tensor, cfg: MetricConfig) -> torch.Tensor:
+    """(B, T, J, 3) -> (B, T-1) horizontal pelvis speed (m/s) from each frame to the next."""
+    hor = list(cfg.horizontal_axes)
+    pel = j[:, :, cfg.pelvis_joint]
+    return (pel[:, 1:, hor] - pel[:, :-1, hor]).norm(dim=-1) * cfg.fps
+
+
 def fidelity_stats(joints, cfg: MetricConfig | None = None,
                    windows: Sequence[tuple[float, float]] = WINDOWS_S,
                    breaks: Sequence[int] = ()) -> dict[str, np.ndarray]:
@@ -59,9 +66,8 @@ def fidelity_stats(joints, cfg: MetricConfig | None = None,
         if 0 < k < t:
             step_ok[k - 1] = False
     acc_ok = step_ok[1:] & step_ok[:-1]
-    hor = list(cfg.horizontal_axes)
     pel = j[:, :, cfg.pelvis_joint]
-    speed = (pel[:, 1:, hor] - pel[:, :-1, hor]).norm(dim=-1) * cfg.fps  # (B, T-1)
+    speed = _pelvis_speed(j, cfg)  # (B, T-1)
     out: dict[str, np.ndarray] = {}
     for w in windows:
         a, b = (int(round(s * cfg.fps)) for s in w)
@@ -103,9 +109,7 @@ def skating_breakdown(joints, cfg: MetricConfig | None = None, frames_per_segmen
     cfg = cfg or MetricConfig()
     j = torch.as_tensor(np.asarray(joints), dtype=torch.float64)
     skate = asr(j, cfg).frames.numpy()  # (B, T-1): frame t + 1 skates
-    hor = list(cfg.horizontal_axes)
-    pel = j[:, :, cfg.pelvis_joint]
-    speed = ((pel[:, 1:, hor] - pel[:, :-1, hor]).norm(dim=-1) * cfg.fps).numpy()
+    speed = _pelvis_speed(j, cfg).numpy()
     out = {"speed": [{"low": lo, "high": hi, **_rates(skate, (speed >= lo) & (speed < hi))}
                      for lo, hi in zip(bands[:-1], bands[1:])]}
     if frames_per_segment:
