@@ -205,6 +205,9 @@ stages:
       - reports/studies/fidelity/skating.md: {cache: false}
       - reports/studies/fidelity/skating.csv: {cache: false}
       - reports/studies/fidelity/skating.tex: {cache: false}
+      - reports/studies/fidelity/transitions.md: {cache: false}
+      - reports/studies/fidelity/transitions.csv: {cache: false}
+      - reports/studies/fidelity/transitions.tex: {cache: false}
       - reports/studies/fidelity/speed.png: {cache: false}
     metrics:
       - reports/studies/fidelity/fidelity.json: {cache: false}

@@ -39,8 +39,9 @@ from primal.data.errors import MotionFileError  # noqa: E402
 from primal.data.initial_states import initial_state_from_motion  # noqa: E402
 from primal.data.loading import load_motion  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
-from primal.eval.fidelity import (WINDOWS_S, fidelity_stats, joint_angles_deg, meets_targets,  # noqa: E402
-                                  pace_outcomes, skating_breakdown, summarize_fidelity, unseen_joints, window_key)
+from primal.eval.fidelity import (MOVING_SPEED, WINDOWS_S, fidelity_stats, joint_angles_deg,  # noqa: E402
+                                  meets_targets, pace_outcomes, pelvis_speed, segment_transitions, skating_breakdown,
+                                  still_seed_frames, summarize_fidelity, unseen_joints, window_key)
 from primal.eval.metrics import MetricConfig  # noqa: E402
 from evaluate import _relative  # noqa: E402
 from primal.eval.protocols import finite_or_none, random_betas, select_initial_states, traces  # noqa: E402
@@ -119,6 +120,45 @@ def _spread(gen, states, betas, seed: int, draws: int = 8) -> float:
     return float(ends.std(0).norm(dim=-1).mean())
 
 
+def _still_seeds(test: MotionStore, joints: list, cfg: MetricConfig, count: int, seed: int) -> dict:
+    """Up to ``count`` still moments of the test data (:func:`still_seed_frames`, a seeded random
+    pick): their store frame indices, sequences and the data's own speed over the next segment."""
+    speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
+    found = still_seed_frames(speeds)
+    pick = np.random.default_rng(seed).permutation(len(found))[:count]
+    seq = np.array([found[k][0] for k in pick], int)
+    frame = np.asarray(test.offsets)[seq] + np.array([found[k][1] for k in pick], int)
+    after = np.array([found[k][2] for k in pick])
+    return {"frame": frame, "sequence": seq, "after": after, "summary": _speed_summary(after) | {"found": len(found)}}
+
+
+def _speed_summary(after: np.ndarray) -> dict:
+    """Share of segments that start moving and the median / 90th percentile of their mean speeds."""
+    if not after.size:
+        return {"seeds": 0, "start": None, "median": None, "p90": None}
+    return {"seeds": int(after.size), "start": float((after > MOVING_SPEED).mean()),
+            "median": float(np.median(after)), "p90": float(np.quantile(after, 0.9))}
+
+
+def _restarts(spec: dict, test: MotionStore, still: dict, num_betas: int, cfg: MetricConfig, seed: int) -> dict:
+    """One segment of the row's model from each still moment of the data (its own betas): does it
+    start moving as often as the data does at the same moments?"""
+    idx = still["frame"]
+    if not idx.size:
+        return _speed_summary(np.zeros(0))
+    gen = load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
+                         spacing=spec["spacing"], **spec["overrides"])
+    h = gen.required_frames
+    frames = idx[:, None] + np.arange(1 - h, 1)[None]  # (S, h): the seed frame last
+    tr = torch.from_numpy(np.asarray(test.transl)[frames]).float()
+    rot = aa_to_mat(torch.from_numpy(np.asarray(test.pose)[frames]).float())
+    betas = torch.zeros(len(idx), num_betas)
+    src = torch.from_numpy(np.array(test.betas, np.float32))[still["sequence"], :num_betas]
+    betas[:, : src.shape[1]] = src
+    joints = gen.generate(tr, rot, betas, gen.frames_per_segment, torch.Generator().manual_seed(seed)).joints  # one segment
+    return _speed_summary(pelvis_speed(joints.double(), cfg).mean(1).numpy())
+
+
 def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, seed: int,
                    training_max_deg: np.ndarray) -> tuple[list[dict], str]:
     """Continuations of real clips: the clip's own speed vs the continuation's (0-2 s, 6-8 s), and
@@ -185,6 +225,9 @@ def main(cfg: DictConfig) -> None:
     data_joints = torch.from_numpy(states.joints[:, : int(f.num_frames)]).double()
     rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
     skating = {"data": skating_breakdown(data_joints, metric_cfg)}
+    test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
+    transitions = {"data": segment_transitions(test_joints, metric_cfg)}
+    still = _still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), int(e.seed))
     with tracked(cfg, "fidelity") as run:
         for spec in settings(f, ROOT / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
@@ -195,8 +238,10 @@ def main(cfg: DictConfig) -> None:
                                                    int(e.batch_size))
             s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
             ok = meets_targets(s, ref)
-            rows.append({**_public(spec), **s, "targets": ok})
+            rows.append({**_public(spec), **s, "targets": ok,
+                         "transitions": segment_transitions(joints, metric_cfg, per)})
             if spec["group"] in ("pipeline", "training recipe"):
+                rows[-1]["restarts"] = _restarts(spec, test, still, int(f.num_betas), metric_cfg, int(e.seed))
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
             if spec["group"] == "pipeline":
                 skating["model"] = skating_breakdown(joints, metric_cfg, per)
@@ -209,9 +254,11 @@ def main(cfg: DictConfig) -> None:
         data = data_label(ROOT / e.data_report)
         report = finite_or_none({"profile": cfg.profile_name, "data": data, "reference": ref, "rows": rows,
                                  "real_seeds": seeds, "real_seeds_note": seed_note, "skating": skating,
+                                 "transitions_data": transitions["data"], "still_seeds": still["summary"],
                                  "states": len(states), "num_frames": int(f.num_frames), "seed": int(e.seed)})
         tables = [study_table(rows, ref, cfg.profile_name, data, len(states), int(f.num_frames)),
-                  seeds_table(seeds, seed_note, cfg.profile_name, f, training_max)]
+                  seeds_table(seeds, seed_note, cfg.profile_name, f, training_max),
+                  transitions_table(rows, transitions["data"], still["summary"], cfg.profile_name, data)]
         if "model" in skating:
             tables.append(skating_table(skating, f.model, cfg.profile_name, data, len(states)))
         out_dir = ROOT / f.out_dir
@@ -226,7 +273,7 @@ def main(cfg: DictConfig) -> None:
             if r.get("speed_ratio") is not None:
                 name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset
                 run.log_metrics({name.replace(" ", "_")[:240]: r["speed_ratio"]})
-        for name in ("fidelity.md", "fidelity.json", "real_seeds.md", "speed.png"):
+        for name in ("fidelity.md", "fidelity.json", "real_seeds.md", "transitions.md", "speed.png"):
             run.log_artifact(out_dir / name, "studies/fidelity")
     print(f"wrote {out_dir}/fidelity.md")
 
@@ -262,8 +309,8 @@ def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, fr
                f"sequences slower than 0.2 m/s over seconds 6-8. Peak speed: the fastest frame-to-frame pelvis speed of the worst sequence (a jump that the means hide). Spread: how far the pelvis at the end of the first segment varies over 8 noise draws from the same seed (std, mean over states; near 0: the model ignores its noise and returns one mean future, which slows down segment after segment). Turn bias: signed yaw rate (the data's own bias comes from its finite number of left and right turns). Targets: speed 6-8 s within 25 % of the data's, "
                f"jitter within 1.5x, ASR <= max(2x the data's, 0.05). Every row changes one thing against the first "
                f"model row; checkpoints as named in fidelity.json.")
-    notes = [NOT_PAPER] if "amass" not in data.lower() or "not amass" in data.lower() else []
-    return Table("fidelity", "Rollout fidelity: speed, jitter and skating by cause", cols, body, fm, caption, notes)
+    return Table("fidelity", "Rollout fidelity: speed, jitter and skating by cause", cols, body, fm, caption,
+                 _not_paper(data))
 
 
 def skating_table(skating: dict, model: str, profile: str, data: str, n: int) -> Table:
@@ -281,6 +328,43 @@ def skating_table(skating: dict, model: str, profile: str, data: str, n: int) ->
                f"(frame 0 is the seed, the previous segment's last predicted state). The speed bands say in which "
                f"motion the skating happens, the positions whether it grows along the predicted horizon.")
     return Table("skating", f"Where {model} skates", cols, body, ["", ".3f", ".3f", ".2f", ".3f", ".3f"], caption, [])
+
+
+def transitions_table(rows: list[dict], data_rates: dict, data_still: dict, profile: str, data: str) -> Table:
+    """Standing and moving, window by window (:func:`segment_transitions`), and restarts from the
+    data's still moments (:func:`_restarts`), for the data and every row of the study."""
+    cols = ["Cause", "Setting", "Start rate (after a standing window)", "Stop rate (after a moving window)",
+            "Long-run moving share",
+            "Still seeds: start (model)", "Still seeds: start (data)", "Still seeds: median speed (model)",
+            "Still seeds: median speed (data)", "Still seeds: 90th pct speed (model)", "Still seeds: 90th pct speed (data)"]
+    fm = ["", "", ".3f", ".3f", ".2f", ".3f", ".3f", ".3f", ".3f", ".2f", ".2f"]
+    d = data_still
+    body = [["data", "test sequences", data_rates["start"], data_rates["stop"], data_rates["moving_share"],
+             None, d["start"], None, d["median"], None, d["p90"]]]
+    for r in rows:
+        if "transitions" not in r:
+            continue
+        t, m = r["transitions"], r.get("restarts") or {}
+        body.append([r["group"], r["setting"], t["start"], t["stop"], t["moving_share"], m.get("start"), d["start"] if m else None,
+                     m.get("median"), d["median"] if m else None, m.get("p90"), d["p90"] if m else None])
+    caption = (f"Profile: {profile}; data: {data}. Windows of 14 frames (one segment) stand when their mean pelvis "
+               f"speed is below {MOVING_SPEED} m/s. Start rate, stop rate: how often the next window moves after a "
+               f"standing one, P(start | standing), and stands after a moving one, P(stop | moving); the data's over all test sequences, each "
+               f"row's over its rollouts of the study. Long-run moving share = start / (start + stop): where a process "
+               f"with these rates ends, whatever it starts from; a model that (almost) never starts again from "
+               f"standing ends standing, however well it walks. Still seeds: one segment (teacher forced) from each of "
+               f"{d['seeds']} still moments of the test data (the 14 frames before slower than {MOVING_SPEED} m/s on average, "
+               f"the seed slower than 0.05 m/s; {d['found']} found, a seeded random pick), the sequence's own betas: the share "
+               f"of segments that start moving and their mean speeds, model vs what the data did next at the same "
+               f"moments. A model median above the data's with a far lower 90th percentile hedges: it drifts at the "
+               f"mean of 'stay' and 'start' instead of choosing one (it ignores its noise there).")
+    return Table("transitions", "Standing and moving: how often rollouts start and stop, against the data", cols,
+                 body, fm, caption, _not_paper(data))
+
+
+def _not_paper(data: str) -> list[str]:
+    """The NOT-a-reproduction note of a table, unless its data are AMASS."""
+    return [NOT_PAPER] if "amass" not in data.lower() or "not amass" in data.lower() else []
 
 
 def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig, training_max_deg: np.ndarray) -> Table:

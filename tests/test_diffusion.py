@@ -249,6 +249,32 @@ def test_fixed_x0_model_reproduces_q_marginals_and_converges(sched, K):
         assert t_last == 0 and err < 0.05
 
 
+class TwoPointPosterior(nn.Module):
+    """The exact denoiser E[x0 | x_t] of x0 in {low (p = 1 - minor), high (p = minor)}."""
+
+    def __init__(self, sched, low: float, high: float, minor: float):
+        super().__init__()
+        self.abar, self.points = sched.alphas_cumprod, torch.tensor([low, high], dtype=torch.float64)
+        self.log_p = torch.tensor([1 - minor, minor], dtype=torch.float64).log()
+        self.horizon, self.dim_state = 1, 1
+
+    def forward(self, x, t, seed):
+        a = self.abar[t].to(x)[:, None, None, None]  # (B, 1, 1, 1)
+        logits = -(x[..., None] - a.sqrt() * self.points) ** 2 / (2 * (1 - a)) + self.log_p
+        return (logits.softmax(-1) * self.points).sum(-1)
+
+
+def test_the_chain_keeps_a_minor_mode_that_an_exact_denoiser_holds(sched):
+    """A model that (almost) never leaves its main mode (the fidelity study's restarts) is not the
+    sampler's doing: with the exact posterior mean of a 85 / 15 two-point distribution, the K = 50
+    chain lands on the minor point 15 % of the time and nowhere in between."""
+    model = TwoPointPosterior(sched, -0.5, 2.5, 0.15)
+    out = DDPMSampler(sched).sample(model, torch.zeros(20000, 1, dtype=torch.float64), T,
+                                    generator=torch.Generator().manual_seed(0)).flatten()
+    assert (out > 1.0).double().mean().item() == pytest.approx(0.15, abs=0.015)
+    assert ((out - 1.0).abs() < 1.0).double().mean().item() < 0.01
+
+
 def test_sample_shape_and_errors(sched):
     sampler = DDPMSampler(sched)
     model = TinyModel().eval()

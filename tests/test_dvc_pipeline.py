@@ -84,6 +84,10 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
     assert all(r["num_sequences"] > 0 for r in fid["rows"]) and "not found" in fid["real_seeds_note"]
+    assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
+    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "training recipe"}
+    assert fid["transitions_data"]["standing"] + fid["transitions_data"]["moving"] > 0
+    assert (repo / "reports/studies/fidelity/transitions.md").is_file()
     for demo in ("impulse", "goal"):  # the README's `primal generate` demos: 8 s, read back by our reader
         motion = load_motion(repo / f"reports/generate/{demo}.npz", MannequinBody())
         assert motion.transl.shape == (240, 3) and np.isfinite(motion.transl).all()

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from primal.eval.fidelity import (fidelity_stats, joint_angles_deg, meets_targets, pace_outcomes, skating_breakdown,
-                                  summarize_fidelity, unseen_joints, window_key)
+from primal.eval.fidelity import (fidelity_stats, joint_angles_deg, meets_targets, pace_outcomes, segment_transitions,
+                                  skating_breakdown, still_seed_frames, summarize_fidelity, unseen_joints, window_key)
 from primal.rollout.postprocess import inertialize
 
 
@@ -107,3 +107,31 @@ def test_skating_breakdown_locates_a_slide_by_speed_band_and_segment_position():
     pos = {r["position"]: r for r in out["position"]}
     assert [p for p, r in pos.items() if r["rate"]] == [1, 2, 3, 4, 5, 6, 7]  # the steps into frames 15..21
     assert "position" not in skating_breakdown(j)
+
+
+def stand_then_walk(windows: list[bool], speed: float = 1.0) -> np.ndarray:
+    """(1, 14 w + 1, 22, 3): per 14-frame window, standing (False) or walking at ``speed`` (True)."""
+    v = np.repeat([speed if w else 0.0 for w in windows], 14) / 30.0
+    j = walk(len(v) + 1, 0.0)
+    j[..., 2] += np.concatenate([[0.0], np.cumsum(v)])[None, :, None]
+    return j
+
+
+def test_segment_transitions_count_starts_and_stops_per_window():
+    # stand stand walk walk walk stand: 2 standing windows followed (1 start), 3 walking (1 stop)
+    out = segment_transitions(stand_then_walk([False, False, True, True, True, False]))
+    assert (out["standing"], out["moving"]) == (2, 3)
+    assert out["start"] == pytest.approx(0.5) and out["stop"] == pytest.approx(1 / 3)
+    assert out["moving_share"] == pytest.approx(0.5 / (0.5 + 1 / 3))
+    # sequences of different lengths pool their windows; a model that never restarts ends standing
+    never = segment_transitions([stand_then_walk([True, False, False, False])[0], stand_then_walk([False] * 3)[0]])
+    assert never["start"] == 0.0 and never["stop"] == 1.0 and never["moving_share"] == 0.0
+    assert segment_transitions(stand_then_walk([True, True]))["start"] is None  # nothing stood: no estimate
+
+
+def test_still_seed_frames_are_still_moments_with_what_the_data_did_next():
+    v = np.r_[np.zeros(40), np.full(40, 1.2)]      # stands 40 frames, then walks
+    found = still_seed_frames([v], stride=1)
+    assert [f for _, f, _ in found] == list(range(15, 41))   # 14 still frames before, still at the seed
+    assert found[0][2] == 0.0 and found[-1][2] == pytest.approx(1.2)  # the last ones start walking
+    assert still_seed_frames([np.full(80, 1.2)]) == []

@@ -15,7 +15,7 @@ import pytest
 from adapt_fakes import action_metrics, target_metrics
 from primal.eval.metrics import MetricConfig
 from primal.report.tables import (GT_LABEL, NOT_PAPER, PAPER_NUMBERS, build_table, deviations_text, gt_label,
-                                  render_tables, setting_deviations)
+                                  Table, render_tables, setting_deviations)
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = "embedded synthetic (not AMASS)"
@@ -179,3 +179,10 @@ def test_setting_deviations_list_every_difference_once():
     text = deviations_text({"incontext_15f": dev[:2], "dip": dev})
     assert text.startswith("departures from the paper's training setting: training steps 1500")
     assert "DiP-style: history frames 10 (paper 20)" in text and text.count("training steps") == 1
+
+
+def test_a_pipe_in_a_header_or_cell_does_not_split_the_markdown_column():
+    md = Table("t", "T", ["P(a | b)", "x"], [["1 | 2", 0.5]], ["", ".1f"], "caption", []).to_markdown()
+    header, rule, row = md.splitlines()[2:5]
+    assert header == "| P(a \\| b) | x |" and row == "| 1 \\| 2 | 0.5 |"
+    assert header.replace("\\|", "").count("|") == rule.count("|") == row.replace("\\|", "").count("|") == 3

@@ -145,6 +145,7 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
                bvh/xia_neutral_01_000.bvh, bvh/xia_neutral_16_000.bvh, bvh/xia_angry_13_000.bvh]
   seed_frame: 10             # first of the two seed frames (30 fps)
   seed_sweep: 8              # and continuations from this many seed frames spread over each clip
+  still_seeds: 192           # restarts: one segment from this many still moments of the test data (pipeline and recipe rows)
   out_dir: reports/studies/fidelity
 
 tables:

@@ -268,6 +268,7 @@ eval:
     - bvh/xia_angry_13_000.bvh
     seed_frame: 10
     seed_sweep: 8
+    still_seeds: 192
     out_dir: reports/studies/fidelity
   tables:
     eval_dir: reports/eval

@@ -14,6 +14,9 @@ Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
   (the summary adds ``peak_speed_max``, the worst sequence's);
 - ASR and ANCR of :mod:`primal.eval.metrics`.
 
+:func:`segment_transitions` says how often a motion starts moving again from standing and stops
+from moving, window by window (a rollout that never restarts ends standing, however well it walks).
+
 :func:`fidelity_stats` computes them; :func:`summarize_fidelity` gives their means and, against a
 reference (the data's own rows), the ratios the study's targets are stated in.
 """
@@ -42,7 +45,7 @@ def _accel(p: torch.Tensor, fps: float, keep: torch.Tensor) -> torch.Tensor:
     return (p[:, 2:] - 2 * p[:, 1:-1] + p[:, :-2]).norm(dim=-1)[:, keep].mean(1) * fps ** 2
 
 
-def _pelvis_speed(j: torch.Tensor, cfg: MetricConfig) -> torch.Tensor:
+def pelvis_speed(j: torch.Tensor, cfg: MetricConfig) -> torch.Tensor:
     """(B, T, J, 3) -> (B, T-1) horizontal pelvis speed (m/s) from each frame to the next."""
     hor = list(cfg.horizontal_axes)
     pel = j[:, :, cfg.pelvis_joint]
@@ -67,7 +70,7 @@ def fidelity_stats(joints, cfg: MetricConfig | None = None,
             step_ok[k - 1] = False
     acc_ok = step_ok[1:] & step_ok[:-1]
     pel = j[:, :, cfg.pelvis_joint]
-    speed = _pelvis_speed(j, cfg)  # (B, T-1)
+    speed = pelvis_speed(j, cfg)  # (B, T-1)
     out: dict[str, np.ndarray] = {}
     for w in windows:
         a, b = (int(round(s * cfg.fps)) for s in w)
@@ -109,12 +112,62 @@ def skating_breakdown(joints, cfg: MetricConfig | None = None, frames_per_segmen
     cfg = cfg or MetricConfig()
     j = torch.as_tensor(np.asarray(joints), dtype=torch.float64)
     skate = asr(j, cfg).frames.numpy()  # (B, T-1): frame t + 1 skates
-    speed = _pelvis_speed(j, cfg).numpy()
+    speed = pelvis_speed(j, cfg).numpy()
     out = {"speed": [{"low": lo, "high": hi, **_rates(skate, (speed >= lo) & (speed < hi))}
                      for lo, hi in zip(bands[:-1], bands[1:])]}
     if frames_per_segment:
         pos = np.broadcast_to(np.arange(1, skate.shape[1] + 1) % frames_per_segment, skate.shape)
         out["position"] = [{"position": p, **_rates(skate, pos == p)} for p in range(frames_per_segment)]
+    return out
+
+
+MOVING_SPEED = 0.15  # m/s: a window whose mean pelvis speed is below this stands (:func:`segment_transitions`)
+STILL_SPEED = 0.05   # m/s: a seed this slow at its own frame is still (:func:`still_seed_frames`)
+
+
+def _window_speeds(speed: np.ndarray, frames: int) -> np.ndarray:
+    """(..., T) frame speeds -> (..., T // frames) mean speed of each consecutive window."""
+    k = speed.shape[-1] // frames
+    return speed[..., : k * frames].reshape(*speed.shape[:-1], k, frames).mean(-1)
+
+
+def segment_transitions(joints, cfg: MetricConfig | None = None, frames_per_segment: int = 14,
+                        threshold: float = MOVING_SPEED) -> dict[str, float | int | None]:
+    """How a motion switches between standing and moving, window by window (consecutive windows of
+    ``frames_per_segment`` frames, standing when their mean pelvis speed is below ``threshold``).
+
+    ``joints``: (B, T, J, 3) or a list of (T_i, J, 3). Returns ``start`` = P(the next window moves |
+    this one stands), ``stop`` = P(the next stands | this one moves), the counts ``standing`` and
+    ``moving`` they are estimated from, and ``moving_share`` = start / (start + stop): the share of
+    time spent moving in the long run by a process that switches at these rates. A model that
+    (almost) never starts from standing ends standing, however well it walks."""
+    cfg = cfg or MetricConfig()
+    seqs = joints if isinstance(joints, (list, tuple)) else np.asarray(joints)
+    still, starts, moving, stops = 0, 0, 0, 0
+    for j in seqs:
+        j = torch.from_numpy(np.asarray(j, np.float64).copy())[None]
+        w = _window_speeds(pelvis_speed(j, cfg)[0].numpy(), frames_per_segment) < threshold
+        a, b = w[:-1], w[1:]
+        still, starts = still + int(a.sum()), starts + int((a & ~b).sum())
+        moving, stops = moving + int((~a).sum()), stops + int((~a & b).sum())
+    start = starts / still if still else None
+    stop = stops / moving if moving else None
+    share = start / (start + stop) if start is not None and stop is not None and start + stop > 0 else None
+    return {"start": start, "stop": stop, "standing": still, "moving": moving, "moving_share": share}
+
+
+def still_seed_frames(speeds: Sequence[np.ndarray], frames: int = 14, threshold: float = MOVING_SPEED,
+                      still: float = STILL_SPEED, stride: int = 5) -> list[tuple[int, int, float]]:
+    """Moments where the data stands still: (sequence, frame f, the data's mean speed over the
+    segment of ``frames`` frames that f starts, f .. f + frames - 1) for every ``stride``-th frame f
+    whose ``frames`` preceding frame steps average below ``threshold`` and whose step into it is
+    slower than ``still``. ``speeds``: per sequence (T_i - 1,) pelvis speeds, speed[t] from frame t
+    to t + 1."""
+    out = []
+    for i, v in enumerate(speeds):
+        for f in range(frames + 1, len(v) - frames, stride):
+            if v[f - frames:f].mean() < threshold and v[f - 1] < still:
+                out.append((i, f, float(v[f:f + frames - 1].mean())))
     return out
 
 

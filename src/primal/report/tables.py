@@ -131,7 +131,7 @@ class Table:
         out += [f"> **{n}**" if n == NOT_PAPER else f"> {n}" for n in self.notes]
         if self.notes:
             out.append("")
-        out.append("| " + " | ".join(self.columns) + " |")
+        out.append("| " + " | ".join(c.replace("|", "\\|") for c in self.columns) + " |")
         out.append("|" + "|".join("---" if j == 0 else "---:" for j in range(len(self.columns))) + "|")
         out += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in self.text_rows()]
         out += ["", f"*{self.caption}*", ""]
