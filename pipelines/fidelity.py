@@ -383,8 +383,8 @@ def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig, traini
                f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames. "
                f"Sweep: the same from {f.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped (6-8 s below 0.2 m/s), kept the clip's pace (0.5x-1.5x its speed) or ran away "
-               f"(above 2x): where these are not 'at pace', the model falls into the modes of its (synthetic) training "
-               f"data, standing or running, from poses it never saw. Joints beyond the training range: those whose "
+               f"(above 2x). Why so many end standing: transitions.md (once it stands, the model hardly ever starts "
+               f"again). Joints beyond the training range: those whose "
                f"local rotation exceeds the largest the training data has for that joint in over half the clip's "
                f"frames{range_note}. "
                + (note or "Clip speed: its mean pelvis speed over the whole clip."))
