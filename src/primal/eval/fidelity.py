@@ -14,11 +14,11 @@ Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
   (the summary adds ``peak_speed_max``, the worst sequence's);
 - ASR and ANCR of :mod:`primal.eval.metrics`.
 
-:func:`segment_transitions` says how often a motion starts moving again from standing and stops
-from moving, window by window (a rollout that never restarts ends standing, however well it walks).
-
 :func:`fidelity_stats` computes them; :func:`summarize_fidelity` gives their means and, against a
 reference (the data's own rows), the ratios the study's targets are stated in.
+
+:func:`segment_transitions` says how often a motion starts moving again from standing and stops
+from moving, window by window (a rollout that never restarts ends standing, however well it walks).
 """
 from __future__ import annotations
 
