@@ -94,11 +94,15 @@ def _teacher_forced(gen, states, betas, num_frames: int, generator) -> torch.Ten
     return torch.cat(out, 1)
 
 
-def _rollout(spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple, float, int]:
+def _generator(spec: dict):
+    """The rollout of one study row: its checkpoint, K, spacing, weights and overrides."""
+    return load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
+                          spacing=spec["spacing"], **spec["overrides"])
+
+
+def _rollout(gen, spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple, float, int]:
     """World joints (B, T, 22, 3) of one study row, the frames where the motion restarts, the
     spread of one segment over noise draws (:func:`_spread`) and the frames per segment."""
-    gen = load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
-                         spacing=spec["spacing"], **spec["overrides"])
     spread = _spread(gen, states, betas, seed)
     g = torch.Generator().manual_seed(seed)
     per = gen.frames_per_segment
@@ -140,14 +144,12 @@ def _speed_summary(after: np.ndarray) -> dict:
             "median": float(np.median(after)), "p90": float(np.quantile(after, 0.9))}
 
 
-def _restarts(spec: dict, test: MotionStore, still: dict, num_betas: int, cfg: MetricConfig, seed: int) -> dict:
+def _restarts(gen, test: MotionStore, still: dict, num_betas: int, cfg: MetricConfig, seed: int) -> dict:
     """One segment of the row's model from each still moment of the data (its own betas): does it
     start moving as often as the data does at the same moments?"""
     idx = still["frame"]
     if not idx.size:
         return _speed_summary(np.zeros(0))
-    gen = load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
-                         spacing=spec["spacing"], **spec["overrides"])
     h = gen.required_frames
     frames = idx[:, None] + np.arange(1 - h, 1)[None]  # (S, h): the seed frame last
     tr = torch.from_numpy(np.asarray(test.transl)[frames]).float()
@@ -234,14 +236,15 @@ def main(cfg: DictConfig) -> None:
                 rows.append({**_public(spec), "missing": f"{_relative(spec['checkpoint'])} not found"})
                 print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
                 continue
-            joints, breaks, spread, per = _rollout(spec, states, betas, int(f.num_frames), int(e.seed),
+            gen = _generator(spec)
+            joints, breaks, spread, per = _rollout(gen, spec, states, betas, int(f.num_frames), int(e.seed),
                                                    int(e.batch_size))
             s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
             ok = meets_targets(s, ref)
             rows.append({**_public(spec), **s, "targets": ok,
                          "transitions": segment_transitions(joints, metric_cfg, per)})
             if spec["group"] in ("pipeline", "training recipe"):
-                rows[-1]["restarts"] = _restarts(spec, test, still, int(f.num_betas), metric_cfg, int(e.seed))
+                rows[-1]["restarts"] = _restarts(gen, test, still, int(f.num_betas), metric_cfg, int(e.seed))
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
             if spec["group"] == "pipeline":
                 skating["model"] = skating_breakdown(joints, metric_cfg, per)
