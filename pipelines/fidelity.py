@@ -39,7 +39,7 @@ from primal.data.errors import MotionFileError  # noqa: E402
 from primal.data.initial_states import initial_state_from_motion  # noqa: E402
 from primal.data.loading import load_motion  # noqa: E402
 from primal.data.store import MotionStore  # noqa: E402
-from primal.eval.fidelity import (MOVING_SPEED, WINDOWS_S, fidelity_stats, joint_angles_deg,  # noqa: E402
+from primal.eval.fidelity import (MOVING_SPEED, STILL_SPEED, WINDOWS_S, fidelity_stats, joint_angles_deg,  # noqa: E402
                                   meets_targets, pace_outcomes, pelvis_speed, segment_transitions, skating_breakdown,
                                   still_seed_frames, summarize_fidelity, unseen_joints, window_key)
 from primal.eval.metrics import MetricConfig  # noqa: E402
@@ -126,14 +126,14 @@ def _spread(gen, states, betas, seed: int, draws: int = 8) -> float:
 
 def _still_seeds(test: MotionStore, joints: list, cfg: MetricConfig, count: int, seed: int) -> dict:
     """Up to ``count`` still moments of the test data (:func:`still_seed_frames`, a seeded random
-    pick): their store frame indices, sequences and the data's own speed over the next segment."""
+    pick): their store frame indices, sequences and a summary of what the data did next."""
     speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
     found = still_seed_frames(speeds)
     pick = np.random.default_rng(seed).permutation(len(found))[:count]
     seq = np.array([found[k][0] for k in pick], int)
     frame = np.asarray(test.offsets)[seq] + np.array([found[k][1] for k in pick], int)
     after = np.array([found[k][2] for k in pick])
-    return {"frame": frame, "sequence": seq, "after": after, "summary": _speed_summary(after) | {"found": len(found)}}
+    return {"frame": frame, "sequence": seq, "summary": _speed_summary(after) | {"found": len(found)}}
 
 
 def _speed_summary(after: np.ndarray) -> dict:
@@ -228,7 +228,7 @@ def main(cfg: DictConfig) -> None:
     rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
     skating = {"data": skating_breakdown(data_joints, metric_cfg)}
     test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
-    transitions = {"data": segment_transitions(test_joints, metric_cfg)}
+    data_transitions = segment_transitions(test_joints, metric_cfg)
     still = _still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), int(e.seed))
     with tracked(cfg, "fidelity") as run:
         for spec in settings(f, ROOT / e.model_dir):
@@ -257,11 +257,11 @@ def main(cfg: DictConfig) -> None:
         data = data_label(ROOT / e.data_report)
         report = finite_or_none({"profile": cfg.profile_name, "data": data, "reference": ref, "rows": rows,
                                  "real_seeds": seeds, "real_seeds_note": seed_note, "skating": skating,
-                                 "transitions_data": transitions["data"], "still_seeds": still["summary"],
+                                 "transitions_data": data_transitions, "still_seeds": still["summary"],
                                  "states": len(states), "num_frames": int(f.num_frames), "seed": int(e.seed)})
         tables = [study_table(rows, ref, cfg.profile_name, data, len(states), int(f.num_frames)),
                   seeds_table(seeds, seed_note, cfg.profile_name, f, training_max),
-                  transitions_table(rows, transitions["data"], still["summary"], cfg.profile_name, data)]
+                  transitions_table(rows, data_transitions, still["summary"], cfg.profile_name, data)]
         if "model" in skating:
             tables.append(skating_table(skating, f.model, cfg.profile_name, data, len(states)))
         out_dir = ROOT / f.out_dir
@@ -357,7 +357,7 @@ def transitions_table(rows: list[dict], data_rates: dict, data_still: dict, prof
                f"with these rates ends, whatever it starts from; a model that (almost) never starts again from "
                f"standing ends standing, however well it walks. Still seeds: one segment (teacher forced) from each of "
                f"{d['seeds']} still moments of the test data (the 14 frames before slower than {MOVING_SPEED} m/s on average, "
-               f"the seed slower than 0.05 m/s; {d['found']} found, a seeded random pick), the sequence's own betas: the share "
+               f"the seed slower than {STILL_SPEED} m/s; {d['found']} found, a seeded random pick), the sequence's own betas: the share "
                f"of segments that start moving and their mean speeds, model vs what the data did next at the same "
                f"moments. A model median above the data's with a far lower 90th percentile hedges: it drifts at the "
                f"mean of 'stay' and 'start' instead of choosing one (it ignores its noise there).")

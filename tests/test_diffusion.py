@@ -266,8 +266,8 @@ class TwoPointPosterior(nn.Module):
 
 def test_the_chain_keeps_a_minor_mode_that_an_exact_denoiser_holds(sched):
     """A model that (almost) never leaves its main mode (the fidelity study's restarts) is not the
-    sampler's doing: with the exact posterior mean of a 85 / 15 two-point distribution, the K = 50
-    chain lands on the minor point 15 % of the time and nowhere in between."""
+    sampler's doing: with the exact posterior mean of an 85 / 15 two-point distribution, the K = 50
+    chain lands on the minor point about 15 % of the time and nowhere in between."""
     model = TwoPointPosterior(sched, -0.5, 2.5, 0.15)
     out = DDPMSampler(sched).sample(model, torch.zeros(20000, 1, dtype=torch.float64), T,
                                     generator=torch.Generator().manual_seed(0)).flatten()

@@ -103,6 +103,11 @@ def ordered(m: Mapping[str, Any], key: str = "models") -> dict[str, Any]:
 # a table
 # ----------------------------------------------------------------------------------------------
 
+def _md_row(cells) -> str:
+    """One markdown table row; a '|' inside a cell is escaped so it does not split the column."""
+    return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+
 @dataclass
 class Table:
     """Columns, rows of cells (str / float / int / None) with per-column number formats, a caption."""
@@ -131,9 +136,9 @@ class Table:
         out += [f"> **{n}**" if n == NOT_PAPER else f"> {n}" for n in self.notes]
         if self.notes:
             out.append("")
-        out.append("| " + " | ".join(c.replace("|", "\\|") for c in self.columns) + " |")
+        out.append(_md_row(self.columns))
         out.append("|" + "|".join("---" if j == 0 else "---:" for j in range(len(self.columns))) + "|")
-        out += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in self.text_rows()]
+        out += [_md_row(r) for r in self.text_rows()]
         out += ["", f"*{self.caption}*", ""]
         return "\n".join(out)
 
