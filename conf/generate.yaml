@@ -23,6 +23,8 @@ num_frames: 240              # frames to generate at 30 fps (8 s); each segment 
 num_samples: 1               # sequences generated in one batch from the same initial state (out_000.npz, ...)
 num_steps: 50                # denoising steps K per segment (paper: 50; 10 is ~5x faster)
 spacing: trailing            # timestep spacing of a K-step chain: trailing | linspace | leading (release bug)
+temperature: 1.0             # x the sampler's noise on steps t >= temperature_from_t (1: DDPM; a diagnostic: 2 from
+temperature_from_t: 0        # t = 25 lets the cpu model start walking again from standing, at a cost in jitter)
 
 init:
   file: null                 # a motion file (AMASS SMPL-X N / SMPL-H npz, .smpl); null: the prepared test split

@@ -10,7 +10,8 @@ seed 0), InContext rolls out
   released, vs the profile's recipe (``train.normalize``: standardised states; docs/state.md);
 - training budget: the checkpoints saved during the model's own pretraining (``steps/``, from
   ``train.keep_steps``), EMA vs raw weights;
-- sampler: K and the timestep spacing;
+- sampler: K, the timestep spacing and the temperature (``eval.fidelity.temperatures``: x the noise
+  of the early steps, where a segment's branch is chosen; does the start mode come back?);
 - post-processing: reprojection, snapping, inertialization (and its velocity term) switched off;
 - seed velocity: the next seed's velocity from the predicted channel vs from FK differences;
 - exposure: every segment seeded from the real data (teacher forcing) instead of from the model.
@@ -54,12 +55,14 @@ from primal.rollout.factory import load_generator  # noqa: E402
 
 
 def settings(f: DictConfig, model_dir: Path) -> list[dict]:
-    """The study's rows: {group, setting, checkpoint, num_steps, spacing, ema, overrides, teacher}."""
+    """The study's rows: {group, setting, checkpoint, num_steps, spacing, ema, sampler, overrides, teacher}
+    (sampler: the temperature keys of :func:`load_generator`; overrides: :class:`RolloutConfig` fields)."""
     main = model_dir / f.model / "model.ckpt"
     k = int(f.num_steps)
     row = lambda group, name, **kw: {"group": group, "setting": name, "checkpoint": kw.pop("checkpoint", main),  # noqa: E731
                                      "num_steps": kw.pop("num_steps", k), "spacing": kw.pop("spacing", "trailing"),
-                                     "ema": kw.pop("ema", True), "teacher": kw.pop("teacher", False), "overrides": kw}
+                                     "ema": kw.pop("ema", True), "teacher": kw.pop("teacher", False),
+                                     "sampler": kw.pop("sampler", {}), "overrides": kw}
     rows = [row("pipeline", f"{f.model} as evaluated (K={k})")]
     for name in f.compare_models:
         rows.append(row("training recipe", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
@@ -71,6 +74,10 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     rows += [row("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
     rows.append(row("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
                     spacing="linspace"))
+    for hot in f.temperatures:
+        hot = {k: hot[k] for k in ("temperature", "temperature_from_t")}
+        rows.append(row("sampler", f"noise x{hot['temperature']:g} on steps t >= {hot['temperature_from_t']} (temperature)",
+                        sampler=hot))
     rows += [row("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
     rows.append(row("post-processing", "inertialization with its velocity term", inertial_velocity=True))
     rows.append(row("seed velocity", "next seed's velocity from FK differences", seed_velocity="fk"))
@@ -95,9 +102,9 @@ def _teacher_forced(gen, states, betas, num_frames: int, generator) -> torch.Ten
 
 
 def _generator(spec: dict):
-    """The rollout of one study row: its checkpoint, K, spacing, weights and overrides."""
+    """The rollout of one study row: its checkpoint, K, spacing, weights, temperature and overrides."""
     return load_generator(str(spec["checkpoint"]), "cpu", num_steps=spec["num_steps"], ema=spec["ema"],
-                          spacing=spec["spacing"], **spec["overrides"])
+                          spacing=spec["spacing"], **spec["sampler"], **spec["overrides"])
 
 
 def _rollout(gen, spec: dict, states, betas, num_frames: int, seed: int, batch: int) -> tuple[torch.Tensor, range | tuple, float, int]:
@@ -161,21 +168,21 @@ def _restarts(gen, test: MotionStore, still: dict, num_betas: int, cfg: MetricCo
     return _speed_summary(pelvis_speed(joints.double(), cfg).mean(1).numpy())
 
 
-def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, seed: int,
+def real_seed_rows(f: DictConfig, body, gen, setting: str, cfg: MetricConfig, seed: int,
                    training_max_deg: np.ndarray) -> tuple[list[dict], str]:
-    """Continuations of real clips: the clip's own speed vs the continuation's (0-2 s, 6-8 s), and
-    the clip's joints that rotate beyond anything in the training data (``training_max_deg``)."""
+    """Continuations of real clips by one study row's rollout ``gen`` (named ``setting``): the clip's
+    own speed vs the continuation's (0-2 s, 6-8 s), and the clip's joints that rotate beyond
+    anything in the training data (``training_max_deg``)."""
     root = (ROOT / f.seed_dir).resolve()
     if not root.is_dir():
         return [], f"real seeds skipped: {f.seed_dir} not found"
-    gen = load_generator(str(checkpoint), "cpu", num_steps=int(f.num_steps))
     rows = []
     for name in f.seed_files:
         path = root / name
         try:
             m = load_motion(path, body, fps=FPS)
         except (MotionFileError, FileNotFoundError) as err:
-            rows.append({"clip": name, "error": str(err)})
+            rows.append({"clip": name, "setting": setting, "error": str(err)})
             continue
         t = lambda a: torch.from_numpy(np.asarray(a, np.float32))  # noqa: E731
         betas = torch.zeros(1, int(f.num_betas))
@@ -190,7 +197,7 @@ def real_seed_rows(f: DictConfig, body, checkpoint: Path, cfg: MetricConfig, see
         st = summarize_fidelity(fidelity_stats(joints, cfg))
         sweep = _seed_frame_sweep(gen, m, body, betas, f, cfg, seed)
         pose = np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
-        rows.append({"clip": name, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
+        rows.append({"clip": name, "setting": setting, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
                      "unseen_joints": unseen_joints(pose, training_max_deg),
                      "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
                      and st[window_key(WINDOWS_S[-1])] >= 0.5 * clip_speed,
@@ -230,6 +237,8 @@ def main(cfg: DictConfig) -> None:
     test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
     data_transitions = segment_transitions(test_joints, metric_cfg)
     still = _still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), int(e.seed))
+    training_max = joint_angles_deg(MotionStore(ROOT / e.store_dir / "train").pose).max(0)
+    seeds, seed_note = [], ""
     with tracked(cfg, "fidelity") as run:
         for spec in settings(f, ROOT / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
@@ -243,17 +252,18 @@ def main(cfg: DictConfig) -> None:
             ok = meets_targets(s, ref)
             rows.append({**_public(spec), **s, "targets": ok,
                          "transitions": segment_transitions(joints, metric_cfg, per)})
-            if spec["group"] in ("pipeline", "training recipe"):
+            if spec["group"] in ("pipeline", "training recipe") or spec["sampler"]:
                 rows[-1]["restarts"] = _restarts(gen, test, still, int(f.num_betas), metric_cfg, int(e.seed))
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
+            if spec["group"] == "pipeline" or spec["sampler"]:  # real seeds: the model as evaluated, and hot
+                found, seed_note = real_seed_rows(f, body_from_cfg(cfg), gen, spec["setting"], metric_cfg,
+                                                  int(e.seed), training_max)
+                seeds += found
             if spec["group"] == "pipeline":
                 skating["model"] = skating_breakdown(joints, metric_cfg, per)
             print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {_fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
                   f"(x{_fmt(s['speed_ratio'], '.2f')}), jitter feet x{_fmt(s['jitter_ratio_feet'], '.2f')}, "
                   f"ASR {_fmt(s['asr'], '.3f')}", flush=True)
-        training_max = joint_angles_deg(MotionStore(ROOT / e.store_dir / "train").pose).max(0)
-        seeds, seed_note = real_seed_rows(f, body_from_cfg(cfg), ROOT / e.model_dir / f.model / "model.ckpt",
-                                          metric_cfg, int(e.seed), training_max)
         data = data_label(ROOT / e.data_report)
         report = finite_or_none({"profile": cfg.profile_name, "data": data, "reference": ref, "rows": rows,
                                  "real_seeds": seeds, "real_seeds_note": seed_note, "skating": skating,
@@ -284,7 +294,7 @@ def main(cfg: DictConfig) -> None:
 def _public(spec: dict) -> dict:
     return {"group": spec["group"], "setting": spec["setting"], "checkpoint": _relative(spec["checkpoint"]),
             "num_steps": spec["num_steps"], "spacing": spec["spacing"], "ema": spec["ema"],
-            "overrides": dict(spec["overrides"]), "teacher_forcing": spec["teacher"]}
+            "sampler": dict(spec["sampler"]), "overrides": dict(spec["overrides"]), "teacher_forcing": spec["teacher"]}
 
 
 def study_table(rows: list[dict], ref: dict, profile: str, data: str, n: int, frames: int) -> Table:
@@ -374,16 +384,17 @@ def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig, traini
     a, b = (window_key(w) for w in WINDOWS_S)
     narrow = [f"{JOINT_NAMES[j + 1]} {m:.0f}°" for j, m in enumerate(training_max_deg) if m < 10]
     range_note = f" (the training data rotates these joints by at most: {', '.join(narrow)})" if narrow else ""
-    cols = ["Clip", "Clip speed (m/s)", "Speed 0-2 s", "Speed 6-8 s", "Jitter pelvis (m/s²)", "Jitter feet (m/s²)",
+    cols = ["Clip", "Setting", "Clip speed (m/s)", "Speed 0-2 s", "Speed 6-8 s", "Jitter pelvis (m/s²)", "Jitter feet (m/s²)",
             "Turn rate (deg/s)", "ASR", "Keeps moving (6-8 s >= half the clip's)",
             "Seed frames swept", "Stopped", "At the clip's pace", "Runs away", "Joints beyond the training range"]
-    fm = ["", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", "", "", ".2f", ".2f", ".2f", ""]
-    body = [[r["clip"], *[None] * 7, r["error"], None, None, None, None, None] if "error" in r else
-            [r["clip"], r["clip_speed"], r[a], r[b], r["jitter_pelvis"], r["jitter_feet"], r["turn_rate"], r["asr"],
+    fm = ["", "", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", "", "", ".2f", ".2f", ".2f", ""]
+    body = [[r["clip"], r["setting"], *[None] * 7, r["error"], None, None, None, None, None] if "error" in r else
+            [r["clip"], r["setting"], r["clip_speed"], r[a], r[b], r["jitter_pelvis"], r["jitter_feet"], r["turn_rate"], r["asr"],
              "yes" if r["keeps_moving"] else "no", len(r["sweep_frames"]), r["sweep_stopped"], r["sweep_at_pace"],
              r["sweep_runs_away"], ", ".join(r["unseen_joints"]) or "none"] for r in rows]
     caption = (f"Profile: {profile}; model {f.model}, K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
-               f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames. "
+               f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames; "
+               f"setting: the model as evaluated and under each temperature row of fidelity.md. "
                f"Sweep: the same from {f.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped (6-8 s below 0.2 m/s), kept the clip's pace (0.5x-1.5x its speed) or ran away "
                f"(above 2x). Why so many end standing: transitions.md (once it stands, the model hardly ever starts "

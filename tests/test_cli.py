@@ -159,6 +159,20 @@ def test_generate_from_test_split_round_trips(trained, body):
     assert motion["ancr"] == pytest.approx(float(ancr(out.joints, cfg).values[0]), abs=1e-12)
 
 
+def test_temperature_changes_the_motion_is_recorded_and_a_bad_one_is_one_line(trained, capsys):
+    tmp, ckpt = trained
+    plain, _ = run_generate(tmp, ckpt, "cold")
+    hot, _ = run_generate(tmp, ckpt, "hot", "temperature=2.0", "temperature_from_t=0")
+    settings = read_meta(hot.paths[0])["settings"]
+    assert settings["temperature"] == 2.0 and settings["temperature_from_t"] == 0
+    assert read_meta(plain.paths[0])["settings"]["temperature"] == 1.0
+    assert not torch.allclose(plain.joints[0, 2:], hot.joints[0, 2:], atol=1e-3)
+    assert cli.main(["generate", f"checkpoint={ckpt}", f"init.split={tmp}/store/test", "temperature=0",
+                     "progress=false"]) == 2
+    err = capsys.readouterr().err
+    assert str(ckpt) in err and "temperature must be a positive number" in err and err.count("\n") == 1
+
+
 @pytest.mark.slow
 def test_generate_from_a_motion_file_with_controls(trained, body):
     tmp, ckpt = trained

@@ -250,17 +250,19 @@ def test_fixed_x0_model_reproduces_q_marginals_and_converges(sched, K):
 
 
 class TwoPointPosterior(nn.Module):
-    """The exact denoiser E[x0 | x_t] of x0 in {low (p = 1 - minor), high (p = minor)}."""
+    """The exact denoiser E[x0 | x_t] of x0 in {low (p = 1 - minor), high (p = minor)}; with
+    ``sharpness`` < 1 a hedging one, that weighs the evidence in x_t too little."""
 
-    def __init__(self, sched, low: float, high: float, minor: float):
+    def __init__(self, sched, low: float, high: float, minor: float, sharpness: float = 1.0):
         super().__init__()
         self.abar, self.points = sched.alphas_cumprod, torch.tensor([low, high], dtype=torch.float64)
         self.log_p = torch.tensor([1 - minor, minor], dtype=torch.float64).log()
+        self.sharpness = sharpness
         self.horizon, self.dim_state = 1, 1
 
     def forward(self, x, t, seed):
         a = self.abar[t].to(x)[:, None, None, None]  # (B, 1, 1, 1)
-        logits = -(x[..., None] - a.sqrt() * self.points) ** 2 / (2 * (1 - a)) + self.log_p
+        logits = -self.sharpness * (x[..., None] - a.sqrt() * self.points) ** 2 / (2 * (1 - a)) + self.log_p
         return (logits.softmax(-1) * self.points).sum(-1)
 
 
@@ -273,6 +275,42 @@ def test_the_chain_keeps_a_minor_mode_that_an_exact_denoiser_holds(sched):
                                     generator=torch.Generator().manual_seed(0)).flatten()
     assert (out > 1.0).double().mean().item() == pytest.approx(0.15, abs=0.015)
     assert ((out - 1.0).abs() < 1.0).double().mean().item() < 0.01
+
+
+def minor_share(sched, model, **sampler_kw) -> float:
+    out = DDPMSampler(sched, **sampler_kw).sample(model, torch.zeros(20000, 1, dtype=torch.float64), T,
+                                                  generator=torch.Generator().manual_seed(0)).flatten()
+    return (out > 1.0).double().mean().item()
+
+
+def test_temperature_brings_back_the_minor_mode_a_hedging_denoiser_drops(sched):
+    """The fidelity study's temperature rows in miniature: a denoiser that weighs x_t too little
+    (sharpness 0.3) lands on the 15 % point under 3 % of the time; twice the noise on the steps
+    t >= 25 brings it back to about 12 %, and overshoots (about 30 %) with the exact denoiser."""
+    hedging, exact = (TwoPointPosterior(sched, -0.5, 2.5, 0.15, s) for s in (0.3, 1.0))
+    hot = {"temperature": 2.0, "temperature_from_t": 25}
+    assert minor_share(sched, hedging) < 0.03
+    assert minor_share(sched, hedging, **hot) == pytest.approx(0.12, abs=0.02)
+    assert minor_share(sched, exact, **hot) == pytest.approx(0.31, abs=0.03)
+
+
+def test_temperature_scales_only_the_noise_of_its_steps(sched):
+    x0_hat, x_t = torch.randn(2, 3, 4, dtype=torch.float64), torch.randn(2, 3, 4, dtype=torch.float64)
+    hot = DDPMSampler(sched, temperature=2.0, temperature_from_t=20)
+    for t, tau in ((30, 2.0), (20, 2.0), (19, 1.0)):
+        plain = DDPMSampler(sched).step(x0_hat, t, t - 1, x_t, torch.Generator().manual_seed(1))
+        out = hot.step(x0_hat, t, t - 1, x_t, torch.Generator().manual_seed(1))
+        torch.testing.assert_close(out.mean, plain.mean, rtol=0, atol=0)
+        assert out.std == plain.std  # the sigma that scales guidance
+        torch.testing.assert_close(out.prev_sample - out.mean, tau * (plain.prev_sample - plain.mean))
+    model = TinyModel().eval()
+    run = lambda s: s.sample(model, torch.randn(2, 6, generator=torch.Generator().manual_seed(2)), 5,  # noqa: E731
+                             generator=torch.Generator().manual_seed(0), shape=(2, 3, 6))
+    assert torch.equal(run(DDPMSampler(sched)), run(DDPMSampler(sched, temperature=1.0, temperature_from_t=7)))
+    for bad in ({"temperature": 0.0}, {"temperature": float("nan")}, {"temperature_from_t": -1},
+                {"temperature_from_t": 2.5}):
+        with pytest.raises(ValueError, match="temperature"):
+            DDPMSampler(sched, **bad)
 
 
 def test_sample_shape_and_errors(sched):

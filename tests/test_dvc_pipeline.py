@@ -85,7 +85,9 @@ def test_dvc_repro_smoke_then_noop(repo):
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
     assert all(r["num_sequences"] > 0 for r in fid["rows"]) and "not found" in fid["real_seeds_note"]
     assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
-    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "training recipe"}
+    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "training recipe", "sampler"}
+    hot = [r["sampler"] for r in fid["rows"] if r["sampler"]]  # the temperature rows
+    assert hot and all(h["temperature"] > 1 for h in hot)
     assert fid["transitions_data"]["standing"] + fid["transitions_data"]["moving"] > 0
     assert (repo / "reports/studies/fidelity/transitions.md").is_file()
     for demo in ("impulse", "goal"):  # the README's `primal generate` demos: 8 s, read back by our reader

@@ -139,6 +139,9 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
   num_steps: ${sampler.num_steps}
   sweep_steps: [5, 10, 20, 50]
   spacing_steps: 10          # the spacing row: trailing vs linspace differ only for K < T
+  temperatures:              # sampler rows with x the noise of the early steps (primal.diffusion.sampler): does the
+    - {temperature: 2.0, temperature_from_t: 25}   # start mode come back, and at what cost? (also seeds real clips)
+    - {temperature: 2.0, temperature_from_t: 40}
   num_betas: ${body.num_betas}
   seed_dir: ../shared/data/mocap   # real clips to seed from (skipped, with the reason, when absent)
   seed_files: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,

@@ -36,7 +36,8 @@ eval:                  # tiny protocols: seconds on CPU (counts are capped by wh
   action: {per_label: 1, num_frames: 30, sweep_gammas: [0.0, 1.0]}
   target: {subsets: {SFU: 1}, directions_deg: [0, 90], distances: [1.0], num_frames: 30}
   cbg_long: {num_frames: 45, window_frames: 10}
-  fidelity: {num_frames: 45, sweep_steps: [2], spacing_steps: 2, seed_files: [bvh/deep-motion-editing_example.bvh, missing.bvh]}
+  fidelity: {num_frames: 45, sweep_steps: [2], spacing_steps: 2, temperatures: [{temperature: 2.0, temperature_from_t: 25}],
+             seed_files: [bvh/deep-motion-editing_example.bvh, missing.bvh]}
 study:                 # seconds: tests
   realism: {pairs_per_baseline: 2, num_frames: 12}
   impulses: {pairs_per_impulse: 1, num_frames: 12}

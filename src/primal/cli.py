@@ -231,9 +231,11 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
     try:
         rollout = load_generator(str(ckpt), str(device), num_steps=num_steps, ema=bool(cfg.get("ema", True)),
                                  spacing=str(cfg.get("spacing", "trailing")),
+                                 temperature=float(cfg.get("temperature", 1.0)),
+                                 temperature_from_t=int(cfg.get("temperature_from_t", 0)),
                                  reproject=bool(pp.get("reproject", True)), snap=bool(pp.get("snap", True)),
                                  inertialize=bool(pp.get("inertialize", True)))
-    except ValueError as e:  # bad spacing / num_steps > T
+    except ValueError as e:  # bad spacing / temperature / num_steps > T
         raise CLIError(f"{ckpt}: {e}") from None
     T = rollout.sampler.num_train_timesteps
     if num_steps > T:
@@ -300,8 +302,8 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
 
     paths = _out_paths(cfg.get("out") or "outputs/generated.npz", b)
     settings = {k: cfg.get(k) for k in ("checkpoint", "ema", "seed", "num_frames", "num_steps", "spacing",
-                                         "init", "betas", "postprocess", "impulse", "goal", "device",
-                                         "adaptor", "action", "target", "cfg_scale")}
+                                         "temperature", "temperature_from_t", "init", "betas", "postprocess",
+                                         "impulse", "goal", "device", "adaptor", "action", "target", "cfg_scale")}
     for i, path in enumerate(paths):
         meta = {"generator": "primal generate", "sample": i, "settings": settings, "init_source": source,
                 "timing": {k: v for k, v in timing.items() if k != "per_segment"}}

@@ -258,6 +258,11 @@ eval:
     - 20
     - 50
     spacing_steps: 10
+    temperatures:
+    - temperature: 2.0
+      temperature_from_t: 25
+    - temperature: 2.0
+      temperature_from_t: 40
     num_betas: 16
     seed_dir: ../shared/data/mocap
     seed_files:

@@ -13,6 +13,12 @@ Table 2), for T = 50:
                       K=1 -> [0], K=7 -> 42, K=10 -> 45, and t = K-1 for 25 < K < 50, so the chain
                       never sees the noise level it is initialised with. Do not use it.
 
+Temperature (a diagnostic, 1 by default): ``temperature`` multiplies the noise drawn on the steps
+with t >= ``temperature_from_t``; the posterior mean, and the sigma that scales guidance, stay as
+they are. Above 1 on the early (noisy) steps, where a segment's branch is chosen (stay or start
+walking), it brings back branches that a smooth learned denoiser hedges over
+(docs/diffusion.md#why-rollouts-stop-the-missing-start-mode), at a cost in jitter.
+
 Guidance (docs/control.md): ``guidance(x0_hat, t)`` returns g (shaped like x0_hat, the negative loss
 gradient) or None; ``step`` adds sigma * g to the posterior mean, where sigma is that step's
 posterior std. It is only called for steps with t_prev >= 0 (sigma > 0; always t > 0). A guidance
@@ -79,11 +85,17 @@ def randn(shape: tuple[int, ...], generator: torch.Generator | None, device: tor
 class DDPMSampler:
     """diffusers-style scheduler: ``set_timesteps`` -> loop of ``step``; ``sample`` runs the loop."""
 
-    def __init__(self, schedule: NoiseSchedule, spacing: str = "trailing"):
+    def __init__(self, schedule: NoiseSchedule, spacing: str = "trailing", temperature: float = 1.0,
+                 temperature_from_t: int = 0):
         if spacing not in SPACINGS:
             raise ValueError(f"unknown spacing {spacing!r}; expected one of {SPACINGS}")
+        if not (np.isfinite(temperature) and temperature > 0):
+            raise ValueError(f"temperature must be a positive number, got {temperature}")
+        if not 0 <= int(temperature_from_t) == temperature_from_t:
+            raise ValueError(f"temperature_from_t must be a timestep >= 0, got {temperature_from_t}")
         self.schedule = schedule
         self.spacing = spacing
+        self.temperature, self.temperature_from_t = float(temperature), int(temperature_from_t)
         self.set_timesteps(schedule.num_timesteps)
 
     @property
@@ -103,7 +115,8 @@ class DDPMSampler:
     def step(self, x0_hat: torch.Tensor, t: int, t_prev: int, x_t: torch.Tensor,
              generator: torch.Generator | None = None,
              guidance_mean_shift: torch.Tensor | None = None) -> StepOutput:
-        """x_{t_prev} ~ N(mu + sigma g, sigma^2 I), with (mu, sigma^2) of q(x_{t_prev} | x_t, x0_hat).
+        """x_{t_prev} ~ N(mu + sigma g, (tau sigma)^2 I), with (mu, sigma^2) of q(x_{t_prev} | x_t, x0_hat)
+        and tau the temperature on this step (1 unless t >= ``temperature_from_t``).
 
         x0_hat, x_t (B, N, D); t, t_prev ints with t_prev < t (t_prev < 0: return x0_hat, no noise);
         guidance_mean_shift: g (B, N, D), scaled by sigma here (so it has no effect when sigma = 0).
@@ -118,7 +131,8 @@ class DDPMSampler:
         if guidance_mean_shift is not None:
             mean = mean + std * guidance_mean_shift  # docs/control.md: shift scaled by sigma_t
         noise = randn(tuple(x_t.shape), generator, x_t.device, x_t.dtype)
-        return StepOutput(prev_sample=mean + std * noise, pred_original_sample=x0_hat, mean=mean, std=std)
+        tau = self.temperature if t >= self.temperature_from_t else 1.0
+        return StepOutput(prev_sample=mean + tau * std * noise, pred_original_sample=x0_hat, mean=mean, std=std)
 
     def sample(self, model: torch.nn.Module, seed: torch.Tensor, num_steps: int | None = None,
                generator: torch.Generator | None = None, guidance: Guidance | None = None,

@@ -39,8 +39,8 @@ class TrainedModel:
     def num_timesteps(self) -> int:
         return int(self.hparams["train"].get("num_timesteps", 50))
 
-    def sampler(self, spacing: str = "trailing"):
-        return make_sampler(self.kind.name, self.num_timesteps, spacing)
+    def sampler(self, spacing: str = "trailing", temperature: float = 1.0, temperature_from_t: int = 0):
+        return make_sampler(self.kind.name, self.num_timesteps, spacing, temperature, temperature_from_t)
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:

@@ -80,12 +80,15 @@ def build_network(cfg: Mapping | Any, normalize: bool = False) -> nn.Module:
     return net
 
 
-def make_sampler(kind: str, num_timesteps: int, spacing: str = "trailing"):
-    """The sampler of kind ``kind``'s rollouts over its ``num_timesteps``-step training schedule."""
+def make_sampler(kind: str, num_timesteps: int, spacing: str = "trailing", temperature: float = 1.0,
+                 temperature_from_t: int = 0):
+    """The sampler of kind ``kind``'s rollouts over its ``num_timesteps``-step training schedule
+    (temperature: :class:`primal.diffusion.sampler.DDPMSampler`)."""
     from primal.diffusion.sampler import DDPMSampler
     from primal.diffusion.schedule import NoiseSchedule
 
-    ddpm = DDPMSampler(NoiseSchedule(num_timesteps), spacing=spacing)
+    ddpm = DDPMSampler(NoiseSchedule(num_timesteps), spacing=spacing, temperature=temperature,
+                       temperature_from_t=temperature_from_t)
     if model_kind(kind).sampler == "dart":
         from primal.models.baselines import DARTSampler
 

@@ -10,14 +10,17 @@ from primal.rollout.generator import Rollout, RolloutConfig
 
 
 def load_generator(checkpoint: str, device: str = "cpu", num_steps: int | None = None, ema: bool = True,
-                   spacing: str = "trailing", **rollout_overrides) -> Rollout:
+                   spacing: str = "trailing", temperature: float = 1.0, temperature_from_t: int = 0,
+                   **rollout_overrides) -> Rollout:
     """A :class:`Rollout` over a trained checkpoint (EMA weights by default) of any model kind.
 
     ``rollout_overrides`` set :class:`RolloutConfig` fields (``snap=False``, ...). The rollout needs
     ``generator.required_frames`` initial world frames per sequence: 2 for PRIMAL's models,
     history + 1 for the baselines (docs/models.md#baselines). ``num_steps`` defaults to the model's T; the
     baselines are defined by their own short chains (T = 10), so a larger ``num_steps`` (e.g. the
-    50 steps of PRIMAL's evaluation) is capped at their T with a warning.
+    50 steps of PRIMAL's evaluation) is capped at their T with a warning. ``temperature`` (1: the
+    DDPM posterior) scales the sampler's noise on steps t >= ``temperature_from_t`` (a diagnostic;
+    :class:`primal.diffusion.sampler.DDPMSampler`).
     """
     from primal.models.checkpoint import load_trained
 
@@ -32,7 +35,7 @@ def load_generator(checkpoint: str, device: str = "cpu", num_steps: int | None =
         steps = T
     cfg = RolloutConfig(num_steps=steps, vel_scale=train.get("vel_scale", 1.0))
     cfg = replace(cfg, **rollout_overrides)
-    rollout = Rollout(trained.network, trained.sampler(spacing), trained.body, cfg)
+    rollout = Rollout(trained.network, trained.sampler(spacing, temperature, temperature_from_t), trained.body, cfg)
     rollout.checkpoint = checkpoint
     rollout.kind = kind
     return rollout
