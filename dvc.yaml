@@ -46,6 +46,7 @@ stages:
       dart: {model: dart, horizon: 15, extra: ""}
       incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false}  # fidelity study: the release's recipe
       incontext_15f_fk_unscaled: {model: incontext, horizon: 15, extra: train.loss.standardised_fk_scale=1.0}  # fidelity study: FK terms at 1
+      incontext_15f_cosine: {model: incontext, horizon: 15, extra: train.lr_schedule=cosine}  # fidelity study: lr decayed to 0
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
@@ -185,6 +186,7 @@ stages:
       - models/incontext_15f
       - models/incontext_15f_release
       - models/incontext_15f_fk_unscaled
+      - models/incontext_15f_cosine
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/data/initial_states.py

@@ -252,10 +252,9 @@ def main(cfg: DictConfig) -> None:
             ok = meets_targets(s, ref)
             rows.append({**_public(spec), **s, "targets": ok,
                          "transitions": segment_transitions(joints, metric_cfg, per)})
-            if spec["group"] in ("pipeline", "training recipe") or spec["sampler"]:
+            if spec["group"] in ("pipeline", "training recipe") or spec["sampler"]:  # + restarts, real seeds
                 rows[-1]["restarts"] = _restarts(gen, test, still, int(f.num_betas), metric_cfg, int(e.seed))
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
-            if spec["group"] == "pipeline" or spec["sampler"]:  # real seeds: the model as evaluated, and hot
                 found, seed_note = real_seed_rows(f, body_from_cfg(cfg), gen, spec["setting"], metric_cfg,
                                                   int(e.seed), training_max)
                 seeds += found
@@ -394,7 +393,7 @@ def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig, traini
              r["sweep_runs_away"], ", ".join(r["unseen_joints"]) or "none"] for r in rows]
     caption = (f"Profile: {profile}; model {f.model}, K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
                f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames; "
-               f"setting: the model as evaluated and under each temperature row of fidelity.md. "
+               f"setting: the model as evaluated, each training recipe and each temperature row of fidelity.md. "
                f"Sweep: the same from {f.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped (6-8 s below 0.2 m/s), kept the clip's pace (0.5x-1.5x its speed) or ran away "
                f"(above 2x). Why so many end standing: transitions.md (once it stands, the model hardly ever starts "

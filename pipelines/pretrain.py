@@ -34,7 +34,8 @@ def module_kwargs(cfg: DictConfig) -> dict:
         model["horizon"] = cfg.data.horizon
     # a baseline declares its own (short) diffusion chain; PRIMAL's models use the diffusion group
     model["num_timesteps"] = model.get("num_timesteps", cfg.diffusion.num_timesteps)
-    train = {"lr": t.lr, "adam_betas": list(t.adam_betas), "weight_decay": t.weight_decay,
+    train = {"lr": t.lr, "lr_schedule": t.lr_schedule, "lr_min_ratio": t.lr_min_ratio,
+             "adam_betas": list(t.adam_betas), "weight_decay": t.weight_decay,
              "max_steps": t.max_steps, "ema_decay": t.ema_decay, "ema_start_frac": t.ema_start_frac,
              "shape_noise": cfg.data.shape_noise, "loss": dict(t.loss), "self_seed": dict(t.self_seed),
              "normalize": bool(t.normalize),

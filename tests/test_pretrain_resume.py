@@ -24,7 +24,9 @@ def weights(path: Path) -> dict[str, torch.Tensor]:
 
 def test_sigkill_and_resume_matches_uninterrupted_run(tmp_path):
     fake_workspace(tmp_path)
-    args = lambda name: pretrain_args(tmp_path, name, STEPS, "train.ckpt_every=20")  # noqa: E731
+    # a cosine lr schedule: its state must resume with the weights, the optimiser and the RNG
+    args = lambda name: pretrain_args(tmp_path, name, STEPS, "train.ckpt_every=20", "train.lr_schedule=cosine",  # noqa: E731
+                                      "train.lr_min_ratio=0.1")
     run_pipeline("pretrain.py", *args("full"))
     full = weights(tmp_path / "full/out/model.ckpt")
 

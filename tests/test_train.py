@@ -123,3 +123,21 @@ def test_self_seeded_windows_follow_the_models_own_seed():
 def test_self_seeding_off_loads_one_window():
     module = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10}, BODY)
     assert not module.self_seeding and module.loaded_states == 8
+
+
+def test_the_cosine_lr_schedule_decays_to_its_floor_and_constant_is_the_default():
+    assert isinstance(MotorModule(TINY, {"max_steps": 10}, BODY).configure_optimizers(), torch.optim.AdamW)
+    module = MotorModule(TINY, {"max_steps": 10, "lr": 1e-3, "lr_schedule": "cosine", "lr_min_ratio": 0.2}, BODY)
+    out = module.configure_optimizers()
+    opt, sched = out["optimizer"], out["lr_scheduler"]["scheduler"]
+    assert out["lr_scheduler"]["interval"] == "step"
+    lrs = []
+    for _ in range(12):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert lrs[0] == pytest.approx(1e-3) and lrs[5] == pytest.approx(1e-3 * (0.2 + 0.8 * 0.5))
+    assert lrs[10] == pytest.approx(2e-4) and lrs[11] == pytest.approx(2e-4)  # held after max_steps
+    assert all(a >= b for a, b in zip(lrs, lrs[1:]))
+    with pytest.raises(ValueError, match="lr_schedule"):
+        MotorModule(TINY, {"max_steps": 10, "lr_schedule": "linear"}, BODY)

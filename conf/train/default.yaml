@@ -1,5 +1,7 @@
 # Pretraining (docs/diffusion.md). Profiles set the sizes; hardware keys go straight to Lightning's Trainer.
 lr: 1.0e-4
+lr_schedule: constant        # constant (the paper) | cosine: from lr down to lr x lr_min_ratio at max_steps
+lr_min_ratio: 0.0
 adam_betas: [0.9, 0.999]
 weight_decay: 0.01
 batch_size: 256

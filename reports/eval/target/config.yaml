@@ -43,6 +43,8 @@ diffusion:
   beta_schedule: squaredcos_cap_v2
 train:
   lr: 0.001
+  lr_schedule: constant
+  lr_min_ratio: 0.0
   adam_betas:
   - 0.9
   - 0.999
@@ -248,6 +250,7 @@ eval:
     compare_models:
     - incontext_15f_release
     - incontext_15f_fk_unscaled
+    - incontext_15f_cosine
     steps_model: incontext_15f
     subsets: null
     num_frames: 240

@@ -203,7 +203,8 @@ def counts_text(m: Mapping[str, Any]) -> str:
 
 # the training settings a caption compares with the paper's: dotted keys of a run's resolved config
 SETTING_KEYS: dict[str, str] = {
-    "train.max_steps": "training steps", "train.batch_size": "batch", "train.lr": "lr", "train.ema_decay": "EMA",
+    "train.max_steps": "training steps", "train.batch_size": "batch", "train.lr": "lr",
+    "train.lr_schedule": "lr schedule", "train.ema_decay": "EMA",
     "train.normalize": "standardised states", "train.loss.standardised_fk_scale": "FK-term scale on standardised states",
     "train.self_seed.prob": "self-seeded share",
     "model.d_model": "width", "model.depth": "layers", "model.heads": "heads", "model.ff": "FF width",

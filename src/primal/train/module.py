@@ -7,6 +7,7 @@ checkpoint of any of them loads through :func:`load_module`.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -47,6 +48,8 @@ class TrainConfig:
     """Optimisation settings (defaults = the paper's)."""
 
     lr: float = 1e-4
+    lr_schedule: str = "constant"  # the paper | "cosine": lr x (r + (1 - r)(1 + cos(pi s / max_steps)) / 2)
+    lr_min_ratio: float = 0.0  # r: where the cosine ends
     adam_betas: tuple[float, float] = (0.9, 0.999)
     weight_decay: float = 0.01
     max_steps: int = 1_000_000
@@ -59,6 +62,9 @@ class TrainConfig:
     vel_scale: float = 1.0  # 1: velocities in m/frame; 30: m/s
     num_timesteps: int = 50
     seed: int = 0
+
+
+LR_SCHEDULES = ("constant", "cosine")
 
 
 def step_seed(seed: int, step: int, rank: int = 0) -> int:
@@ -75,6 +81,8 @@ class MotorModule(L.LightningModule):
         train = dict(train)
         loss, self_seed = train.pop("loss", {}), train.pop("self_seed", {})
         self.cfg = TrainConfig(**{**train, "loss": LossWeights(**loss), "self_seed": SelfSeedConfig(**self_seed)})
+        if self.cfg.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"unknown train.lr_schedule {self.cfg.lr_schedule!r}; expected one of {LR_SCHEDULES}")
         self.model = self.build_model(dict(model))
         self.ema = EMA(self.model, self.cfg.ema_decay, int(self.cfg.ema_start_frac * self.cfg.max_steps))
         self.body = make_body(**body)
@@ -190,8 +198,14 @@ class MotorModule(L.LightningModule):
         self.log("train/samples_per_s", n / max(dt, 1e-9), batch_size=n)
 
     def configure_optimizers(self):
-        return torch.optim.AdamW(self.model.parameters(), lr=self.cfg.lr, betas=tuple(self.cfg.adam_betas),
-                                 weight_decay=self.cfg.weight_decay)
+        opt = torch.optim.AdamW(self.model.parameters(), lr=self.cfg.lr, betas=tuple(self.cfg.adam_betas),
+                                weight_decay=self.cfg.weight_decay)
+        if self.cfg.lr_schedule == "constant":
+            return opt
+        n, r = self.cfg.max_steps, self.cfg.lr_min_ratio
+        factor = lambda s: r + (1 - r) * 0.5 * (1 + math.cos(math.pi * min(s, n) / n))  # noqa: E731
+        cosine = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": cosine, "interval": "step"}}  # resumes with the run
 
     def denoiser(self, ema: bool = True) -> torch.nn.Module:
         """The network used for sampling: the EMA copy by default (docs/diffusion.md)."""
