@@ -75,7 +75,7 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     rows.append(row("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
                     spacing="linspace"))
     for hot in f.temperatures:
-        hot = {k: hot[k] for k in ("temperature", "temperature_from_t")}
+        hot = {key: hot[key] for key in ("temperature", "temperature_from_t")}
         rows.append(row("sampler", f"noise x{hot['temperature']:g} on steps t >= {hot['temperature_from_t']} (temperature)",
                         sampler=hot))
     rows += [row("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
@@ -391,9 +391,10 @@ def seeds_table(rows: list[dict], note: str, profile: str, f: DictConfig, traini
             [r["clip"], r["setting"], r["clip_speed"], r[a], r[b], r["jitter_pelvis"], r["jitter_feet"], r["turn_rate"], r["asr"],
              "yes" if r["keeps_moving"] else "no", len(r["sweep_frames"]), r["sweep_stopped"], r["sweep_at_pace"],
              r["sweep_runs_away"], ", ".join(r["unseen_joints"]) or "none"] for r in rows]
-    caption = (f"Profile: {profile}; model {f.model}, K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
-               f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames; "
-               f"setting: the model as evaluated, each training recipe and each temperature row of fidelity.md. "
+    caption = (f"Profile: {profile}; K={f.num_steps}; real clips from {f.seed_dir} (never trained on), "
+               f"seeded at their frame {f.seed_frame} (30 fps), the clip's own betas, {f.num_frames} frames. "
+               f"Setting: {f.model} as evaluated, each training recipe (its own model) and {f.model} under each "
+               f"temperature row of fidelity.md. "
                f"Sweep: the same from {f.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped (6-8 s below 0.2 m/s), kept the clip's pace (0.5x-1.5x its speed) or ran away "
                f"(above 2x). Why so many end standing: transitions.md (once it stands, the model hardly ever starts "
