@@ -238,7 +238,7 @@ def main(cfg: DictConfig) -> None:
     data_transitions = segment_transitions(test_joints, metric_cfg)
     still = _still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), int(e.seed))
     training_max = joint_angles_deg(MotionStore(ROOT / e.store_dir / "train").pose).max(0)
-    seeds, seed_note = [], ""
+    seeds, seed_note, body = [], "", body_from_cfg(cfg)
     with tracked(cfg, "fidelity") as run:
         for spec in settings(f, ROOT / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
@@ -255,7 +255,7 @@ def main(cfg: DictConfig) -> None:
             if spec["group"] in ("pipeline", "training recipe") or spec["sampler"]:  # + restarts, real seeds
                 rows[-1]["restarts"] = _restarts(gen, test, still, int(f.num_betas), metric_cfg, int(e.seed))
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
-                found, seed_note = real_seed_rows(f, body_from_cfg(cfg), gen, spec["setting"], metric_cfg,
+                found, seed_note = real_seed_rows(f, body, gen, spec["setting"], metric_cfg,
                                                   int(e.seed), training_max)
                 seeds += found
             if spec["group"] == "pipeline":
