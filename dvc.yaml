@@ -1,6 +1,8 @@
 # The DAG that regenerates every table and figure. Each stage is a thin Hydra entry point in
 # pipelines/; the stage passes explicit overrides, so `python pipelines/<stage>.py ...` by hand
-# and `dvc repro` run the same thing. Parameters: params.yaml.
+# and `dvc repro` run the same thing. Parameters: params.yaml. Each stage depends on the code its
+# entry point imports (the library's subpackages as folders; tests/test_dvc_deps.py computes the
+# import closure and fails on a file left out) and on `conf` whole, since it records the resolved config.
 vars:
   - params.yaml
 
@@ -10,11 +12,17 @@ stages:
     params: [profile]
     deps:
       - pipelines/synthesize.py
-      - src/primal/data/synthetic.py
-      - src/primal/data/coords.py
+      - src/primal/__init__.py
       - src/primal/body
-      - conf/profile/${profile}.yaml
-      - conf/data
+      - src/primal/data
+      - src/primal/io_utils.py
+      - src/primal/motion
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/data.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/tracking.py
+      - conf
     outs:
       - data/raw/synthetic
 
@@ -24,11 +32,17 @@ stages:
     deps:
       - data/raw/synthetic
       - pipelines/prepare.py
-      - src/primal/data
+      - src/primal/__init__.py
       - src/primal/body
-      - conf/profile/${profile}.yaml
-      - conf/data
-      - conf/body
+      - src/primal/data
+      - src/primal/io_utils.py
+      - src/primal/motion
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/data.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/tracking.py
+      - conf
     outs:
       - data/prepared
       - reports/data/data_report.md:
@@ -55,17 +69,22 @@ stages:
       deps:
         - data/prepared
         - pipelines/pretrain.py
-        - src/primal/models
-        - src/primal/diffusion
-        - src/primal/train
+        - src/primal/__init__.py
         - src/primal/body
-        - src/primal/motion
         - src/primal/data
-        - src/primal/rollout
-        - conf/profile/${profile}.yaml
-        - conf/model/${item.model}.yaml
-        - conf/train
-        - conf/diffusion
+        - src/primal/diffusion
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/report
+        - src/primal/stages/__init__.py
+        - src/primal/stages/common.py
+        - src/primal/stages/pretraining.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/stages/training.py
+        - src/primal/tracking.py
+        - src/primal/train
+        - conf
       outs:
         - models/${key}
       metrics:
@@ -76,6 +95,10 @@ stages:
             cache: false
             x: step
             y: loss
+        - reports/pretrain/${key}/validation.csv:
+            cache: false
+            x: step
+            y: val/loss
         - reports/pretrain/${key}/loss.png:
             cache: false
 
@@ -92,19 +115,24 @@ stages:
       - models/${item.model}
       - reports/data/data_report.json
       - pipelines/evaluate.py
-      - src/primal/eval
-      - src/primal/rollout
-      - src/primal/models
-      - src/primal/diffusion
-      - src/primal/train
+      - src/primal/__init__.py
       - src/primal/body
+      - src/primal/data
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
       - src/primal/motion
-      - src/primal/data/store.py
-      - src/primal/data/initial_states.py
-      - conf/eval/default.yaml
-      - conf/profile/${profile}.yaml
-      - conf/control/impulses.yaml
-      - conf/sampler
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/evaluation.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
     outs:
       - reports/eval/parts/${item.protocol}/${item.model}: {cache: false}
 
@@ -116,9 +144,24 @@ stages:
       deps:
         - reports/eval/parts/${item}
         - pipelines/evaluate.py
-        - src/primal/eval/protocols
-        - src/primal/report/tables.py
-        - conf/eval/default.yaml
+        - src/primal/__init__.py
+        - src/primal/body
+        - src/primal/data
+        - src/primal/diffusion
+        - src/primal/eval
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/render
+        - src/primal/report
+        - src/primal/rollout
+        - src/primal/stages/__init__.py
+        - src/primal/stages/common.py
+        - src/primal/stages/evaluation.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/study
+        - src/primal/tracking.py
+        - conf
       outs:
         - reports/eval/${item}/per_sequence.csv: {cache: false}
         - reports/eval/${item}/config.yaml: {cache: false}
@@ -130,7 +173,7 @@ stages:
         - reports/eval/${item}/speed.png: {cache: false}
         - reports/eval/${item}/metrics.png: {cache: false}
 
-  cbg_weights:  # CBG control errors vs guidance weight and K (same goals and states as evaluate@cbg)
+  cbg_weights:  # CBG control errors vs guidance weight and K (same goals and states as evaluate@cbg; primal.diagnostics.cbg_weights)
     cmd: python pipelines/cbg_weights.py profile=${profile} device=${device}
     params: [profile, device]
     deps:
@@ -139,22 +182,35 @@ stages:
       - models/adaln_15f
       - reports/data/data_report.json
       - pipelines/cbg_weights.py
-      - pipelines/evaluate.py
-      - src/primal/data/initial_states.py
-      - src/primal/eval
-      - src/primal/rollout
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/cbg_weights.py
+      - src/primal/diagnostics/context.py
       - src/primal/diffusion
-      - src/primal/report/tables.py
-      - conf/eval/default.yaml
-      - conf/profile/${profile}.yaml
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/evaluation.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
     outs:
-      - reports/studies/cbg_weights/cbg_weights.md: {cache: false}
-      - reports/studies/cbg_weights/cbg_weights.csv: {cache: false}
-      - reports/studies/cbg_weights/cbg_weights.tex: {cache: false}
+      - reports/diagnostics/cbg_weights/cbg_weights.md: {cache: false}
+      - reports/diagnostics/cbg_weights/cbg_weights.csv: {cache: false}
+      - reports/diagnostics/cbg_weights/cbg_weights.tex: {cache: false}
     metrics:
-      - reports/studies/cbg_weights/cbg_weights.json: {cache: false}
+      - reports/diagnostics/cbg_weights/cbg_weights.json: {cache: false}
 
-  cbg_long:  # CBG over 8 s with both guidance modes, errors at the end (pipelines/cbg_long.py)
+  cbg_long:  # CBG over 8 s with both guidance modes, errors at the end (primal.diagnostics.cbg_long)
     cmd: python pipelines/cbg_long.py profile=${profile} device=${device}
     params: [profile, device]
     deps:
@@ -163,22 +219,36 @@ stages:
       - models/adaln_15f
       - reports/data/data_report.json
       - pipelines/cbg_long.py
-      - pipelines/evaluate.py
-      - src/primal/data/initial_states.py
-      - src/primal/eval
-      - src/primal/rollout
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/cbg_long.py
+      - src/primal/diagnostics/context.py
       - src/primal/diffusion
-      - src/primal/report/tables.py
-      - conf/eval/default.yaml
-      - conf/profile/${profile}.yaml
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/evaluation.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
     outs:
-      - reports/studies/cbg_long/cbg_long.md: {cache: false}
-      - reports/studies/cbg_long/cbg_long.csv: {cache: false}
-      - reports/studies/cbg_long/cbg_long.tex: {cache: false}
+      - reports/diagnostics/cbg_long/cbg_long.md: {cache: false}
+      - reports/diagnostics/cbg_long/cbg_long.csv: {cache: false}
+      - reports/diagnostics/cbg_long/cbg_long.tex: {cache: false}
     metrics:
-      - reports/studies/cbg_long/cbg_long.json: {cache: false}
+      - reports/diagnostics/cbg_long/cbg_long.json: {cache: false}
 
-  fidelity:  # why rollouts lose speed or jitter: one measured cause per row (pipelines/fidelity.py)
+  fidelity:  # why rollouts lose speed or jitter: one measured cause per row (primal.diagnostics.fidelity).
+    # The real-clip continuations read clips outside the repository: pipelines/real_seeds.py, not a stage.
     cmd: python pipelines/fidelity.py profile=${profile} device=${device}
     params: [profile, device]
     deps:
@@ -189,30 +259,44 @@ stages:
       - models/incontext_15f_cosine
       - reports/data/data_report.json
       - pipelines/fidelity.py
-      - src/primal/data/initial_states.py
-      - src/primal/eval
-      - src/primal/rollout
-      - src/primal/models
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/context.py
+      - src/primal/diagnostics/fidelity.py
+      - src/primal/diagnostics/fidelity_tables.py
+      - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/restarts.py
+      - src/primal/diagnostics/rollouts.py
+      - src/primal/diagnostics/rows.py
       - src/primal/diffusion
-      - src/primal/report/tables.py
-      - conf/eval/default.yaml
-      - conf/profile/${profile}.yaml
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
     outs:
-      - reports/studies/fidelity/fidelity.md: {cache: false}
-      - reports/studies/fidelity/fidelity.csv: {cache: false}
-      - reports/studies/fidelity/fidelity.tex: {cache: false}
-      - reports/studies/fidelity/real_seeds.md: {cache: false}
-      - reports/studies/fidelity/real_seeds.csv: {cache: false}
-      - reports/studies/fidelity/real_seeds.tex: {cache: false}
-      - reports/studies/fidelity/skating.md: {cache: false}
-      - reports/studies/fidelity/skating.csv: {cache: false}
-      - reports/studies/fidelity/skating.tex: {cache: false}
-      - reports/studies/fidelity/transitions.md: {cache: false}
-      - reports/studies/fidelity/transitions.csv: {cache: false}
-      - reports/studies/fidelity/transitions.tex: {cache: false}
-      - reports/studies/fidelity/speed.png: {cache: false}
+      - reports/diagnostics/fidelity/fidelity.md: {cache: false}
+      - reports/diagnostics/fidelity/fidelity.csv: {cache: false}
+      - reports/diagnostics/fidelity/fidelity.tex: {cache: false}
+      - reports/diagnostics/fidelity/skating.md: {cache: false}
+      - reports/diagnostics/fidelity/skating.csv: {cache: false}
+      - reports/diagnostics/fidelity/skating.tex: {cache: false}
+      - reports/diagnostics/fidelity/transitions.md: {cache: false}
+      - reports/diagnostics/fidelity/transitions.csv: {cache: false}
+      - reports/diagnostics/fidelity/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity/speed.png: {cache: false}
     metrics:
-      - reports/studies/fidelity/fidelity.json: {cache: false}
+      - reports/diagnostics/fidelity/fidelity.json: {cache: false}
 
   generate:  # the README's demo: 8 s from a test-split initial state with an impulse / a goal
     foreach:
@@ -229,11 +313,20 @@ stages:
       deps:
         - models/incontext_15f
         - data/prepared
+        - src/primal/__init__.py
+        - src/primal/body
         - src/primal/cli.py
-        - src/primal/rollout
-        - src/primal/io
-        - src/primal/eval
         - src/primal/data
+        - src/primal/diffusion
+        - src/primal/eval
+        - src/primal/io
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/rollout
+        - src/primal/stages/__init__.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/tracking.py
         - conf/generate.yaml
         - conf/control/impulses.yaml
       outs:
@@ -253,16 +346,25 @@ stages:
         - models/dart
         - reports/data/data_report.json
         - pipelines/videos.py
-        - pipelines/evaluate.py
-        - src/primal/study
+        - src/primal/__init__.py
+        - src/primal/body
+        - src/primal/data
+        - src/primal/diffusion
+        - src/primal/eval
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
         - src/primal/render
-        - src/primal/eval/protocols
-        - src/primal/data/initial_states.py
+        - src/primal/report
         - src/primal/rollout
-        - conf/study
-        - conf/eval/default.yaml
-        - conf/profile/${profile}.yaml
-        - conf/control/impulses.yaml
+        - src/primal/stages/__init__.py
+        - src/primal/stages/common.py
+        - src/primal/stages/evaluation.py
+        - src/primal/stages/study_sets.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/study
+        - src/primal/tracking.py
+        - conf
       outs:
         - reports/study/${item}
         - reports/study/keys/${item}.json
@@ -278,7 +380,20 @@ stages:
       - reports/study/impulses
       - reports/study/keys/realism.json
       - reports/study/keys/impulses.json
-      - src/primal/study
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/cli.py
+      - src/primal/data
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/tracking.py
     metrics:
       - reports/study/bpr.json: {cache: false}
 
@@ -287,12 +402,17 @@ stages:
     params: [profile, actions_root]
     deps:
       - pipelines/prepare_actions.py
-      - src/primal/data
+      - src/primal/__init__.py
       - src/primal/body
-      - conf/adapt
-      - conf/data
-      - conf/body
-      - conf/profile/${profile}.yaml
+      - src/primal/data
+      - src/primal/io_utils.py
+      - src/primal/motion
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/data.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/tracking.py
+      - conf
     outs:
       - data/raw/actions
       - data/prepared_actions
@@ -306,9 +426,20 @@ stages:
     deps:
       - data/prepared_actions
       - pipelines/classifier.py
-      - src/primal/eval/action_classifier.py
-      - conf/classifier
-      - conf/profile/${profile}.yaml
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/motion
+      - src/primal/stages/__init__.py
+      - src/primal/stages/classifier.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/stages/training.py
+      - src/primal/tracking.py
+      - src/primal/train
+      - conf
     outs:
       - models/classifier
     metrics:
@@ -333,17 +464,24 @@ stages:
         - ${item.data}
         - models/incontext_15f
         - pipelines/adapt.py
-        - pipelines/prepare_actions.py
-        - src/primal/models
-        - src/primal/diffusion
-        - src/primal/train
+        - src/primal/__init__.py
         - src/primal/body
-        - src/primal/motion
         - src/primal/data
-        - conf/adapt
-        - conf/adaptation.yaml
-        - conf/train
-        - conf/profile/${profile}.yaml
+        - src/primal/diffusion
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/report
+        - src/primal/rollout
+        - src/primal/stages/__init__.py
+        - src/primal/stages/adaptation.py
+        - src/primal/stages/common.py
+        - src/primal/stages/data.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/stages/training.py
+        - src/primal/tracking.py
+        - src/primal/train
+        - conf
       outs:
         - models/adapt/${key}
       metrics:
@@ -353,10 +491,9 @@ stages:
         - reports/adapt/${key}/loss.png: {cache: false}
 
   evaluate_adapt:  # Tab. 3 (action) and target reaching: every adaptor and the base (pipelines/evaluate_adapt.py)
-    foreach:
+    foreach:  # an item cannot carry a list: target, with no inputs of its own, repeats two common ones
       action: {extra: data/prepared_actions, extra2: models/classifier, report: reports/adapt/data/data_report.json}
-      target: {extra: src/primal/eval/protocols/adaptation.py, extra2: src/primal/data/initial_states.py,
-               report: reports/data/data_report.json}
+      target: {extra: data/prepared, extra2: reports/data/data_report.json, report: reports/data/data_report.json}
     do:
       cmd: python pipelines/evaluate_adapt.py profile=${profile} device=${device} eval.protocol=${key}
       params: [profile, device]
@@ -370,15 +507,25 @@ stages:
         - ${item.extra2}
         - ${item.report}
         - pipelines/evaluate_adapt.py
-        - pipelines/evaluate.py
-        - src/primal/eval
-        - src/primal/rollout
-        - src/primal/models
-        - src/primal/diffusion
-        - src/primal/motion
+        - src/primal/__init__.py
         - src/primal/body
-        - conf/eval/default.yaml
-        - conf/profile/${profile}.yaml
+        - src/primal/data
+        - src/primal/diffusion
+        - src/primal/eval
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/render
+        - src/primal/report
+        - src/primal/rollout
+        - src/primal/stages/__init__.py
+        - src/primal/stages/adapt_evaluation.py
+        - src/primal/stages/common.py
+        - src/primal/stages/evaluation.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/study
+        - src/primal/tracking.py
+        - conf
       outs:
         - reports/eval/${key}/per_sequence.csv: {cache: false}
         - reports/eval/${key}/config.yaml: {cache: false}
@@ -390,7 +537,7 @@ stages:
         - reports/eval/${key}/speed.png: {cache: false}
         - reports/eval/${key}/metrics.png: {cache: false}
 
-  gamma_sweep:  # R-precision and realism vs the CFG scale: a Hydra multirun under one MLflow parent (pipelines/gamma_sweep.py)
+  gamma_sweep:  # R-precision and realism vs the CFG scale: a Hydra multirun of pipelines/evaluate_adapt.py under one MLflow parent (primal.diagnostics.gamma_sweep)
     cmd: python pipelines/gamma_sweep.py profile=${profile} device=${device}
     params: [profile, device]
     deps:
@@ -401,22 +548,29 @@ stages:
       - data/prepared_actions
       - reports/adapt/data/data_report.json
       - pipelines/gamma_sweep.py
-      - pipelines/evaluate_adapt.py
-      - pipelines/evaluate.py
-      - src/primal/eval
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/gamma_sweep.py
+      - src/primal/io_utils.py
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
       - src/primal/rollout
-      - src/primal/models
-      - src/primal/diffusion
-      - src/primal/report/tables.py
-      - conf/eval/default.yaml
-      - conf/profile/${profile}.yaml
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
     outs:
-      - reports/studies/gamma_sweep/gamma_sweep.md: {cache: false}
-      - reports/studies/gamma_sweep/gamma_sweep.csv: {cache: false}
-      - reports/studies/gamma_sweep/gamma_sweep.tex: {cache: false}
-      - reports/studies/gamma_sweep/gamma_sweep.png: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.md: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.csv: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.tex: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.png: {cache: false}
     metrics:
-      - reports/studies/gamma_sweep/gamma_sweep.json: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.json: {cache: false}
 
   tables:
     cmd: python pipelines/tables.py profile=${profile}
@@ -442,9 +596,23 @@ stages:
       - models/adapt/omnicontrolnet_target/config.yaml
       - models/adapt/finetune_target/config.yaml
       - pipelines/tables.py
-      - src/primal/report/tables.py
-      - src/primal/report/adapt_tables.py
-      - conf/eval/default.yaml
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diffusion
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/stages/tables.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
     outs:
       - reports/tables/table1_realism.md: {cache: false}
       - reports/tables/table1_realism.csv: {cache: false}
@@ -463,3 +631,29 @@ stages:
       - reports/tables/target_reaching.tex: {cache: false}
     plots:
       - reports/tables/figures: {cache: false}
+
+  stage_times:  # the DAG's last: each stage's wall time from its MLflow run (primal.stages.stage_times); differs run to run
+    cmd: python pipelines/stage_times.py profile=${profile}
+    params: [profile]
+    deps:
+      - reports/tables/table1_realism.md
+      - reports/tables/table3_action.md
+      - reports/diagnostics/fidelity/fidelity.json
+      - reports/diagnostics/cbg_weights/cbg_weights.json
+      - reports/diagnostics/cbg_long/cbg_long.json
+      - reports/diagnostics/gamma_sweep/gamma_sweep.json
+      - reports/generate/impulse.json
+      - reports/generate/goal.json
+      - reports/study/bpr.json
+      - pipelines/stage_times.py
+      - src/primal/__init__.py
+      - src/primal/io_utils.py
+      - src/primal/stages/__init__.py
+      - src/primal/stages/stage_times.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/stage_times.md: {cache: false}
+    metrics:
+      - reports/stage_times.json: {cache: false}

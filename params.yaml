@@ -3,9 +3,9 @@ profile: cpu        # smoke | cpu | paper (conf/profile/)
 amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS-layout SMPL-X N files
 actions_root: ""    # empty: the embedded SYNTHETIC action clips; else <root>/<label>/<motion files> (docs/adaptation.md)
 device: cpu         # cpu | cuda
-demo:                  # stages generate@{impulse,goal} (the README's `primal generate` demos)
+demo:                  # stages generate@{impulse,goal}: the two `primal generate` demos (docs/pipeline.md)
   num_steps: 50        # K (the paper's)
-  mode: projection     # goal guidance: projection (steers, reports/studies/cbg_long) | gradient (the release)
+  mode: projection     # goal guidance: projection (x0 turned / sheared, docs/control.md) | gradient (the release)
   w_move: 50.0         # full correction per segment (projection); the release weights (gradient)
   w_facing: 25.0
 study_answers: study/answers  # stage study_score: the folder of the study page's answer files (empty: no answers)

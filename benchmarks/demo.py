@@ -16,7 +16,7 @@ run without re-planning (a control waits for the segments already buffered), for
   stalls         player ticks with no frame ready (the demo's "behind real time" warning)
   latency        p50 / p95 over the controls of the run (first 2 s excluded: warm-up)
 
-Targets (issue 13, this 2-core CPU): the cpu and the paper model at K = 10 faster than real time
+Targets (this 2-core CPU): the cpu and the paper model at K = 10 faster than real time
 with p95 control latency under 0.6 s; the paper model at K = 50 is reported as it stands.
 Writes reports/benchmarks/demo.{json,md}.
 
@@ -122,7 +122,7 @@ def markdown(report: dict) -> str:
     lines += ["", "Segment = 14 new frames (0.467 s of motion); real time = 0.467 s / median segment; stalls = "
               "player ticks (1/30 s) with no frame ready; latency = control call -> first played frame generated "
               "with it; re-plan = the buffered frames after `ahead` are dropped and regenerated from there on a control "
-              "(the demo's default). Target (issue 13): faster than real time and p95 latency < 0.6 s for K = 10 (both sizes); "
+              "(the demo's default). Target: faster than real time and p95 latency < 0.6 s for K = 10 (both sizes); "
               "K = 50 reported as it stands.", ""]
     return "\n".join(lines)
 

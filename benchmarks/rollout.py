@@ -8,7 +8,7 @@ post-processing (re-projection, ground snapping, inertialization) and the licenc
   latency     batch 1: seconds per segment (14 new frames), split into canonicalization,
               denoising and post-processing (the rollout's own per-segment timing, wall clock),
               with 1 and 2 torch threads; median over ``--segments`` segments after one warm-up
-              segment. Targets (issue #5/6, this 2-core CPU): paper-size K = 50 segment under
+              segment. Targets (this 2-core CPU): paper-size K = 50 segment under
               14 / 30 = 0.467 s (faster than real time); K = 10 under 0.1 s.
   throughput  batch 64 and 256: frames per second = B x 14 / segment seconds, with 1 and 2
               threads (``--throughput-threads``); the ratio to the batch-1 throughput (best thread
@@ -192,7 +192,8 @@ class Runner:
         return r
 
 
-def summarize(records: list[dict]) -> dict:
+def timing_medians(records: list[dict]) -> dict:
+    """Median per-segment timings of a configuration's records (and the fastest total)."""
     med = lambda k: statistics.median(r[k] for r in records)  # noqa: E731
     out = {k: med(k) for k in ("canonicalize_s", "denoise_s", "postprocess_s", "total_s", "cpu_s")}
     out["total_min_s"] = min(r["total_s"] for r in records)
@@ -286,7 +287,7 @@ def main(argv=None) -> int:
                 runners = [Runner(i, nets[i], body, k, 1, a.segments + 1) for i in impls]
                 run_interleaved(runners, a.segments)
                 for r in runners:
-                    s = summarize(r.records)
+                    s = timing_medians(r.records)
                     row = {"size": size, "K": k, "threads": nt, "impl": r.name, "batch": 1, **s,
                            "gflops": k * flops[1] / s["denoise_s"] / 1e9,
                            "frames_per_s": s["frames_per_segment"] / s["total_s"],
@@ -308,7 +309,7 @@ def main(argv=None) -> int:
                             net(x, torch.zeros(b, dtype=torch.long), x[:, 0])
                     run_interleaved(runners, nseg, warmup=0)
                     for r in runners:
-                        s = summarize(r.records)
+                        s = timing_medians(r.records)
                         row = {"size": size, "K": k, "threads": nt, "impl": r.name, "batch": b, **s,
                                "gflops": k * flops[b] / s["denoise_s"] / 1e9,
                                "frames_per_s": b * s["frames_per_segment"] / s["total_s"],

@@ -8,6 +8,7 @@ defaults:
   - train: default
   - sampler: ddpm
   - eval: default
+  - diagnostics: default
   - study: default
   - tracking: mlflow
   - profile: cpu
@@ -24,7 +25,7 @@ hydra:
     chdir: false
   callbacks:
     mlflow_sweep:
-      _target_: sweep_callback.MlflowSweepCallback
+      _target_: primal.stages.sweep_callback.MlflowSweepCallback
   run:
     dir: outputs/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -18,7 +18,7 @@ postprocess: {reproject: true, snap: true, inertialize: true}
 
 host: 127.0.0.1              # loopback only; any other host is served with a printed warning
 port: 8080                   # viser moves to the next free port when taken
-num_steps: 10                # K at start (live slider 1..50): K=10 keeps both model sizes faster than real time
+num_steps: 10                # K at start (live slider 1..50); real-time factor per K: reports/benchmarks/demo.md
 ahead: auto                  # frames kept buffered before the next segment starts: auto (1.3x the recent
                              # compute time) or a number; more = fewer stalls, slower reaction to controls
 replan: true                 # a control drops the buffered frames after `ahead` and re-plans from there

@@ -23,8 +23,8 @@ num_frames: 240              # frames to generate at 30 fps (8 s); each segment 
 num_samples: 1               # sequences generated in one batch from the same initial state (out_000.npz, ...)
 num_steps: 50                # denoising steps K per segment (paper: 50; 10 is ~5x faster)
 spacing: trailing            # timestep spacing of a K-step chain: trailing | linspace | leading (release bug)
-temperature: 1.0             # x the sampler's noise on steps t >= temperature_from_t (1: DDPM; a diagnostic: 2 from
-temperature_from_t: 0        # t = 25 lets the cpu model start walking again from standing, at a cost in jitter)
+temperature: 1.0             # x the sampler's noise on steps t >= temperature_from_t (1: plain DDPM; other values
+temperature_from_t: 0        # are a diagnostic of the start / stay branch, docs/diffusion.md#temperature)
 
 init:
   file: null                 # a motion file (AMASS SMPL-X N / SMPL-H npz, .smpl); null: the prepared test split
@@ -53,8 +53,8 @@ goal:                        # classifier-based guidance (docs/control.md); all 
   facing: null               # degrees; null -> face `direction` when face_movement
   face_movement: true        # also turn to face the movement direction
   horizontal: false          # true: only the xz part of the velocity counts (else also no vertical drift)
-  mode: projection           # projection: x0 turned / sheared towards the goal (steers: reports/studies/cbg_long) |
-                             # gradient: docs/control.md, the release
+  mode: projection           # projection: x0 turned / sheared towards the goal (docs/control.md#projection-mode) |
+                             # gradient: docs/control.md#gradient-mode, the release
   w_move: 50.0               # docs/control.md (m/frame units, the release's scaling); projection: 50 = full correction
   w_facing: 25.0
   schedule: []               # [{frame, speed, direction | turn, facing}]: from `frame` on, these keys

@@ -1,152 +1,22 @@
-"""`pipelines/classifier.py`: train the R-precision action classifier (docs/adaptation.md#r-precision).
+"""DVC stage `classifier`: train the R-precision action classifier (primal.stages.classifier,
+docs/adaptation.md#r-precision).
 
-  python pipelines/classifier.py                                   # cpu profile, data/prepared_actions
-  python pipelines/classifier.py classifier.store_dir=/tmp/actions profile=smoke
-
-Reads the labelled store's train split (written by pipelines/prepare_actions.py: each sequence's subset is
-its label), trains on overlapping canonical windows, and scores top-1 accuracy on the test clips
-cut into non-overlapping ``test_chunk_frames``-frame chunks (a clip shorter than a chunk counts as
-one chunk of its whole length cut to a multiple of the window; shorter than the window: skipped).
-Outputs: ``<out_dir>/classifier.pt`` (primal.eval.action_classifier), ``config.yaml``;
-``<report_dir>/metrics.json`` and ``confusion.png``.
+    python pipelines/classifier.py                                   # cpu profile, data/prepared_actions
+    python pipelines/classifier.py classifier.store_dir=/tmp/actions profile=smoke
 """
-from __future__ import annotations
-
-import json
-import time
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from common import ROOT, save_config, tracked
+from primal.stages import classifier
 
-import numpy as np  # noqa: E402
-
-from primal.data.store import MotionStore  # noqa: E402
-from primal.eval.action_classifier import predict_probs, save_classifier, train_classifier  # noqa: E402
-from primal.io_utils import atomic_path, write_json  # noqa: E402
-
-
-def open_split(store_dir: Path, split: str) -> MotionStore:
-    if not (store_dir / split / "meta.json").is_file():
-        raise SystemExit(f"{store_dir / split}: labelled store not found; prepare the labelled data first "
-                         f"(run `dvc repro prepare_actions` or python pipelines/prepare_actions.py)")
-    return MotionStore(store_dir / split)
-
-
-def train_clips(store: MotionStore, window: int) -> tuple[list[np.ndarray], list[str], list[str]]:
-    """(joints of every train clip at least a window long, their labels, notes on skipped clips)."""
-    clips, labels, notes = [], [], []
-    for i in range(len(store)):
-        seq = store.sequence(i)
-        if len(seq["joints"]) < window:
-            notes.append(f"train clip {seq['name']} ({len(seq['joints'])} frames) is shorter than the window: skipped")
-            continue
-        clips.append(seq["joints"])
-        labels.append(seq["subset"])
-    return clips, labels, notes
-
-
-def test_chunks(store: MotionStore, chunk: int, window: int) -> tuple[list[np.ndarray], list[str], list[str]]:
-    """Non-overlapping chunks of every test clip (see the module docstring), their labels, notes."""
-    chunks, labels, notes = [], [], []
-    for i in range(len(store)):
-        seq = store.sequence(i)
-        j, n = seq["joints"], len(seq["joints"])
-        if n >= chunk:
-            parts = [j[s:s + chunk] for s in range(0, n - chunk + 1, chunk)]
-        elif n >= window:
-            parts = [j[: n // window * window]]
-            notes.append(f"test clip {seq['name']} ({n} frames) is shorter than a chunk: one chunk of "
-                         f"{n // window * window} frames")
-        else:
-            parts = []
-            notes.append(f"test clip {seq['name']} ({n} frames) is shorter than the window: skipped")
-        chunks += parts
-        labels += [seq["subset"]] * len(parts)
-    return chunks, labels, notes
-
-
-def synthetic_flag(path: Path) -> bool | None:
-    """The data report's ``synthetic`` flag, or None when there is no report."""
-    try:
-        return json.loads(path.read_text()).get("synthetic")
-    except (OSError, ValueError):
-        return None
-
-
-def plot_confusion(confusion: np.ndarray, labels: list[str], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(labels), 0.8 + 0.8 * len(labels)))
-    rows = confusion / np.maximum(confusion.sum(1, keepdims=True), 1)
-    ax.imshow(rows, cmap="Blues", vmin=0.0, vmax=1.0)
-    for (r, c), n in np.ndenumerate(confusion):
-        ax.text(c, r, str(n), ha="center", va="center", color="white" if rows[r, c] > 0.5 else "black")
-    ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right")
-    ax.set_yticks(range(len(labels)), labels)
-    ax.set_xlabel("predicted")
-    ax.set_ylabel("true")
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
-
-
-def evaluate(clf, chunks: list[np.ndarray], chunk_labels: list[str], labels: list[str]) -> dict:
-    truth = np.array([labels.index(s) for s in chunk_labels])
-    pred = predict_probs(clf, chunks).argmax(-1).numpy()
-    confusion = np.zeros((len(labels), len(labels)), np.int64)
-    np.add.at(confusion, (truth, pred), 1)
-    per_label = {lab: float(confusion[k, k] / confusion[k].sum()) if confusion[k].sum() else None
-                 for k, lab in enumerate(labels)}
-    return {"top1": float((pred == truth).mean()), "top1_per_label": per_label,
-            "test_chunks_per_label": {lab: int(confusion[k].sum()) for k, lab in enumerate(labels)},
-            "confusion": confusion.tolist()}
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @hydra.main(config_path="../conf", config_name="classifier", version_base="1.3")
 def main(cfg: DictConfig) -> float:
-    c = cfg.classifier
-    store_dir, out_dir, report_dir = ROOT / c.store_dir, ROOT / c.out_dir, ROOT / c.report_dir
-    train_store, test_store = open_split(store_dir, "train"), open_split(store_dir, "test")
-    with tracked(cfg, "classifier") as run:
-        clips, clip_labels, notes = train_clips(train_store, c.window)
-        labels = sorted(set(train_store.meta["subsets"]) | set(test_store.meta["subsets"]))
-        t0 = time.perf_counter()
-        clf, history = train_classifier(
-            clips, [labels.index(s) for s in clip_labels], len(labels), window=c.window, stride=c.stride,
-            steps=c.steps, batch_size=c.batch_size, lr=c.lr, seed=cfg.seed, d_model=c.d_model, depth=c.depth,
-            heads=c.heads, ff=c.ff, dropout=c.dropout, mirror=c.mirror, weight_decay=c.weight_decay, progress=True)
-        seconds = time.perf_counter() - t0
-        chunks, chunk_labels, test_notes = test_chunks(test_store, c.test_chunk_frames, c.window)
-        if not chunks:
-            raise SystemExit(f"{store_dir / 'test'}: no test clip of at least {c.window} frames to score")
-        metrics = {**evaluate(clf, chunks, chunk_labels, labels), "train_accuracy": history["train_accuracy"],
-                   "train_windows": history["windows"], "final_loss": float(np.mean(history["loss"][-10:])),
-                   "steps": int(c.steps), "train_seconds": seconds, "labels": labels,
-                   "synthetic": synthetic_flag(ROOT / c.data_report), "profile": cfg.profile_name,
-                   "store_dir": str(c.store_dir), "notes": notes + test_notes}
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            save_classifier(tmp / "classifier.pt", clf, labels, config=OmegaConf.to_container(c, resolve=True),
-                            metrics={k: metrics[k] for k in ("top1", "top1_per_label", "train_accuracy", "steps")})
-            save_config(cfg, tmp / "config.yaml")
-        write_json(report_dir / "metrics.json", metrics)
-        plot_confusion(np.array(metrics["confusion"]), labels, report_dir / "confusion.png",
-                       f"R-precision classifier, test chunks ({cfg.profile_name}): top-1 {metrics['top1']:.3f}")
-        run.log_metrics({"top1": metrics["top1"], "train_accuracy": metrics["train_accuracy"],
-                         "train_seconds": seconds})
-        run.set_tags({"classifier": str(out_dir / "classifier.pt")})
-        per = ", ".join(f"{k} {v:.2f}" if v is not None else f"{k} -" for k, v in metrics["top1_per_label"].items())
-        print(f"classifier: {c.steps} steps in {seconds:.1f} s (train accuracy {metrics['train_accuracy']:.3f}); "
-              f"test top-1 {metrics['top1']:.3f} on {len(chunks)} chunks ({per}); wrote {out_dir / 'classifier.pt'}")
-        return metrics["top1"]
+    return classifier.run(cfg, ROOT)
 
 
 if __name__ == "__main__":

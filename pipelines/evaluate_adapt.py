@@ -1,123 +1,22 @@
-"""DVC stages `evaluate_adapt@action` (Tab. 3) and `evaluate_adapt@target`: the adapted models
-(docs/adaptation.md#evaluation), every method's adaptor and the unadapted base as rows.
+"""DVC stages `evaluate_adapt@action` (Tab. 3) and `evaluate_adapt@target` (primal.stages.adapt_evaluation).
 
     python pipelines/evaluate_adapt.py eval.protocol=action        # -> reports/eval/action/
     python pipelines/evaluate_adapt.py eval.protocol=target        # -> reports/eval/target/
     python pipelines/evaluate_adapt.py eval.protocol=action eval.action.gamma=2 eval.sweep_out=DIR  # one sweep part
-
-Action: initial states are chunks of the labelled test clips (``eval.action.per_label`` per
-label); each adaptor is asked for every action from every state; R-precision from the classifier
-(stage classifier). Target: the pretraining test split's states, targets at ``distances`` along
-``directions_deg`` (relative to the initial facing). The report has the files of
-pipelines/evaluate.py's (metrics.json, per_sequence.csv, traces.csv, figures, config.yaml).
-With ``eval.sweep_out`` only ``eval.action.sweep_methods`` run, without the base row, and the
-metrics go to ``<sweep_out>/gamma_<gamma>/metrics.json`` (stage gamma_sweep gathers them).
 """
-from __future__ import annotations
-
-import json
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from common import ROOT, tracked
+from primal.stages import adapt_evaluation
 
-import pandas as pd  # noqa: E402
-import torch  # noqa: E402
-
-from evaluate import _print_summary, _relative, settings_from_cfg, write_report  # noqa: E402
-from primal.data.store import MotionStore  # noqa: E402
-from primal.eval.metrics import MetricConfig  # noqa: E402
-from primal.eval.protocols import (ADAPT_PROTOCOLS, build_pose_distance, checkpoint_path, finite_or_none,  # noqa: E402
-                                   load_adapted_models, run_action, run_target, select_initial_states)
-from primal.io_utils import atomic_path  # noqa: E402
-from primal.report.tables import data_label  # noqa: E402
-from primal.rollout.factory import torch_device  # noqa: E402
-
-
-def action_states(cfg: DictConfig, labels: list[str], settings_of):
-    """The labelled test chunks (per label) and the protocol settings over them."""
-    p = cfg.eval.action
-    store = ROOT / p.store_dir / "test"
-    if not store.is_dir():
-        raise SystemExit(f"{store}: no labelled test split (run `dvc repro prepare_actions`)")
-    settings = settings_of({label: int(p.per_label) for label in labels})
-    return select_initial_states(MotionStore(store), settings.subsets, settings.chunk, settings.seed,
-                                 settings.selection), settings
-
-
-def classifier_for(cfg: DictConfig, labels: list[str]):
-    from primal.eval.action_classifier import load_classifier
-
-    path = ROOT / cfg.eval.action.classifier
-    if not path.is_file():
-        raise SystemExit(f"{path}: no action classifier for R-precision (run `dvc repro classifier`)")
-    clf, payload = load_classifier(path)
-    if list(payload["labels"]) != list(labels):
-        raise SystemExit(f"{path}: classifier labels {payload['labels']} differ from the adaptors' {labels}")
-    return clf, payload
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    e = cfg.eval
-    protocol = str(e.protocol)
-    if protocol not in ADAPT_PROTOCOLS:
-        raise SystemExit(f"eval.protocol must be one of {list(ADAPT_PROTOCOLS)} here, got {protocol!r}")
-    p, sweep = e[protocol], e.sweep_out is not None
-    if sweep and protocol != "action":
-        raise SystemExit("eval.sweep_out: the gamma sweep is over the action protocol")
-    torch_device(str(e.device))
-    torch.manual_seed(int(e.seed))
-    metric_cfg = MetricConfig(**OmegaConf.to_container(e.metrics, resolve=True))
-    a = e.ard
-    pose_distance = build_pose_distance(MotionStore(ROOT / e.store_dir / "train"), a.kind, a.max_poses, int(e.seed),
-                                        a.joint_reduce, a.candidates, a.nrdf_path, str(e.device))
-    base = checkpoint_path(ROOT / e.model_dir, str(p.base))
-    if not base.is_file():
-        raise SystemExit(f"{base}: base checkpoint not found (run `dvc repro pretrain@{p.base}`)")
-    methods = list(p.sweep_methods if sweep else p.methods)
-    models, skipped, labels = load_adapted_models(methods, protocol, ROOT / p.adaptor_dir, base, str(e.device),
-                                                  e.num_steps, e.spacing, float(p.gamma), base_row=not sweep)
-    if protocol == "action":
-        if not labels:
-            raise SystemExit(f"no action adaptor found under {ROOT / p.adaptor_dir} ({'; '.join(skipped.values())})")
-        clf, clf_payload = classifier_for(cfg, labels)
-        states, settings = action_states(cfg, labels, lambda subsets: settings_from_cfg(cfg, protocol, subsets))
-        result = run_action(models, states, settings, metric_cfg, clf, labels, pose_distance, skipped)
-        data = data_label(ROOT / p.data_report)
-        result.metrics["classifier"] = {"path": str(p.classifier), "config": clf_payload.get("config"),
-                                        "metrics": clf_payload.get("metrics")}
-    else:
-        settings = settings_from_cfg(cfg, protocol)
-        states = select_initial_states(MotionStore(ROOT / e.store_dir / "test"), settings.subsets, settings.chunk,
-                                       settings.seed, settings.selection)
-        result = run_target(models, states, settings, metric_cfg, pose_distance, skipped)
-        data = data_label(ROOT / e.data_report)
-    m = result.metrics
-    m.update({"profile": cfg.profile_name, "data": data, "num_steps": e.num_steps, "spacing": e.spacing, "ema": True,
-              "device": str(e.device), "base_checkpoint": _relative(str(base)), "methods": methods})
-    for s in m["models"].values():
-        s["checkpoint"] = _relative(s["checkpoint"])
-    m["skipped"] = {k: v.replace(str(ROOT) + "/", "") for k, v in m["skipped"].items()}
-    m = finite_or_none(m)
-    if sweep:
-        write_sweep_part(cfg, m)
-    else:
-        write_report(cfg, protocol, m, pd.DataFrame(result.per_sequence), result.traces)
-
-
-def write_sweep_part(cfg: DictConfig, m: dict) -> None:
-    """``<sweep_out>/gamma_<gamma>/metrics.json``, and this job's MLflow run (under the sweep's parent)."""
-    gamma = float(cfg.eval.action.gamma)
-    with tracked(cfg, f"gamma_sweep/gamma_{gamma:g}", gamma=str(gamma)) as run:
-        with atomic_path(Path(cfg.eval.sweep_out) / f"gamma_{gamma:g}") as tmp:
-            tmp.mkdir()
-            (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, default=str) + "\n")
-        for name, s in m["models"].items():
-            run.log_metrics({f"{name}.{k}": v for k, v in s.items() if isinstance(v, (int, float))})
-    _print_summary(m)
+    adapt_evaluation.run(cfg, ROOT)
 
 
 if __name__ == "__main__":

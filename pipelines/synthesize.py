@@ -1,26 +1,22 @@
-"""DVC stage `synthesize`: write the embedded synthetic dataset (AMASS-layout SMPL-X N npz files).
+"""DVC stage `synthesize`: write the embedded synthetic dataset (AMASS-layout SMPL-X N npz files;
+primal.stages.data).
 
 The data are procedural, not motion capture: they exist so the whole pipeline runs anywhere.
 Real results need AMASS (`data.amass_root=/path/to/AMASS`).
 """
-from __future__ import annotations
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
-from common import ROOT, tracked
+from primal.stages import data
 
-from primal.data.synthetic import generate_dataset
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    s = cfg.data.synthetic
-    with tracked(cfg, "synthesize") as run:
-        manifest = generate_dataset(ROOT / cfg.data.raw_dir, s.sizes, seconds=s.seconds, seed=cfg.seed)
-        run.log_metrics({"files": manifest["num_files"], "seconds": manifest["generation_seconds"]})
-    print(f"wrote {manifest['num_files']} synthetic files to {cfg.data.raw_dir} "
-          f"in {manifest['generation_seconds']:.1f} s")
+    data.synthesize(cfg, ROOT)
 
 
 if __name__ == "__main__":

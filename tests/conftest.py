@@ -38,3 +38,12 @@ def body64() -> MannequinBody:
 def gen() -> torch.Generator:
     """A seeded torch generator, so every test draws the same random cases."""
     return torch.Generator().manual_seed(0)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """Say how to run what the default marker expression (pyproject.toml: -m 'not slow') left out."""
+    deselected = sum(1 for item in terminalreporter.stats.get("deselected", [])
+                     if getattr(item, "get_closest_marker", lambda _: None)("slow"))
+    if deselected and "not slow" in config.option.markexpr:
+        terminalreporter.write_line(f"{deselected} slow test{'s' * (deselected != 1)} deselected (dvc repro, training, "
+                                    "pipelines, browser): run them with `python -m pytest -m slow`")

@@ -74,3 +74,66 @@ def smoke_checkpoint(tmp: str | Path, name: str, steps: int, *extra: str) -> Pat
     """Train with pipelines/pretrain.py in workspace ``tmp``; return ``tmp/name/out/model.ckpt``."""
     run_pipeline("pretrain.py", *pretrain_args(tmp, name, steps, *extra))
     return Path(tmp) / name / "out" / "model.ckpt"
+
+
+# --- the diagnostics (primal.diagnostics) ---------------------------------------------------------
+def compose_config(*overrides: str):
+    """conf/config.yaml + Hydra overrides, composed as ``@hydra.main`` does (no Hydra run: ``run_name`` set)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            return compose("config", overrides=["run_name=test", *overrides])
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def diagnostics_workspace(tmp: str | Path, models: tuple[str, ...] = (), data: str = "embedded synthetic (not AMASS)",
+                          sequences: int = 3, frames: int = 60) -> Path:
+    """A repository-like root for the diagnostics: ``store/`` (fake prepared data),
+    ``reports/data_report.json`` and, for each of ``models``, an untrained tiny
+    ``models/<name>/model.ckpt``. Compose its config with :func:`diagnostics_config`."""
+    from adapt_fakes import write_base_checkpoint
+
+    tmp = Path(tmp)
+    write_fake_store(tmp / "store", sequences, frames)
+    (tmp / "reports").mkdir(parents=True, exist_ok=True)
+    (tmp / "reports" / "data_report.json").write_text('{"data": "%s"}' % data)
+    for name in models:
+        write_base_checkpoint(tmp / "models" / name / "model.ckpt")
+    return tmp
+
+
+def diagnostics_config(*overrides: str):
+    """The smoke profile's config for a :func:`diagnostics_workspace` (paths relative to its root), no MLflow."""
+    return compose_config("profile=smoke", "data.store_dir=store", "data.report_dir=reports", "eval.model_dir=models",
+                          "tracking.enabled=false", *overrides)
+
+
+class FakeRollout:
+    """A stand-in for :class:`primal.rollout.generator.Rollout`: every joint moves along +z at
+    ``speed`` m/s from the pelvis of the last initial frame, shifted by ``noise`` x one draw of the
+    noise generator per sequence. Records the batch size and frames of every call."""
+
+    required_frames = 2
+    frames_per_segment = 14
+
+    def __init__(self, speed: float = 1.0, noise: float = 0.0) -> None:
+        self.speed, self.noise, self.calls = speed, noise, []
+
+    def generate(self, init_transl, init_rotmats, betas, num_frames, generator=None, **kwargs):
+        from types import SimpleNamespace
+
+        b = init_transl.shape[0]
+        self.calls.append((b, num_frames))
+        t = torch.arange(1, num_frames + 1, dtype=torch.float32) / 30.0
+        joints = init_transl[:, -1][:, None, None, :].repeat(1, num_frames, 22, 1).clone()
+        joints[..., 2] += self.speed * t[None, :, None]
+        joints[..., 1] = torch.linspace(0.0, 1.6, 22)[None, None]  # feet on the floor, head up
+        joints[:, :, 1, 0] += 0.1  # the hips apart along x: the body faces +z
+        joints[:, :, 2, 0] -= 0.1
+        if self.noise:
+            joints = joints + self.noise * torch.randn(b, 1, 1, 3, generator=generator)
+        return SimpleNamespace(joints=joints)

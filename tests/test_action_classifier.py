@@ -147,3 +147,24 @@ def test_bad_files_are_refused_in_one_line(tmp_path, trained):
         msg = str(err.value)
         assert name in msg and reason in msg and "\n" not in msg, msg
         assert isinstance(err.value, ValueError)
+
+
+# --- the classifier stage's data (primal.stages.classifier) -------------------------------------------------
+def test_the_stage_cuts_test_clips_into_chunks_and_skips_clips_shorter_than_the_window(tmp_path):
+    from fakes import write_fake_store
+
+    from primal.data.store import MotionStore
+    from primal.stages import classifier as stage
+
+    store = MotionStore(write_fake_store(tmp_path / "store", sequences=2, frames=60) / "test")
+    clips, labels, notes = stage.train_clips(store, 30)
+    assert [len(c) for c in clips] == [60, 60] and labels == ["SFU", "SFU"] and notes == []
+    assert stage.train_clips(store, 61)[0] == [] and "shorter than the window: skipped" in stage.train_clips(store, 61)[2][0]
+    chunks, labels, notes = stage.test_chunks(store, 25, 10)  # 60 frames: chunks at 0 and 25, the rest dropped
+    assert [len(c) for c in chunks] == [25] * 4 and labels == ["SFU"] * 4 and notes == []
+    chunks, _, notes = stage.test_chunks(store, 90, 25)  # shorter than a chunk: one chunk of 2 windows
+    assert [len(c) for c in chunks] == [50, 50] and "one chunk of 50 frames" in notes[0]
+    assert stage.test_chunks(store, 90, 70)[0] == []
+    with pytest.raises(SystemExit, match="labelled store not found"):
+        stage.open_split(tmp_path / "absent", "train")
+    assert stage.synthetic_flag(tmp_path / "absent.json") is None

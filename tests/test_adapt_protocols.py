@@ -13,8 +13,8 @@ from fakes import write_fake_store
 from primal.data.store import MotionStore
 from primal.eval.action_classifier import ActionClassifier
 from primal.eval.metrics import MetricConfig
-from primal.eval.protocols import (GROUND_TRUTH, ProtocolSettings, load_adapted_models, run_action, run_target,
-                                   select_initial_states, target_goals)
+from primal.eval.protocols import (GROUND_TRUTH, ProtocolSettings, load_adapted_models, protocol_settings, run_action,
+                                   run_target, select_initial_states, target_goals)
 from primal.eval.protocols.scoring import target_errors
 from primal.models.adapt.checkpoint import load_base, save_adaptor
 from primal.models.adapt.conditioners import LabelConditioner, TargetConditioner, row_conditioner
@@ -58,7 +58,7 @@ def setup(tmp_path_factory):
 
 
 def settings(protocol: str, **kw) -> ProtocolSettings:
-    return ProtocolSettings(protocol=protocol, subsets={"SFU": 2}, num_frames=20, batch_size=64, **kw)
+    return protocol_settings(protocol, subsets={"SFU": 2}, num_frames=20, batch_size=64, **kw)
 
 
 def test_target_goals_are_relative_to_the_initial_facing(setup):

@@ -159,6 +159,7 @@ def test_generate_from_test_split_round_trips(trained, body):
     assert motion["ancr"] == pytest.approx(float(ancr(out.joints, cfg).values[0]), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_temperature_changes_the_motion_is_recorded_and_a_bad_one_is_one_line(trained, capsys):
     tmp, ckpt = trained
     plain, _ = run_generate(tmp, ckpt, "cold")

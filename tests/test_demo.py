@@ -120,6 +120,7 @@ def test_replan_continues_from_the_first_dropped_frame():
     assert not np.allclose(new[1].joints, first[4].joints, atol=1e-3)  # the kick and fresh noise
 
 
+@pytest.mark.slow
 def test_10000_frames_with_random_controls():
     """No NaN, never below the floor, keeps moving, memory flat: RSS grows < 40 MB from frame 2000
     to 10000 (the buffer, stats and event log are bounded; the producer keeps no frames).

@@ -16,6 +16,7 @@ from primal.rollout.impulses import apply_impulse, load_impulses
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt install chromium "
                                                                      "chromium-driver; .ci/run does)")
+pytestmark = [pytestmark, pytest.mark.slow]  # a real headless Chromium: the slow suite
 IMPULSES = load_impulses(ROOT / "conf/control/impulses.yaml")
 
 

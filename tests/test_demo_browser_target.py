@@ -26,6 +26,7 @@ from primal.rollout.impulses import load_impulses
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt install chromium "
                                                                      "chromium-driver; .ci/run does)")
+pytestmark = [pytestmark, pytest.mark.slow]  # a real headless Chromium: the slow suite
 CLICK = (0.3, 0.85)  # canvas fraction (x right, y down): the floor in front of and left of the avatar
 
 

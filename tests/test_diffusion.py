@@ -322,3 +322,33 @@ def test_sample_shape_and_errors(sched):
         sampler.sample(model, torch.randn(2, 6), 3, shape=(3, 4, 6))
     with pytest.raises(ValueError):
         DDPMSampler(sched, spacing="uniform")
+
+
+def test_sampler_settings_are_the_samplers_defaults_and_travel_whole(sched):
+    from dataclasses import replace
+
+    from primal.diffusion.settings import SamplerSettings, sampler_settings
+
+    s = SamplerSettings()
+    plain = DDPMSampler(sched)
+    assert (plain.spacing, plain.temperature, plain.temperature_from_t) == (s.spacing, s.temperature,
+                                                                            s.temperature_from_t)
+    assert s.num_steps is None  # the model's own T
+    hot = DDPMSampler.from_settings(sched, SamplerSettings(spacing="linspace", temperature=2, temperature_from_t=25))
+    assert (hot.spacing, hot.temperature, hot.temperature_from_t) == ("linspace", 2.0, 25)
+    assert isinstance(SamplerSettings(temperature=2).temperature, float)  # YAML's 2 -> 2.0
+    # a whole block, a mapping of its fields, or keywords (None keeps the base's)
+    base = SamplerSettings(**{"num_steps": 10, "spacing": "linspace"})
+    assert sampler_settings(base, num_steps=None, temperature=1.5) == replace(base, temperature=1.5)
+    assert sampler_settings({"num_steps": 3}) == SamplerSettings(num_steps=3)
+    assert sampler_settings() == s
+    assert SamplerSettings.pick({"num_steps": 4, "seed": 0, "spacing": "leading"}) == SamplerSettings(4, "leading")
+    with pytest.raises(TypeError):
+        SamplerSettings(**{"num_steps": 4, "seed": 0})  # a sampler block holds only its fields
+    with pytest.raises(TypeError):
+        sampler_settings(10)
+    for bad, what in (({"num_steps": 0}, "num_steps"), ({"num_steps": True}, "num_steps"),
+                      ({"spacing": "uniform"}, "spacing"), ({"temperature": -1.0}, "temperature"),
+                      ({"temperature_from_t": 1.5}, "temperature_from_t")):
+        with pytest.raises(ValueError, match=what):
+            SamplerSettings(**bad)

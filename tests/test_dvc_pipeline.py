@@ -71,25 +71,26 @@ def test_dvc_repro_smoke_then_noop(repo):
     runs = mlflow_runs(repo / "mlflow.db")  # every stage is a finished MLflow run
     for stage in ("synthesize", "prepare", "pretrain/incontext_15f", "evaluate/realism", "generate", "tables"):
         assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)
-    study = json.loads((repo / "reports/studies/cbg_weights/cbg_weights.json").read_text())
+    study = json.loads((repo / "reports/diagnostics/cbg_weights/cbg_weights.json").read_text())
     assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
                                                                  for w in (0.0, 50.0)}
-    long = json.loads((repo / "reports/studies/cbg_long/cbg_long.json").read_text())
+    long = json.loads((repo / "reports/diagnostics/cbg_long/cbg_long.json").read_text())
     assert set(long) == {"gradient", "projection"}
     assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
-    fid = json.loads((repo / "reports/studies/fidelity/fidelity.json").read_text())
+    fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
     assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe", "training budget", "sampler",
                                                  "post-processing", "seed velocity", "exposure"}
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
-    assert all(r["num_sequences"] > 0 for r in fid["rows"]) and "not found" in fid["real_seeds_note"]
+    assert all(r["num_sequences"] > 0 for r in fid["rows"])
+    assert "real_seeds" not in fid  # the real clips lie outside the repository: pipelines/real_seeds.py, no stage
     assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
     assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "training recipe", "sampler"}
     hot = [r["sampler"] for r in fid["rows"] if r["sampler"]]  # the temperature rows
     assert hot and all(h["temperature"] > 1 for h in hot)
     assert fid["transitions_data"]["standing"] + fid["transitions_data"]["moving"] > 0
-    assert (repo / "reports/studies/fidelity/transitions.md").is_file()
+    assert (repo / "reports/diagnostics/fidelity/transitions.md").is_file()
     for demo in ("impulse", "goal"):  # the README's `primal generate` demos: 8 s, read back by our reader
         motion = load_motion(repo / f"reports/generate/{demo}.npz", MannequinBody())
         assert motion.transl.shape == (240, 3) and np.isfinite(motion.transl).all()
@@ -122,7 +123,7 @@ def check_adaptation(repo: Path, runs: dict[str, str]) -> None:
         m = json.loads((repo / f"reports/eval/{protocol}/metrics.json").read_text())
         assert m["order"] == ["controlnet", "omnicontrolnet", "finetune", "base"], m["order"]
         assert all(m["models"][k][key] is not None for k in m["order"])
-    sweep = json.loads((repo / "reports/studies/gamma_sweep/gamma_sweep.json").read_text())
+    sweep = json.loads((repo / "reports/diagnostics/gamma_sweep/gamma_sweep.json").read_text())
     assert [(r["gamma"], r["method"]) for r in sweep["rows"]] == [(0.0, "controlnet"), (1.0, "controlnet")]
     for table in ("table3_action", "target_reaching"):
         text = (repo / f"reports/tables/{table}.md").read_text()

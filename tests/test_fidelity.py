@@ -1,4 +1,4 @@
-"""Rollout fidelity figures (primal.eval.fidelity) and the velocity-aware inertialization."""
+"""Rollout fidelity measures (primal.diagnostics.measures) and the velocity-aware inertialization."""
 from __future__ import annotations
 
 import math
@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from primal.eval.fidelity import (fidelity_stats, joint_angles_deg, meets_targets, pace_outcomes, segment_transitions,
-                                  skating_breakdown, still_seed_frames, summarize_fidelity, unseen_joints, window_key)
+from primal.diagnostics.measures import (fidelity_stats, joint_angles_deg, meets_targets, pace_outcomes,
+                                         segment_transitions, skating_breakdown, still_seed_frames, summarize_fidelity,
+                                         unseen_joints, window_key)
 from primal.rollout.postprocess import inertialize
 
 

@@ -41,3 +41,30 @@ def test_yaw_deg_inverts_yaw_direction():
     for deg in (-170.0, -90.0, 0.0, 45.0, 90.0, 179.0):
         d = yaw_direction(deg)
         assert abs(yaw_deg(d[0], d[2]) - deg) < 1e-5
+
+
+def test_one_guidance_default_read_everywhere():
+    from dataclasses import fields
+
+    from primal.demo.controls import GoalWeights
+    from primal.eval.protocols import CbgSettings
+    from primal.rollout.goals import goal_guidance
+    from primal.rollout.guidance import GuidanceTarget, ProjectionGuidance
+    from primal.rollout.settings import GUIDANCE, GuidanceSettings
+
+    assert GUIDANCE.mode == "projection"  # what the pipeline uses (conf/eval cbg, params.yaml demo)
+    target = GuidanceTarget()
+    assert all(getattr(target, f.name) == getattr(GUIDANCE, f.name) for f in fields(GuidanceSettings))
+    cbg = CbgSettings(subsets={"SFU": 1}, num_frames=40)
+    assert cbg.guidance == GUIDANCE and cbg.guidance_mode == GUIDANCE.mode and cbg.max_dv == GUIDANCE.max_dv
+    assert GoalWeights() == GUIDANCE and goal_guidance({}) == GUIDANCE
+    proj = ProjectionGuidance(torch.zeros(1, 3))
+    assert proj.final == GUIDANCE.final and proj.max_turn == pytest.approx(np.radians(GUIDANCE.max_turn_deg))
+    # a goal mapping's guidance keys, as their types; the rest of the goal is not guidance
+    g = goal_guidance({"speed": 1.0, "mode": "gradient", "w_move": 10, "horizontal": 1})
+    assert g == GuidanceSettings(mode="gradient", w_move=10.0, horizontal=True)
+    assert isinstance(g.w_move, float) and g.horizontal is True
+    t = guidance_schedule({"speed": 1.0, "max_turn_deg": 10.0}, 0.0)(0, 0)
+    assert t.mode == GUIDANCE.mode and t.max_turn_deg == 10.0
+    with pytest.raises(ValueError, match="guidance mode"):
+        GuidanceSettings(mode="magic")

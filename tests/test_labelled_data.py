@@ -98,3 +98,23 @@ def test_empty_label_folder_is_a_clear_error(actions, tmp_path):
     with pytest.raises(LabelledDataError, match="not found"):
         read_labelled(tmp_path / "absent", MannequinBody(), progress=False)
 
+
+
+def test_the_stage_prepares_a_folder_of_labelled_clips_into_a_store_and_report(actions, tmp_path):
+    """primal.stages.data.prepare_labelled_data (stage prepare_actions; adapt.prepare_data): paths
+    relative to the repository root it is given, the report naming the data as configured."""
+    import json
+
+    from hydra import compose, initialize_config_dir
+
+    from primal.stages.data import prepare_labelled_data
+
+    with initialize_config_dir(str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+        cfg = compose("adaptation", overrides=["profile=smoke", f"adapt.data_root={actions}",
+                                               "adapt.store_dir=labelled", "adapt.data_report_dir=reports/labelled"])
+    report = prepare_labelled_data(cfg, tmp_path)
+    assert report["synthetic"] is False and report["root"] == str(actions) and report["accepted"] == 10
+    assert report["data"] == f"labelled mocap from {actions}" and report["profile"] == "smoke"
+    assert set(MotionStore(tmp_path / "labelled" / "train").meta["subsets"]) == set(ACTIONS)
+    assert json.loads((tmp_path / "reports/labelled/data_report.json").read_text())["accepted"] == 10
+    assert "| kick |" in (tmp_path / "reports/labelled/data_report.md").read_text()

@@ -11,7 +11,7 @@ import torch
 from primal.body.rotations import mat_to_6d, yaw_matrix
 from primal.eval.metrics import (
     MetricConfig, NrdfAdapter, PoseManifold, ancr, ard, asr, asr_gmd, facing_directions,
-    facing_error, pose_geodesic, summarize, target_error, velocity_error,
+    facing_error, pose_geodesic, realism_report, target_error, velocity_error,
 )
 
 FPS = 30.0
@@ -283,10 +283,10 @@ def test_nrdf_adapter(tmp_path):
 
 # ---------------------------------------------------------------------------------------------- summary
 
-def test_summarize_carries_thresholds():
+def test_realism_report_carries_thresholds():
     t = torch.arange(31, dtype=torch.float64)
     batch = torch.stack([sliding(31, 1.0), motion((t - 9).clamp(0, 10) / FPS)])
-    s = summarize(batch)
+    s = realism_report(batch)
     assert s["asr"] == pytest.approx((1.0 + 10 / 30) / 2)
     assert s["ancr"] == 1.0 and s["num_sequences"] == 2 and s["num_frames"] == 31
     c = s["config"]
@@ -296,13 +296,13 @@ def test_summarize_carries_thresholds():
     assert "ard" not in s
     ref = random_poses(50, 7)
     poses = torch.cat([ref, ref[:12]]).reshape(2, 31, 21, 4)
-    s2 = summarize(batch, MetricConfig(skate_speed=2.0), poses=poses,
-                   pose_distance=PoseManifold(ref), per_sequence=True)
+    s2 = realism_report(batch, MetricConfig(skate_speed=2.0), poses=poses,
+                        pose_distance=PoseManifold(ref), per_sequence=True)
     assert s2["asr"] == 0.0 and s2["config"]["skate_speed"] == 2.0
     assert s2["ard"] == pytest.approx(0.0, abs=1e-6)
     assert s2["ard_model"]["reference_poses"] == 50 and len(s2["asr_per_sequence"]) == 2
     with pytest.raises(ValueError):
-        summarize(batch, poses=ref)
+        realism_report(batch, poses=ref)
 
 
 def test_config_validation():

@@ -21,7 +21,7 @@ from primal.body.models import MannequinBody
 from primal.data.store import MotionStore
 from primal.eval.metrics import MetricConfig, PoseManifold
 from primal.eval.protocols import (EvalModel, ProtocolSettings, build_pose_distance, cbg_goals, initial_facing,
-                                   run_protocol, select_initial_states)
+                                   protocol_settings, run_protocol, select_initial_states)
 from primal.rollout.generator import RolloutError
 from primal.rollout.guidance import GuidanceTarget
 from primal.rollout.impulses import Impulse, load_impulses
@@ -60,7 +60,40 @@ def settings(protocol: str, **kw) -> ProtocolSettings:
     base = {"realism": dict(subsets={"HumanEva": 2, "SFU": 4}, num_frames=30),
             "impulses": dict(subsets={"SFU": 3}, num_frames=20, impulse_names=["left_kick", "flip_back"]),
             "cbg": dict(subsets={"SFU": 2}, num_frames=40, directions_deg=[0, 90, 180, 270], speeds=[1.0, 4.0])}
-    return ProtocolSettings(protocol=protocol, batch_size=5, **{**base[protocol], **kw})
+    return protocol_settings(protocol, batch_size=5, **{**base[protocol], **kw})
+
+
+def test_each_protocol_has_its_own_settings():
+    from dataclasses import replace
+
+    from primal.eval.protocols import SETTINGS, CbgSettings, ImpulsesSettings, RealismSettings, TargetSettings
+    from primal.rollout.settings import GuidanceSettings
+
+    shared = {"protocol", "subsets", "num_frames", "chunk_frames", "seed", "batch_size", "betas_std", "num_betas",
+              "selection", "gt_floor", "device"}
+    own = {"realism": set(), "impulses": {"impulse_names"},
+           "cbg": {"directions_deg", "speeds", "facing", "w_move", "w_facing", "horizontal", "guidance_mode", "max_dv",
+                   "max_turn_deg", "guidance_final", "unguided_reference"},
+           "action": {"gamma"}, "target": {"gamma", "directions_deg", "distances", "success_radius"}}
+    for protocol, fields in own.items():
+        st = protocol_settings(protocol, subsets={"SFU": 1}, num_frames=40)
+        assert type(st) is SETTINGS[protocol] and isinstance(st, ProtocolSettings) and st.protocol == protocol
+        assert set(st.to_dict()) == shared | fields, protocol  # only the fields that apply (metrics.json)
+        assert set(type(st).own_fields()) == fields
+    assert ImpulsesSettings.config_keys() == {"impulse_names": "names"}
+    st = settings("cbg", guidance_mode="gradient", w_move=12.5)
+    st2 = replace(st, max_dv=2.0)  # attributes and dataclasses.replace as before
+    assert isinstance(st2, CbgSettings) and st2.max_dv == 2.0 and st2.w_move == 12.5
+    assert st2.guidance == GuidanceSettings(mode="gradient", w_move=12.5, max_dv=2.0)
+    assert settings("realism").chunk == 30 and not hasattr(settings("realism"), "speeds")
+    with pytest.raises(TypeError, match="CbgSettings"):
+        RealismSettings(protocol="cbg", subsets={}, num_frames=30)
+    with pytest.raises(TypeError):
+        protocol_settings("realism", subsets={}, num_frames=30, speeds=[1.0])  # not a realism field
+    with pytest.raises(ValueError, match="unknown protocol"):
+        protocol_settings("dance", subsets={}, num_frames=30)
+    size = {"subsets": {}, "num_frames": 30}
+    assert TargetSettings(**size).directions_deg == CbgSettings(**size).directions_deg
 
 
 def test_initial_states_are_non_overlapping_chunks_and_counts_are_recorded(store):
@@ -283,10 +316,10 @@ CONTROL = {"velocity_error", "facing_error_deg", "by_speed", "by_direction"}
 
 
 def test_summary_counts_non_finite_sequences():
-    from primal.eval.protocols import summarize
+    from primal.eval.protocols import finite_means_by_group
 
-    s = summarize({"asr": np.array([0.1, np.nan, 0.3, 0.2]), "ard": np.array([1.0, 2.0, np.inf, 3.0])},
-                 {"subset": ["a", "a", "b", "b"]})
+    s = finite_means_by_group({"asr": np.array([0.1, np.nan, 0.3, 0.2]), "ard": np.array([1.0, 2.0, np.inf, 3.0])},
+                              {"subset": ["a", "a", "b", "b"]})
     assert s["non_finite"] == 2 and s["num_sequences"] == 4
     assert s["asr"] == pytest.approx(0.2) and s["ard"] == pytest.approx(2.0)
     assert s["by_subset"]["a"]["num_sequences"] == 2

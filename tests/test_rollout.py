@@ -465,7 +465,7 @@ def test_guidance_targets_per_segment_frame(body):
     def schedule(index, start):
         calls.append((index, start))
         face = torch.tensor([1.0, 0.0, 0.0]) if index < 2 else torch.tensor([0.0, 0.0, 1.0])
-        return GuidanceTarget(velocity=v_world, facing=face)
+        return GuidanceTarget(velocity=v_world, facing=face, mode="gradient")  # the fake sampler's guidance step
 
     sampler = FakeSampler(guidance_step=1e-4, record=True)
     cfg = RolloutConfig(num_steps=3)
@@ -480,7 +480,7 @@ def test_guidance_targets_per_segment_frame(body):
         torch.testing.assert_close(guid.facing_goal, f / f.norm(dim=-1, keepdim=True), atol=1e-6, rtol=0)
     # a constant target works too, and guidance changes the motion
     plain = ro.generate(transl, rot, betas, 28)
-    guided = ro.generate(transl, rot, betas, 28, guidance_schedule=GuidanceTarget(velocity=v_world))
+    guided = ro.generate(transl, rot, betas, 28, guidance_schedule=GuidanceTarget(velocity=v_world, mode="gradient"))
     assert not torch.allclose(plain.joints, guided.joints)
 
 
@@ -528,6 +528,7 @@ def test_divergence_error_names_sequence_and_segment(body, jump):
         ro.generate(transl, rot, betas, 100)
 
 
+@pytest.mark.slow
 def test_long_rollout_memory_is_bounded(body):
     transl, rot, betas = initial_frames(body, 1)
     ro = Rollout(GlideModel(), FakeSampler(), body, RolloutConfig(num_steps=1))
@@ -565,3 +566,15 @@ def test_iterating_segments_leaves_gradients_on_in_the_caller(body):
     assert torch.is_grad_enabled()
     del segments
     assert torch.is_grad_enabled()
+
+
+def test_load_generator_rejects_unknown_settings_before_loading(tmp_path):
+    from primal.rollout.factory import load_generator
+
+    missing = str(tmp_path / "no.ckpt")
+    with pytest.raises(ValueError, match="unknown rollout settings \\['snapp'\\]"):
+        load_generator(missing, snapp=False)
+    with pytest.raises(ValueError, match="spacing"):
+        load_generator(missing, spacing="uniform")
+    with pytest.raises(TypeError):
+        load_generator(missing, "cpu", 10)  # K travels inside SamplerSettings (or num_steps=10)

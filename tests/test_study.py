@@ -243,6 +243,7 @@ def test_tables_show_bpr_when_answers_exist_else_a_dash_and_the_reason(study, tm
     assert t1["BPR % (ours)"].isna().all() and "no realism study set was scored" in md1
 
 
+@pytest.mark.slow
 def test_videos_pipeline_smoke_with_tiny_models(tmp_path, monkeypatch):
     """pipelines/videos.py on a tiny smoke checkpoint (standing in for ours and both baselines) with
     the fake renderer; then the scoring of an empty answers folder and of one participant."""

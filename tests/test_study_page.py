@@ -15,6 +15,7 @@ from primal.study.sets import StudyPair, build_study_set
 CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 pytestmark = pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()),
                                 reason="Debian's chromium and chromedriver are not installed (/usr/bin/chromium)")
+pytestmark = [pytestmark, pytest.mark.slow]  # a real headless Chromium: the slow suite
 
 
 def _driver(download_dir: Path, width: int = 1100, height: int = 900):

@@ -157,7 +157,7 @@ def test_profiles():
 
 
 def test_one_count_for_every_subset():
-    from primal.data.synthetic import _resolve_sizes
+    from primal.data.synthetic.dataset import _resolve_sizes
     sizes, secs, _ = _resolve_sizes(3, 12.0)
     assert sizes == {s: 3 for s in TRAIN_SUBSETS + TEST_SUBSETS} and secs == (12.0, 12.0)
 

@@ -141,3 +141,152 @@ def test_the_cosine_lr_schedule_decays_to_its_floor_and_constant_is_the_default(
     assert all(a >= b for a, b in zip(lrs, lrs[1:]))
     with pytest.raises(ValueError, match="lr_schedule"):
         MotorModule(TINY, {"max_steps": 10, "lr_schedule": "linear"}, BODY)
+
+
+# --- the pretraining stage (primal.stages.pretraining, primal.stages.training) ----------------------------
+def compose(name: str, *overrides: str):
+    from pathlib import Path
+
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+        return hydra_compose(name, overrides=list(overrides))
+
+
+def test_the_module_kwargs_of_the_smoke_profile_keep_their_content_and_order():
+    """Checkpoints and run identities hold these kwargs: a refactor must not change a key, its place
+    or a value's type (json.dumps keeps the order)."""
+    import json
+
+    from primal.stages.pretraining import TrainSettings, module_kwargs
+
+    cfg = compose("config", "profile=smoke")
+    kwargs = module_kwargs(cfg)
+    assert json.dumps(kwargs) == json.dumps({
+        "model": {"kind": "incontext", "d_model": 32, "depth": 2, "heads": 2, "ff": 64, "dropout": 0.1, "horizon": 15,
+                  "num_timesteps": 50},
+        "train": {"lr": 0.0001, "lr_schedule": "constant", "lr_min_ratio": 0.0, "adam_betas": [0.9, 0.999],
+                  "weight_decay": 0.01, "max_steps": 6, "ema_decay": 0.999, "ema_start_frac": 0.05, "shape_noise": 1.0,
+                  "loss": {"fk": 1.0, "fkv": 1.0, "standardised_fk_scale": 1.0},
+                  "self_seed": {"prob": 0.0, "start_frac": 0.2, "num_steps": 5}, "normalize": True, "seed": 0,
+                  "vel_scale": 1.0, "num_timesteps": 50},
+        "body": {"kind": "mannequin", "model_path": None, "num_betas": 16}})
+    assert module_kwargs(cfg, TrainSettings.from_cfg(cfg)) == kwargs
+    # a value keeps the config's type (an int lr stays an int: its checkpoint is that run's)
+    assert module_kwargs(compose("config", "profile=smoke", "train.lr=1"))["train"]["lr"] == 1
+    assert type(module_kwargs(compose("config", "profile=smoke", "train.lr=1"))["train"]["lr"]) is int
+    dip = module_kwargs(compose("config", "profile=smoke", "model=dip"))["model"]  # a baseline's windows and chain
+    assert dip == {"kind": "dip", "d_model": 32, "depth": 2, "heads": 2, "ff": 64, "dropout": 0.1, "num_timesteps": 10,
+                   "history": 4, "future": 10}
+
+
+def test_settings_are_the_config_groups_keys_exactly():
+    from dataclasses import fields
+
+    from omegaconf import OmegaConf
+
+    from primal.stages.adaptation import AdaptSettings
+    from primal.stages.classifier import ClassifierSettings
+    from primal.stages.pretraining import TrainSettings
+    from primal.stages.training import settings_of
+
+    cfg = compose("config", "profile=cpu")
+    t = TrainSettings.from_cfg(cfg)
+    assert [f.name for f in fields(t)] == list(cfg.train) and t.variant == "incontext_15f"
+    assert t.hardware("cuda:0")["accelerator"] == "gpu" and t.hardware("cpu")["accelerator"] == "cpu"
+    a = AdaptSettings.from_cfg(compose("adaptation", "profile=cpu", "adapt.control=target"))
+    assert (a.batch_size, a.max_steps, a.variant) == (32, 500, "controlnet_target")
+    c = ClassifierSettings.from_cfg(compose("classifier", "profile=smoke"))
+    assert c.steps == 4 and c.d_model == 16
+    with pytest.raises(ValueError, match=r"unknown keys \['lr_typo'\]"):
+        settings_of(TrainSettings, OmegaConf.create({**OmegaConf.to_container(cfg.train, resolve=True), "lr_typo": 1.0}))
+    partial = OmegaConf.create({k: v for k, v in OmegaConf.to_container(cfg.train, resolve=True).items() if k != "lr"})
+    with pytest.raises(ValueError, match=r"no value for \['lr'\]"):
+        settings_of(TrainSettings, partial)
+
+
+def test_the_classifier_settings_feed_train_classifier_by_name():
+    import inspect
+
+    from primal.eval.action_classifier import train_classifier
+    from primal.stages.classifier import ClassifierSettings
+
+    params = inspect.signature(train_classifier).parameters
+    assert all(params[k].kind is inspect.Parameter.KEYWORD_ONLY for k in ClassifierSettings.TRAINING)
+    assert set(params) - set(ClassifierSettings.TRAINING) == {"joints_list", "labels", "num_labels", "seed", "progress"}
+
+
+def test_resume_point_resumes_only_the_same_run_and_clears_the_folder_otherwise(tmp_path, capsys):
+    from primal.stages.training import RUN_IDENTITY, resume_point, write_identity
+
+    ckpt = tmp_path / "ckpt"
+    identity = {"module": {"train": {"lr": 0.1}}, "data": "abc"}
+    assert resume_point(ckpt, True, 10, identity) is None and not ckpt.exists()  # fresh: nothing left behind
+    write_identity(ckpt, identity)
+    torch.save({"global_step": 4}, ckpt / "last.ckpt")
+    assert resume_point(ckpt, True, 10, identity) == str(ckpt / "last.ckpt")
+    assert resume_point(ckpt, True, 4, identity) == str(ckpt / "last.ckpt")  # at its last step: nothing to train
+    assert resume_point(ckpt, True, 3, identity) is None and not ckpt.exists()
+    assert "4 steps trained, more than max_steps=3: not resumed" in capsys.readouterr().out
+    write_identity(ckpt, identity)
+    torch.save({"global_step": 4}, ckpt / "last.ckpt")
+    assert resume_point(ckpt, True, 10, {**identity, "data": "xyz"}) is None and not ckpt.exists()
+    assert "trained with other settings than this run's (run.json differs): not resumed" in capsys.readouterr().out
+    write_identity(ckpt, identity)
+    torch.save({"global_step": 4}, ckpt / "last.ckpt")
+    assert resume_point(ckpt, False, 10, identity) is None and not ckpt.exists()  # resume off: afresh, quietly
+    assert capsys.readouterr().out == ""
+    write_identity(ckpt, identity)
+    (ckpt / RUN_IDENTITY).unlink()
+    torch.save({"global_step": 4}, ckpt / "last.ckpt")
+    assert resume_point(ckpt, True, 10, identity) is None
+    assert "run.json missing" in capsys.readouterr().out
+
+
+def test_the_run_identity_is_written_at_fit_start_on_rank_zero_only(tmp_path):
+    import json
+    from types import SimpleNamespace
+
+    from primal.stages.training import RUN_IDENTITY, write_identity
+    from primal.train.callbacks import AtFitStart
+
+    cb = AtFitStart(lambda: write_identity(tmp_path / "ckpt", {"b": 1, "a": (1, 2)}))
+    cb.on_fit_start(SimpleNamespace(is_global_zero=False), None)
+    assert not (tmp_path / "ckpt").exists()
+    cb.on_fit_start(SimpleNamespace(is_global_zero=True), None)
+    assert json.loads((tmp_path / "ckpt" / RUN_IDENTITY).read_text()) == {"a": [1, 2], "b": 1}
+    assert cb.state_dict() == {}  # no callback state: checkpoints are the same with it as without it
+
+
+def test_quiet_lightning_drops_the_tips_only():
+    import logging
+
+    from primal.train.quiet import RANK_ZERO_LOGGER, quiet_lightning
+
+    quiet_lightning()
+    quiet_lightning()
+    logger = logging.getLogger(RANK_ZERO_LOGGER)
+    assert len(logger.filters) == len({type(f) for f in logger.filters})  # installed once
+
+    def passes(msg: str) -> bool:
+        return all(f.filter(logging.LogRecord(RANK_ZERO_LOGGER, logging.INFO, __file__, 1, msg, None, None))
+                   for f in logger.filters)
+
+    assert not passes("💡 Tip: For seamless cloud logging and experiment tracking, try installing [litlogger]")
+    assert not passes("💡 Tip: For seamless cloud uploads and versioning, try installing [litmodels]")
+    assert passes("GPU available: False, used: False")
+
+
+def test_the_training_body_takes_the_datas_16_betas_silently():
+    import warnings
+
+    from primal.body.models import make_body
+
+    body = make_body("mannequin", None, 16)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        body.rest_joints(torch.zeros(2, 16))
+        MotorModule(TINY, {"max_steps": 10}, BODY).body.rest_joints(torch.zeros(16))
+    with pytest.warns(UserWarning, match="set body.num_betas=20"):
+        body.rest_joints(torch.zeros(20))

@@ -1,5 +1,6 @@
 # Adaptation of a frozen base model (docs/adaptation.md): pipelines/prepare_actions.py, pipelines/adapt.py.
 # The values here are the paper's; conf/profile/{smoke,cpu}.yaml shrink them under `adapt:`.
+# Each key is a field of primal.stages.adaptation.AdaptSettings (a new key needs its field there).
 method: controlnet           # controlnet (ours) | omnicontrolnet | finetune (baselines)
 control: action              # action (few-shot labels, CFG) | target (canonical pelvis XZ)
 base_variant: incontext_15f  # the pretrained base: models/<base_variant>/model.ckpt

@@ -1,5 +1,6 @@
 # The R-precision action classifier (docs/adaptation.md#r-precision): pipelines/classifier.py.
 # Sizes are the cpu profile's; conf/profile/<profile>.yaml overrides them under `classifier:`.
+# Each key is a field of primal.stages.classifier.ClassifierSettings (a new key needs its field there).
 store_dir: data/prepared_actions   # the labelled store (train/, test/; subset = label): written by pipelines/prepare_actions.py
 data_report: reports/adapt/data/data_report.json   # its data report (the `synthetic` flag), if present
 window: 30             # frames per canonical window

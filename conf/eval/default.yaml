@@ -69,7 +69,8 @@ impulses:                    # Tab. 2
   num_frames: 90             # 3 s
   chunk_frames: null
 
-cbg:                         # classifier-based guidance: directions x speeds
+cbg:                         # classifier-based guidance: directions x speeds (primal.eval.protocols.settings.CbgSettings;
+                             # guidance defaults: primal.rollout.settings.GuidanceSettings)
   subsets: {SFU: 45}         # not stated in docs/evaluation.md: we reuse Tab. 2's 45 SFU initial states
   directions_deg: [0, 90, 180, 270]   # relative to each initial state's facing; 90 = its left
   speeds: [1.0, 4.0]         # m/s
@@ -80,8 +81,8 @@ cbg:                         # classifier-based guidance: directions x speeds
   w_facing: 25.0
   horizontal: false          # true: the movement loss ignores the vertical mean velocity
   guidance_mode: projection  # projection: x0 turned / sheared towards the goals in x0's own units (primal.rollout.
-                             # guidance.ProjectionGuidance; the default: it steers, reports/studies/cbg_long) |
-                             # gradient: docs/control.md, the release (stage cbg_weights studies its weights)
+                             # guidance.ProjectionGuidance, docs/control.md#projection-mode; the default) |
+                             # gradient: docs/control.md#gradient-mode, the release (diagnostic cbg_weights)
   max_dv: 1.0                # projection: m/s of speed change per segment at most
   max_turn_deg: 45.0         # projection: degrees of turn per segment at most
   guidance_final: true       # projection: also correct the sampler's last estimate
@@ -100,7 +101,7 @@ action:                      # Tab. 3 (stage evaluate_adapt@action, pipelines/ev
   gamma: 1.0                 # CFG scale (the paper evaluates at 1)
   sweep_gammas: [0.0, 0.5, 1.0, 2.0, 3.0]       # stage gamma_sweep (ControlNet): a Hydra multirun over eval.action.gamma
   sweep_methods: [controlnet]
-  sweep_dir: reports/studies/gamma_sweep
+  sweep_dir: reports/diagnostics/gamma_sweep   # stage gamma_sweep's report (primal.diagnostics.gamma_sweep)
 
 target:                      # target reaching (stage evaluate_adapt@target)
   methods: [controlnet, omnicontrolnet, finetune]
@@ -113,44 +114,6 @@ target:                      # target reaching (stage evaluate_adapt@target)
   chunk_frames: null
   success_radius: 0.3        # m: a run "reaches" when the pelvis comes this close
   gamma: 1.0
-
-cbg_weights:                 # stage cbg_weights: CBG control errors vs weight and K (same goals as cbg)
-  models: [incontext_15f, adaln_15f]
-  num_steps: [10, 50]        # K
-  w_move: [0.0, 12.5, 25.0, 50.0, 100.0]   # 0 = unguided; 50 = the release
-  facing_ratio: 0.5          # w_facing = facing_ratio x w_move (the release: 25 / 50)
-  out_dir: reports/studies/cbg_weights
-
-cbg_long:                    # stage cbg_long: CBG over 8 s, errors at the end (pipelines/cbg_long.py)
-  models: [incontext_15f, adaln_15f]
-  num_frames: 240
-  window_frames: 30          # control errors over the last second
-  directions_deg: [90, 180, 270]
-  modes: [gradient, projection]
-  out_dir: reports/studies/cbg_long
-
-fidelity:                    # stage fidelity: why rollouts lose speed or jitter (pipelines/fidelity.py)
-  model: incontext_15f       # the pipeline's model (the profile's training recipe)
-  compare_models: [incontext_15f_release, incontext_15f_fk_unscaled, incontext_15f_cosine]   # "training recipe" rows:
-                             # the same network trained on raw states, as released; with the FK terms unscaled on
-                             # standardised states; and with the lr decayed to 0 by a cosine (train.lr_schedule)
-  steps_model: incontext_15f # whose steps/ checkpoints (train.keep_steps) give the training-budget rows
-  subsets: null              # initial states per test subset; null: the realism protocol's (eval.realism.subsets)
-  num_frames: 240            # 8 s
-  num_steps: ${sampler.num_steps}
-  sweep_steps: [5, 10, 20, 50]
-  spacing_steps: 10          # the spacing row: trailing vs linspace differ only for K < T
-  temperatures:              # sampler rows with x the noise of the early steps (primal.diffusion.sampler): does the
-    - {temperature: 2.0, temperature_from_t: 25}   # start mode come back, and at what cost? (also seeds real clips)
-    - {temperature: 2.0, temperature_from_t: 40}
-  num_betas: ${body.num_betas}
-  seed_dir: ../shared/data/mocap   # real clips to seed from (skipped, with the reason, when absent)
-  seed_files: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,
-               bvh/xia_neutral_01_000.bvh, bvh/xia_neutral_16_000.bvh, bvh/xia_angry_13_000.bvh]
-  seed_frame: 10             # first of the two seed frames (30 fps)
-  seed_sweep: 8              # and continuations from this many seed frames spread over each clip
-  still_seeds: 192           # restarts: one segment from this many still moments of the test data (pipeline and recipe rows)
-  out_dir: reports/studies/fidelity
 
 tables:
   eval_dir: ${eval.out_dir}

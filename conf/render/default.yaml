@@ -13,4 +13,4 @@ camera_smoothing_s: 0.5 # std (s) of the lag-free (centred) smoothing of the fol
 arrow_seconds: 0.5      # impulse arrows stay this long (0: the first frame only)
 arrow_scale: 0.3        # metres of arrow per m/s of impulse velocity
 crf: 20                 # H.264 quality (lower: better, larger)
-msaa: 4                 # EGL multisampling, samples per pixel (0: off, ~30 % faster on llvmpipe; OSMesa has none)
+msaa: 4                 # EGL multisampling, samples per pixel (0: off, faster on software GL; OSMesa has none)

@@ -1,4 +1,5 @@
 # Pretraining (docs/diffusion.md). Profiles set the sizes; hardware keys go straight to Lightning's Trainer.
+# Each key is a field of primal.stages.pretraining.TrainSettings (a new key needs its field there).
 lr: 1.0e-4
 lr_schedule: constant        # constant (the paper) | cosine: from lr down to lr x lr_min_ratio at max_steps
 lr_min_ratio: 0.0
@@ -24,6 +25,12 @@ num_nodes: 1                 # > 1 under SLURM: Lightning reads the SLURM enviro
 precision: 32-true
 log_every_n_steps: 10
 keep_steps: false            # also copy the intermediate checkpoints into <out_dir>/steps/
+validation:                  # the held-out loss curve (primal.train.validation.ValidationSettings)
+  every: 5000                # steps between evaluations, plus one at the end (0: none)
+  windows: 512               # windows per set: held-out (whole test-split sequences) and held-in (training)
+  buckets: [0.0, 0.2, 0.5, 1.0]   # noise-level bucket edges as fractions of T: t in [0, 10), [10, 25), [25, 50)
+  batch_size: 256            # windows per forward pass
+  split: test                # the store split held out
 resume: true                 # continue from checkpoints/<variant>/last.ckpt when it exists
 variant: ${model.kind}_${data.horizon}f
 ckpt_dir: checkpoints/${train.variant}

@@ -169,6 +169,21 @@ def adaptor_control(cfg: Mapping, checkpoint: Path, device: str, frames_per_segm
         raise CLIError(f"adaptor: {' '.join(str(e).split())}") from None
 
 
+def load_rollout(cfg: Mapping, checkpoint: Path, device, **sampler):
+    """The rollout of ``checkpoint`` as ``cfg`` says: its sampler keys (the fields of
+    :class:`primal.diffusion.settings.SamplerSettings` at its top level, then ``sampler`` overrides),
+    ``ema`` and its ``postprocess`` block (:class:`primal.rollout.generator.RolloutConfig` fields),
+    each passed whole. Bad values -> CLIError."""
+    from primal.diffusion.settings import SamplerSettings
+    from primal.rollout.factory import load_generator
+
+    try:
+        return load_generator(str(checkpoint), str(device), SamplerSettings.pick(cfg, **sampler),
+                              ema=bool(cfg.get("ema", True)), **(cfg.get("postprocess") or {}))
+    except ValueError as e:  # bad spacing / temperature / num_steps > T / postprocess key
+        raise CLIError(f"{checkpoint}: {e}") from None
+
+
 def _check_int(cfg: Mapping, key: str, lo: int, hi: int | None = None) -> int:
     v = cfg.get(key)
     if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi is not None and v > hi):
@@ -203,7 +218,7 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
     from primal.eval.summary import motion_summary
     from primal.io.export import write_amass_npz
     from primal.io_utils import write_json
-    from primal.rollout.factory import load_generator, torch_device
+    from primal.rollout.factory import torch_device
     from primal.rollout.goals import GoalError, guidance_schedule, initial_heading_deg
 
     out = out or sys.stdout
@@ -227,16 +242,7 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
     if not ckpt.is_file():
         raise CLIError(f"checkpoint {ckpt} not found: train it with `dvc repro` (stage pretrain@incontext_15f) "
                        "or pass checkpoint=PATH")
-    pp = cfg.get("postprocess") or {}
-    try:
-        rollout = load_generator(str(ckpt), str(device), num_steps=num_steps, ema=bool(cfg.get("ema", True)),
-                                 spacing=str(cfg.get("spacing", "trailing")),
-                                 temperature=float(cfg.get("temperature", 1.0)),
-                                 temperature_from_t=int(cfg.get("temperature_from_t", 0)),
-                                 reproject=bool(pp.get("reproject", True)), snap=bool(pp.get("snap", True)),
-                                 inertialize=bool(pp.get("inertialize", True)))
-    except ValueError as e:  # bad spacing / temperature / num_steps > T
-        raise CLIError(f"{ckpt}: {e}") from None
+    rollout = load_rollout(cfg, ckpt, device)
     T = rollout.sampler.num_train_timesteps
     if num_steps > T:
         raise CLIError(f"num_steps={num_steps} exceeds the model's {T} diffusion steps")

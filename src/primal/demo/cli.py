@@ -9,11 +9,10 @@ from pathlib import Path
 
 import torch
 
-from primal.cli import CLIError, hydra_command, initial_state
+from primal.cli import CLIError, hydra_command, initial_state, load_rollout
 from primal.cli import compose as compose_config
 from primal.motion.layout import FPS
-from primal.rollout.goals import initial_heading_deg
-from primal.rollout.guidance import W_FACING, W_MOVE
+from primal.rollout.goals import GoalError, goal_guidance, initial_heading_deg
 
 PROG = "primal demo"
 USAGE = """\
@@ -75,10 +74,10 @@ def init_states(cfg: Mapping, body, n: int, seed: int):
 
 def build(cfg: Mapping):
     """The session of a resolved config (not started). Raises CLIError on bad input."""
-    from primal.demo.controls import GoalWeights, Settings
+    from primal.demo.controls import Settings
     from primal.demo.extensions import load_extension
     from primal.demo.session import DemoSession, is_loopback
-    from primal.rollout.factory import load_generator, torch_device
+    from primal.rollout.factory import torch_device
     from primal.rollout.impulses import impulses_from_mapping
 
     host = str(cfg.get("host", "127.0.0.1"))
@@ -99,17 +98,10 @@ def build(cfg: Mapping):
     if not ckpt.is_file():
         raise CLIError(f"checkpoint {ckpt} not found: train it with `dvc repro` (stage pretrain@incontext_15f) "
                        "or pass checkpoint=PATH")
-    pp = cfg.get("postprocess") or {}
-    k = cfg.get("num_steps", 10)
+    k = cfg.get("num_steps", Settings.num_steps)
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise CLIError(f"num_steps must be a positive integer, got {k!r}")
-    try:
-        rollout = load_generator(str(ckpt), str(device), num_steps=k, ema=bool(cfg.get("ema", True)),
-                                 spacing=str(cfg.get("spacing", "trailing")),
-                                 reproject=bool(pp.get("reproject", True)), snap=bool(pp.get("snap", True)),
-                                 inertialize=bool(pp.get("inertialize", True)))
-    except ValueError as e:
-        raise CLIError(f"{ckpt}: {e}") from None
+    rollout = load_rollout(cfg, ckpt, device, num_steps=k)
     if k > rollout.sampler.num_train_timesteps:
         raise CLIError(f"num_steps={k} exceeds the model's {rollout.sampler.num_train_timesteps} diffusion steps")
     try:
@@ -123,11 +115,13 @@ def build(cfg: Mapping):
     if direction is None:
         transl, rotmats = first.init_frames(rollout.required_frames)
         direction = initial_heading_deg(transl[0], rotmats[0], torch.from_numpy(first.betas[0]), rollout.body)
-    settings = Settings(steer=bool(goal.get("steer", False)), speed=float(goal.get("speed", 1.0)),
-                        direction=float(direction), face_movement=bool(goal.get("face_movement", True)),
-                        facing=float(direction), num_steps=k)
-    weights = GoalWeights(float(goal.get("w_move", W_MOVE)), float(goal.get("w_facing", W_FACING)),
-                          str(goal.get("mode", "projection")))
+    settings = Settings(steer=bool(goal.get("steer", Settings.steer)), speed=float(goal.get("speed", Settings.speed)),
+                        direction=float(direction), facing=float(direction), num_steps=k,
+                        face_movement=bool(goal.get("face_movement", Settings.face_movement)))
+    try:
+        weights = goal_guidance(goal)
+    except GoalError as e:
+        raise CLIError(str(e)) from None
     extensions = []
     if cfg.get("adaptor"):
         from primal.models.adapt.checkpoint import read_adaptor_file

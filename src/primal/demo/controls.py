@@ -16,8 +16,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-from primal.rollout.guidance import W_FACING, W_MOVE
 from primal.rollout.impulses import Impulse
+from primal.rollout.settings import GuidanceSettings
 
 MAX_EVENTS = 1000  # events kept for the latency statistics (older ones are dropped)
 
@@ -60,13 +60,7 @@ class Snapshot:
     events: tuple[int, ...] = ()     # ids of the events this segment is the first to reflect
 
 
-@dataclass
-class GoalWeights:
-    """CBG settings of the goals (params.yaml ``demo`` block)."""
-
-    w_move: float = W_MOVE
-    w_facing: float = W_FACING
-    mode: str = "projection"
+GoalWeights = GuidanceSettings  # the CBG settings of the goals (conf/demo.yaml ``goal``: mode, w_move, w_facing)
 
 
 class Controls:
@@ -197,5 +191,4 @@ def goal_of(settings: Settings, weights: GoalWeights) -> dict:
         return {}
     return {"speed": settings.speed, "direction": settings.direction,
             "facing": None if settings.face_movement else settings.facing,
-            "face_movement": settings.face_movement, "w_move": weights.w_move, "w_facing": weights.w_facing,
-            "mode": weights.mode}
+            "face_movement": settings.face_movement, **weights.as_dict()}

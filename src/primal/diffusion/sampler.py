@@ -13,6 +13,8 @@ Table 2), for T = 50:
                       K=1 -> [0], K=7 -> 42, K=10 -> 45, and t = K-1 for 25 < K < 50, so the chain
                       never sees the noise level it is initialised with. Do not use it.
 
+The knobs (K, spacing, temperature) and their defaults: :class:`primal.diffusion.settings.SamplerSettings`.
+
 Temperature (a diagnostic, 1 by default): ``temperature`` multiplies the noise drawn on the steps
 with t >= ``temperature_from_t``; the posterior mean, and the sigma that scales guidance, stay as
 they are. Above 1 on the early (noisy) steps, where a segment's branch is chosen (stay or start
@@ -39,9 +41,10 @@ import numpy as np
 import torch
 
 from primal.diffusion.schedule import NoiseSchedule
+from primal.diffusion.settings import SPACINGS, SamplerSettings
 from primal.motion.normalization import normalizer_of
 
-SPACINGS = ("trailing", "linspace", "leading")
+__all__ = ["SPACINGS", "DDPMSampler", "Guidance", "SamplerSettings", "StepOutput", "make_timesteps", "randn"]
 
 Guidance = Callable[[torch.Tensor, int], Optional[torch.Tensor]]
 
@@ -56,7 +59,7 @@ class StepOutput:
     std: float  # posterior standard deviation sigma (0 when t_prev < 0)
 
 
-def make_timesteps(num_train_timesteps: int, num_steps: int, spacing: str = "trailing") -> torch.Tensor:
+def make_timesteps(num_train_timesteps: int, num_steps: int, spacing: str = SamplerSettings.spacing) -> torch.Tensor:
     """(K,) long, strictly decreasing timesteps of a K-step chain (see the module docstring)."""
     T, K = num_train_timesteps, num_steps
     if not 1 <= K <= T:
@@ -85,18 +88,19 @@ def randn(shape: tuple[int, ...], generator: torch.Generator | None, device: tor
 class DDPMSampler:
     """diffusers-style scheduler: ``set_timesteps`` -> loop of ``step``; ``sample`` runs the loop."""
 
-    def __init__(self, schedule: NoiseSchedule, spacing: str = "trailing", temperature: float = 1.0,
-                 temperature_from_t: int = 0):
-        if spacing not in SPACINGS:
-            raise ValueError(f"unknown spacing {spacing!r}; expected one of {SPACINGS}")
-        if not (np.isfinite(temperature) and temperature > 0):
-            raise ValueError(f"temperature must be a positive number, got {temperature}")
-        if not 0 <= int(temperature_from_t) == temperature_from_t:
-            raise ValueError(f"temperature_from_t must be a timestep >= 0, got {temperature_from_t}")
+    def __init__(self, schedule: NoiseSchedule, spacing: str = SamplerSettings.spacing,
+                 temperature: float = SamplerSettings.temperature,
+                 temperature_from_t: int = SamplerSettings.temperature_from_t):
+        SamplerSettings(spacing=spacing, temperature=temperature, temperature_from_t=temperature_from_t)  # validates
         self.schedule = schedule
         self.spacing = spacing
         self.temperature, self.temperature_from_t = float(temperature), int(temperature_from_t)
         self.set_timesteps(schedule.num_timesteps)
+
+    @classmethod
+    def from_settings(cls, schedule: NoiseSchedule, settings: SamplerSettings) -> DDPMSampler:
+        """The sampler of ``settings`` (its ``num_steps`` is the caller's K: :meth:`sample` takes it)."""
+        return cls(schedule, settings.spacing, settings.temperature, settings.temperature_from_t)
 
     @property
     def num_train_timesteps(self) -> int:

@@ -18,6 +18,7 @@ import torch
 from torch import nn
 
 from primal.body.models import BodyModel, make_body
+from primal.diffusion.settings import SamplerSettings
 from primal.models.registry import ModelKind, build_network, make_sampler, model_kind
 
 
@@ -39,8 +40,9 @@ class TrainedModel:
     def num_timesteps(self) -> int:
         return int(self.hparams["train"].get("num_timesteps", 50))
 
-    def sampler(self, spacing: str = "trailing", temperature: float = 1.0, temperature_from_t: int = 0):
-        return make_sampler(self.kind.name, self.num_timesteps, spacing, temperature, temperature_from_t)
+    def sampler(self, settings: SamplerSettings | None = None):
+        """This checkpoint's sampler, as ``settings`` say (None: the defaults)."""
+        return make_sampler(self.kind.name, self.num_timesteps, settings)
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:

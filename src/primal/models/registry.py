@@ -14,6 +14,8 @@ from typing import Any
 
 from torch import nn
 
+from primal.diffusion.settings import SamplerSettings
+
 
 @dataclass(frozen=True)
 class ModelKind:
@@ -80,15 +82,13 @@ def build_network(cfg: Mapping | Any, normalize: bool = False) -> nn.Module:
     return net
 
 
-def make_sampler(kind: str, num_timesteps: int, spacing: str = "trailing", temperature: float = 1.0,
-                 temperature_from_t: int = 0):
-    """The sampler of kind ``kind``'s rollouts over its ``num_timesteps``-step training schedule
-    (temperature: :class:`primal.diffusion.sampler.DDPMSampler`)."""
+def make_sampler(kind: str, num_timesteps: int, settings: SamplerSettings | None = None):
+    """The sampler of kind ``kind``'s rollouts over its ``num_timesteps``-step training schedule,
+    as ``settings`` say (None: the defaults of :class:`primal.diffusion.settings.SamplerSettings`)."""
     from primal.diffusion.sampler import DDPMSampler
     from primal.diffusion.schedule import NoiseSchedule
 
-    ddpm = DDPMSampler(NoiseSchedule(num_timesteps), spacing=spacing, temperature=temperature,
-                       temperature_from_t=temperature_from_t)
+    ddpm = DDPMSampler.from_settings(NoiseSchedule(num_timesteps), settings or SamplerSettings())
     if model_kind(kind).sampler == "dart":
         from primal.models.baselines import DARTSampler
 

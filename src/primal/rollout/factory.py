@@ -2,42 +2,55 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import replace
+from collections.abc import Mapping
+from dataclasses import fields, replace
 
 import torch
 
+from primal.diffusion.settings import SamplerSettings, sampler_settings
 from primal.rollout.generator import Rollout, RolloutConfig
 
+ROLLOUT_FIELDS = tuple(f.name for f in fields(RolloutConfig))
 
-def load_generator(checkpoint: str, device: str = "cpu", num_steps: int | None = None, ema: bool = True,
-                   spacing: str = "trailing", temperature: float = 1.0, temperature_from_t: int = 0,
-                   **rollout_overrides) -> Rollout:
+
+def load_generator(checkpoint: str, device: str = "cpu", sampler: SamplerSettings | Mapping | None = None,
+                   ema: bool = True, **overrides) -> Rollout:
     """A :class:`Rollout` over a trained checkpoint (EMA weights by default) of any model kind.
 
-    ``rollout_overrides`` set :class:`RolloutConfig` fields (``snap=False``, ...). The rollout needs
-    ``generator.required_frames`` initial world frames per sequence: 2 for PRIMAL's models,
-    history + 1 for the baselines (docs/models.md#baselines). ``num_steps`` defaults to the model's T; the
-    baselines are defined by their own short chains (T = 10), so a larger ``num_steps`` (e.g. the
-    50 steps of PRIMAL's evaluation) is capped at their T with a warning. ``temperature`` (1: the
-    DDPM posterior) scales the sampler's noise on steps t >= ``temperature_from_t`` (a diagnostic;
-    :class:`primal.diffusion.sampler.DDPMSampler`).
+    ``sampler``: how each segment is sampled (:class:`SamplerSettings`, a mapping of its fields, or
+    None: the defaults), passed whole. ``overrides``: fields of :class:`SamplerSettings`
+    (``num_steps=``, ``spacing=``, ``temperature=``, ``temperature_from_t=``; None: the sampler's)
+    replace those of ``sampler``; the others set :class:`RolloutConfig` fields (``snap=False``, ...).
+    The rollout needs ``generator.required_frames`` initial world frames per sequence: 2 for
+    PRIMAL's models, history + 1 for the baselines (docs/models.md#baselines). ``num_steps``
+    defaults to the model's T; the baselines are defined by their own short chains (T = 10), so a
+    larger ``num_steps`` (e.g. the 50 steps of PRIMAL's evaluation) is capped at their T with a
+    warning. The settings used (K capped) are ``generator.sampler_settings``.
     """
     from primal.models.checkpoint import load_trained
 
+    names = SamplerSettings.field_names()
+    settings = sampler_settings(sampler, **{k: v for k, v in overrides.items() if k in names})
+    rollout_overrides = {k: v for k, v in overrides.items() if k not in names}
+    unknown = sorted(set(rollout_overrides) - set(ROLLOUT_FIELDS))
+    if unknown:
+        raise ValueError(f"unknown rollout settings {unknown}; known: sampler {', '.join(names)}; "
+                         f"rollout {', '.join(f for f in ROLLOUT_FIELDS if f not in names)}")
     trained = load_trained(checkpoint, ema=ema, device=device)
     train = trained.hparams["train"]
     T = trained.num_timesteps
-    steps = num_steps or T
+    steps = settings.num_steps or T
     kind = trained.kind.name
     if trained.kind.baseline and steps > T:
         warnings.warn(f"{checkpoint}: the {kind} baseline samples at most its {T} trained steps; "
                       f"num_steps={steps} capped at {T}", stacklevel=2)
         steps = T
-    cfg = RolloutConfig(num_steps=steps, vel_scale=train.get("vel_scale", 1.0))
-    cfg = replace(cfg, **rollout_overrides)
-    rollout = Rollout(trained.network, trained.sampler(spacing, temperature, temperature_from_t), trained.body, cfg)
+    cfg = replace(RolloutConfig(num_steps=steps, vel_scale=train.get("vel_scale", 1.0)), **rollout_overrides)
+    sampler_obj = trained.sampler(settings)
+    rollout = Rollout(trained.network, sampler_obj, trained.body, cfg)
     rollout.checkpoint = checkpoint
     rollout.kind = kind
+    rollout.sampler_settings = replace(settings, num_steps=steps)
     return rollout
 
 

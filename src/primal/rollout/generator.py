@@ -222,7 +222,7 @@ class Rollout:
                 f"motion diverged in sequence {i} at segment {segment} (frames {start}..{start + n - 1}): its seed has "
                 f"the hips {float(width[i]):.2g} m apart horizontally and the pelvis {float(far[i]):.3g} m from the "
                 f"origin, so no canonical frame exists; affected sequences: {seqs}. Lower the guidance weights "
-                f"(see reports/studies/cbg_weights) or check the checkpoint")
+                f"(see reports/diagnostics/cbg_weights) or check the checkpoint")
 
     @staticmethod
     def _check_finite(x: torch.Tensor, what: str, segment: int, start: int, n: int) -> None:

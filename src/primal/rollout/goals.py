@@ -13,7 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 import torch
 
 from primal.motion.canonical import canonical_frame
-from primal.rollout.guidance import MODES, W_FACING, W_MOVE, GuidanceTarget
+from primal.rollout.guidance import MODES, GuidanceTarget
+from primal.rollout.settings import GuidanceSettings
 
 GOAL_KEYS = ("speed", "direction", "turn", "facing")
 
@@ -58,6 +59,7 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
     ``heading_deg``: the initial facing (world yaw), the movement direction when only a speed is
     set. ``goal.schedule``: entries ``{frame, speed, direction, turn, facing}`` that replace the
     base goal from their frame on. ``turn`` replaces ``direction`` (giving both is an error).
+    The guidance fields of ``goal`` (``mode``, ``w_move``, ...: :func:`goal_guidance`) apply to all.
     """
     schedule = goal.get("schedule") or []
     if not isinstance(schedule, Sequence) or isinstance(schedule, (str, bytes)):
@@ -78,11 +80,7 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
     if all(v is None for v in base.values()) and not any(any(v is not None for v in e.values()) for _, e in entries):
         return None
     face_movement = bool(goal.get("face_movement", True))
-    w_move, w_facing = float(goal.get("w_move", W_MOVE)), float(goal.get("w_facing", W_FACING))
-    horizontal = bool(goal.get("horizontal", False))
-    mode = str(goal.get("mode", "projection"))
-    if mode not in MODES:
-        raise GoalError(f"goal.mode must be 'gradient' (docs/control.md, the release) or 'projection', got {mode!r}")
+    guidance = goal_guidance(goal)
     cache: dict[tuple, GuidanceTarget | None] = {}
 
     def target_at(start: int) -> dict:
@@ -107,8 +105,16 @@ def guidance_schedule(goal: Mapping, heading_deg: float) -> Callable | None:
             if facing is None and face_movement and direction is not None:
                 facing = direction
             face = None if facing is None else yaw_direction(facing)
-            cache[key] = None if velocity is None and face is None else GuidanceTarget(
-                velocity=velocity, facing=face, w_move=w_move, w_facing=w_facing, horizontal=horizontal, mode=mode)
+            cache[key] = None if velocity is None and face is None else GuidanceTarget.of(guidance, velocity, face)
         return cache[key]
 
     return schedule_fn
+
+
+def goal_guidance(goal: Mapping) -> GuidanceSettings:
+    """The :class:`GuidanceSettings` of a ``goal`` mapping: its keys named as the fields (``mode``,
+    ``w_move``, ``w_facing``, ``horizontal``, ...); those it leaves out keep the defaults."""
+    mode = str(goal.get("mode", GuidanceSettings.mode))
+    if mode not in MODES:
+        raise GoalError(f"goal.mode must be 'gradient' (docs/control.md, the release) or 'projection', got {mode!r}")
+    return GuidanceSettings.pick(goal)

@@ -30,6 +30,8 @@ segment, towards the facing goal (at most ``max_turn_deg`` per segment), and its
 sheared towards the goal velocity (at most ``max_dv`` m/s per segment). Both act on the
 parameters the next segment is built from (translation, root orientation) and move the joint and
 velocity channels with them, so reprojection keeps the push.
+
+Every default (mode, weights, caps): :class:`primal.rollout.settings.GuidanceSettings`.
 """
 from __future__ import annotations
 
@@ -42,10 +44,10 @@ from primal.body.rotations import mat_to_6d, sixd_to_mat
 from primal.body.skeleton import LEFT_HIP, PELVIS, RIGHT_HIP
 from primal.motion.canonical import Frame, vectors_to_canonical
 from primal.motion.layout import FPS, LAYOUT, StateLayout
+from primal.rollout.settings import GUIDANCE, MODES, W_FACING, W_MOVE, GuidanceSettings
 
-W_MOVE = 50.0
-W_FACING = 25.0
-MODES = ("gradient", "projection")
+__all__ = ["GUIDANCE", "MODES", "W_FACING", "W_MOVE", "Guidance", "GuidanceSettings", "GuidanceTarget",
+           "ProjectionGuidance", "goal_to_canonical", "heading_angle", "hip_facing"]
 
 
 def _as_batch(v: torch.Tensor, dim: int) -> torch.Tensor:
@@ -82,8 +84,9 @@ class Guidance:
     """
 
     def __init__(self, move_goal: torch.Tensor | None = None, facing_goal: torch.Tensor | None = None,
-                 w_move=W_MOVE, w_facing=W_FACING, exact_mean_gradient: bool = False,
-                 horizontal: bool = False, layout: StateLayout = LAYOUT, eps: float = 1e-8) -> None:
+                 w_move=GUIDANCE.w_move, w_facing=GUIDANCE.w_facing,
+                 exact_mean_gradient: bool = GUIDANCE.exact_mean_gradient, horizontal: bool = GUIDANCE.horizontal,
+                 layout: StateLayout = LAYOUT, eps: float = 1e-8) -> None:
         self.layout = layout
         self.w_move, self.w_facing = w_move, w_facing
         self.exact_mean_gradient = exact_mean_gradient
@@ -203,9 +206,9 @@ class ProjectionGuidance:
     """
 
     def __init__(self, move_goal: torch.Tensor | None = None, facing_goal: torch.Tensor | None = None,
-                 w_move=W_MOVE, w_facing=W_FACING, vel_scale: float = 1.0, fps: float = FPS,
-                 max_dv: float = 1.0, max_turn_deg: float = 45.0, rate: float = 1.0, final: bool = True,
-                 layout: StateLayout = LAYOUT) -> None:
+                 w_move=GUIDANCE.w_move, w_facing=GUIDANCE.w_facing, vel_scale: float = 1.0, fps: float = FPS,
+                 max_dv: float = GUIDANCE.max_dv, max_turn_deg: float = GUIDANCE.max_turn_deg, rate: float = 1.0,
+                 final: bool = GUIDANCE.final, layout: StateLayout = LAYOUT) -> None:
         self.layout, self.vel_scale, self.fps = layout, float(vel_scale), float(fps)
         self.final = final  # also correct the sampler's last estimate (the segment that is returned)
         self.move_goal = None if move_goal is None else _as_batch(move_goal, 3) / self.vel_scale  # m/frame
@@ -297,23 +300,31 @@ class GuidanceTarget:
     """World-frame CBG targets in user units: velocity in m/s (B, 3)/(3,), facing direction.
 
     :meth:`for_frame` re-expresses them in a segment's canonical frame and builds the
-    :class:`Guidance`. A guidance schedule in the rollout returns one of these per segment.
+    :class:`Guidance` (mode "gradient") or :class:`ProjectionGuidance` (mode "projection"). A guidance
+    schedule in the rollout returns one of these per segment. The fields after ``facing`` are those
+    of :class:`GuidanceSettings` (its defaults; :meth:`of` takes a whole one).
     """
 
     velocity: torch.Tensor | None = None
     facing: torch.Tensor | None = None
-    w_move: float | torch.Tensor = W_MOVE
-    w_facing: float | torch.Tensor = W_FACING
-    exact_mean_gradient: bool = False
-    horizontal: bool = False
-    mode: str = "gradient"           # "gradient" (docs/control.md, the release) | "projection" (ProjectionGuidance)
-    max_dv: float = 1.0              # projection: m/s of speed change per segment at most
-    max_turn_deg: float = 45.0       # projection: degrees of turn per segment at most
-    final: bool = True               # projection: also correct the last estimate (else the model has the last word)
+    w_move: float | torch.Tensor = GUIDANCE.w_move
+    w_facing: float | torch.Tensor = GUIDANCE.w_facing
+    exact_mean_gradient: bool = GUIDANCE.exact_mean_gradient
+    horizontal: bool = GUIDANCE.horizontal
+    mode: str = GUIDANCE.mode
+    max_dv: float = GUIDANCE.max_dv
+    max_turn_deg: float = GUIDANCE.max_turn_deg
+    final: bool = GUIDANCE.final
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"unknown guidance mode {self.mode!r}; expected one of {MODES}")
+
+    @classmethod
+    def of(cls, settings: GuidanceSettings, velocity: torch.Tensor | None = None,
+           facing: torch.Tensor | None = None) -> GuidanceTarget:
+        """The targets ``velocity`` / ``facing`` guided as ``settings`` say."""
+        return cls(velocity=velocity, facing=facing, **settings.as_dict())
 
     def for_frame(self, frame: Frame, vel_scale: float = 1.0, fps: float = FPS,
                   layout: StateLayout = LAYOUT):

@@ -54,9 +54,10 @@ class BaselineModule(MotorModule):
 class DiPModule(BaselineModule):
     """DiP-style: x0_hat(future) = G(x_t, t, history)."""
 
-    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator) -> dict[str, torch.Tensor]:
+    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator,
+               t: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         hist, fut = self.split(x0, betas)
-        t = torch.randint(0, self.cfg.num_timesteps, (fut.shape[0],), generator=g).to(self.device)
+        t = torch.randint(0, self.cfg.num_timesteps, (fut.shape[0],), generator=g).to(self.device) if t is None else t
         noise = torch.randn(fut.shape, generator=g).to(fut)
         x0_hat = self.model(self.schedule.add_noise(fut, noise, t), t, hist)
         return diffusion_losses(x0_hat, fut, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale)
@@ -65,7 +66,8 @@ class DiPModule(BaselineModule):
 class DARTModule(BaselineModule):
     """DART-style: VAE over primitives + latent diffusion on the stop-gradient posterior mean."""
 
-    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator) -> dict[str, torch.Tensor]:
+    def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator,
+               t: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         cfg, net = self.model_cfg, self.model
         hist, fut = self.split(x0, betas)
         mu, logvar = net.vae.encode(hist, fut)  # (B, Lz, Dz)
@@ -75,7 +77,7 @@ class DARTModule(BaselineModule):
         kl = 0.5 * (mu.square() + logvar.exp() - 1.0 - logvar).mean()
         # latent diffusion p(z | history), x0-prediction on the posterior mean (no gradient into the VAE)
         z0 = mu.detach()
-        t = torch.randint(0, self.cfg.num_timesteps, (z0.shape[0],), generator=g).to(self.device)
+        t = torch.randint(0, self.cfg.num_timesteps, (z0.shape[0],), generator=g).to(self.device) if t is None else t
         noise = torch.randn(z0.shape, generator=g).to(z0)
         latent = F.mse_loss(net.denoiser(self.schedule.add_noise(z0, noise, t), t, hist), z0)
         loss = rec["loss"] + cfg.kl_weight * kl + cfg.latent_weight * latent

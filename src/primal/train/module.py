@@ -18,6 +18,7 @@ from primal.body.models import make_body
 from primal.body.rotations import aa_to_mat
 from primal.data.dataset import canonical_batch
 from primal.diffusion.schedule import NoiseSchedule
+from primal.diffusion.settings import SamplerSettings
 from primal.models.checkpoint import read_checkpoint
 from primal.models.registry import build_network, make_sampler, training_module
 from primal.motion.normalization import normalizer_of
@@ -118,11 +119,12 @@ class MotorModule(L.LightningModule):
         return 2 * n - 1 if self.self_seeding else n
 
     def losses(self, x0: torch.Tensor, betas: torch.Tensor, g: torch.Generator,
-               seed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+               seed: torch.Tensor | None = None, t: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Loss terms (``loss`` = their weighted sum) of canonical windows x0 (B, N, D), RNG ``g``;
-        the condition is ``seed`` (B, D), by default the window's own first state."""
+        the condition is ``seed`` (B, D), by default the window's own first state; the noise
+        levels ``t`` (B,), by default drawn uniformly from ``g``."""
         b = x0.shape[0]
-        t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device)
+        t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device) if t is None else t
         noise = torch.randn(x0.shape, generator=g).to(x0)
         seed = x0[:, 0] if seed is None else seed
         norm = normalizer_of(self.model)  # with one, the chain runs on z: L_simple in z, the FK terms raw
@@ -136,9 +138,9 @@ class MotorModule(L.LightningModule):
         """The network call of :meth:`losses` (the adaptation module adds its control here)."""
         return self.model(x_t, t, condition)
 
-    def make_sampler(self, spacing: str = "trailing"):
-        """The sampler of this model's rollouts (DDPM over the training schedule)."""
-        return make_sampler(self.hparams["model"].get("kind", "incontext"), self.cfg.num_timesteps, spacing)
+    def make_sampler(self, settings: SamplerSettings | None = None):
+        """The sampler of this model's rollouts (DDPM over the training schedule; None: the defaults)."""
+        return make_sampler(self.hparams["model"].get("kind", "incontext"), self.cfg.num_timesteps, settings)
 
     # --- training ----------------------------------------------------------------------------------
     def on_train_batch_start(self, batch, batch_idx) -> None:

@@ -1,7 +1,8 @@
 """Evaluation protocols (docs/evaluation.md): realism (Tab. 1), responsiveness to impulses (Tab. 2), CBG control,
 and for adapted models actions (Tab. 3) and target reaching (docs/adaptation.md#evaluation).
 
-Modules: ``settings`` (what a run is given), ``generation`` (batched rollouts, the real chunks),
+Modules: ``settings`` (what a run is given: one settings dataclass per protocol, shared fields in
+:class:`ProtocolSettings`, :func:`protocol_settings` picks it), ``generation`` (batched rollouts, the real chunks),
 ``scoring`` (metrics, summaries, curves), ``runs`` (the one run loop and the three protocols as its
 conditions), ``adaptation`` (the action and target protocols on the same loop), ``results`` (rows,
 metrics JSON, merging per-model parts).
@@ -45,16 +46,19 @@ from primal.eval.protocols.results import (ProtocolResult, finite_or_none, merge
                                            traces_table)
 from primal.eval.protocols.runs import (CONTROL_METRICS, GROUND_TRUTH, cbg_goals, initial_facing, run_cbg,
                                         run_impulses, run_protocol, run_realism)
-from primal.eval.protocols.scoring import (ard_unit, build_pose_distance, describe_pose_distance, score_realism,
-                                           summarize, traces)
-from primal.eval.protocols.settings import (ADAPT_PROTOCOLS, PROTOCOLS, EvalModel, ProtocolSettings, checkpoint_path,
-                                            load_models, random_betas)
+from primal.eval.protocols.scoring import (ard_unit, build_pose_distance, describe_pose_distance, finite_means_by_group,
+                                           score_realism, traces)
+from primal.eval.protocols.settings import (ADAPT_PROTOCOLS, PROTOCOLS, SETTINGS, ActionSettings, CbgSettings,
+                                            EvalModel, ImpulsesSettings, ProtocolSettings, RealismSettings,
+                                            TargetSettings, checkpoint_path, load_models, protocol_settings,
+                                            random_betas)
 
 __all__ = [
-    "ADAPT_PROTOCOLS", "CONTROL_METRICS", "GROUND_TRUTH", "PROTOCOLS", "adaptor_path", "load_adapted_models",
+    "ADAPT_PROTOCOLS", "CONTROL_METRICS", "GROUND_TRUTH", "PROTOCOLS", "SETTINGS", "ActionSettings", "CbgSettings",
+    "ImpulsesSettings", "RealismSettings", "TargetSettings", "protocol_settings", "adaptor_path", "load_adapted_models",
     "run_action", "run_target", "target_goals", "EvalModel", "Generated", "InitialStates", "ProtocolResult",
     "ProtocolSettings", "ard_unit", "build_pose_distance", "cbg_goals", "checkpoint_path", "describe_pose_distance",
-    "finite_or_none", "generate_batched", "initial_facing", "load_models", "merge_metrics", "random_betas",
-    "run_cbg", "run_impulses", "run_protocol", "run_realism", "score_realism", "select_initial_states", "summarize",
+    "finite_means_by_group", "finite_or_none", "generate_batched", "initial_facing", "load_models", "merge_metrics",
+    "random_betas", "run_cbg", "run_impulses", "run_protocol", "run_realism", "score_realism", "select_initial_states",
     "traces", "traces_from_table", "traces_table",
 ]

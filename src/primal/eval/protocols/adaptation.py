@@ -24,11 +24,12 @@ import numpy as np
 import torch
 
 from primal.data.initial_states import InitialStates
+from primal.diffusion.settings import SamplerSettings, sampler_settings
 from primal.eval.metrics import MetricConfig
 from primal.eval.protocols.results import ProtocolResult, check_models
 from primal.eval.protocols.runs import Condition, ProtocolRun, cbg_goals, run, state_info
-from primal.eval.protocols.scoring import summarize, target_errors
-from primal.eval.protocols.settings import EvalModel, ProtocolSettings, random_betas
+from primal.eval.protocols.scoring import finite_means_by_group, target_errors
+from primal.eval.protocols.settings import ActionSettings, EvalModel, TargetSettings, random_betas
 
 TARGET_METRICS = ("target_error", "final_distance", "reached")
 BASE_ROW = "base"
@@ -40,16 +41,20 @@ def adaptor_path(adaptor_dir: str | Path, method: str, control: str) -> Path:
 
 
 def load_adapted_models(methods: Sequence[str], control: str, adaptor_dir: str | Path, base_checkpoint: str | Path,
-                        device: str = "cpu", num_steps: int | None = None, spacing: str = "trailing",
-                        gamma: float = 1.0, base_row: bool = True) -> tuple[list[EvalModel], dict[str, str], list[str]]:
+                        device: str = "cpu", num_steps: int | None = None, spacing: str | None = None,
+                        gamma: float = ActionSettings.gamma, base_row: bool = True,
+                        sampler: SamplerSettings | Mapping | None = None,
+                        ) -> tuple[list[EvalModel], dict[str, str], list[str]]:
     """(models, skipped {name: why}, labels): one row per adaptor found (its sha256-checked base's
-    rollout, the adaptor bound per sequence with CFG scale ``gamma``), then the base model itself
-    when ``base_row``. ``labels``: the action adaptors' labels (they must agree)."""
+    rollout, sampled as ``sampler`` with ``num_steps`` / ``spacing`` when given, the adaptor bound
+    per sequence with CFG scale ``gamma``), then the base model itself when ``base_row``.
+    ``labels``: the action adaptors' labels (they must agree)."""
     from primal.models.adapt.checkpoint import load_adaptor
     from primal.models.adapt.conditioners import row_conditioner
     from primal.rollout.factory import load_generator
 
-    rollout = load_generator(str(base_checkpoint), device, num_steps=num_steps, ema=True, spacing=spacing)
+    settings = sampler_settings(sampler, num_steps=num_steps, spacing=spacing)
+    rollout = load_generator(str(base_checkpoint), device, settings, ema=True)
     models, skipped, labels = [], {}, None
     for method in methods:
         path = adaptor_path(adaptor_dir, method, control)
@@ -69,7 +74,7 @@ def load_adapted_models(methods: Sequence[str], control: str, adaptor_dir: str |
     return models, skipped, labels or []
 
 
-def run_action(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings, cfg: MetricConfig,
+def run_action(models: Sequence[EvalModel], states: InitialStates, settings: ActionSettings, cfg: MetricConfig,
                classifier, labels: Sequence[str], pose_distance=None,
                skipped: Mapping[str, str] | None = None) -> ProtocolResult:
     """Tab. 3 (see the module docstring); ``classifier``: an :class:`ActionClassifier` over ``labels``."""
@@ -89,7 +94,8 @@ def run_action(models: Sequence[EvalModel], states: InitialStates, settings: Pro
         conditions=[Condition(st, control=lambda pos: torch.as_tensor(asked[pos]))],
         info={"action": names, **state_info(states, st)}, groups={"action": names},
         gt_info={"action": list(states.subsets), **state_info(states)},
-        gt_summary=lambda vals, frames: {**summarize(vals, {"action": states.subsets}), "num_frames": frames},
+        gt_summary=lambda vals, frames: {**finite_means_by_group(vals, {"action": states.subsets}),
+                                         "num_frames": frames},
         header={"labels": labels, "gamma": settings.gamma},
         scores=lambda j: {"r_precision": r_precision(classifier, j, asked)},
         gt_scores=lambda j: {"r_precision": r_precision(classifier, j, own)})
@@ -107,7 +113,7 @@ def target_goals(states: InitialStates, directions_deg: Sequence[float],
     return {**g, "distance": distance, "offset": offset, "target": start + offset}
 
 
-def run_target(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings, cfg: MetricConfig,
+def run_target(models: Sequence[EvalModel], states: InitialStates, settings: TargetSettings, cfg: MetricConfig,
                pose_distance=None, skipped: Mapping[str, str] | None = None) -> ProtocolResult:
     """Target reaching (see the module docstring); groups by distance and direction."""
     check_models(models, states, settings)
@@ -121,7 +127,7 @@ def run_target(models: Sequence[EvalModel], states: InitialStates, settings: Pro
         info={"direction_deg": goals["direction_deg"].tolist(), "distance": goals["distance"].tolist(),
               **state_info(states, st)}, groups=groups,
         gt_info={"direction_deg": [None] * n, "distance": [None] * n, **state_info(states)},
-        gt_summary=lambda vals, frames: {**summarize(vals), **{k: None for k in TARGET_METRICS},
+        gt_summary=lambda vals, frames: {**finite_means_by_group(vals), **{k: None for k in TARGET_METRICS},
                                          "num_frames": frames,
                                          "note": "real motion has no target: target errors are not defined"},
         header={"conditions": {"directions_deg": list(settings.directions_deg),

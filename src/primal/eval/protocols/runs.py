@@ -19,9 +19,10 @@ from primal.data.initial_states import InitialStates
 from primal.eval.metrics import MetricConfig, facing_directions
 from primal.eval.protocols.generation import Generated, generate_batched, ground_truth, noise_generator
 from primal.eval.protocols.results import ProtocolResult, check_models, metrics_header, model_info, result_rows
-from primal.eval.protocols.scoring import (control_errors, finite_mean, score_realism, speed_by_goal, summarize,
-                                           traces)
-from primal.eval.protocols.settings import EvalModel, ProtocolSettings, random_betas
+from primal.eval.protocols.scoring import (control_errors, finite_mean, finite_means_by_group, score_realism,
+                                           speed_by_goal, traces)
+from primal.eval.protocols.settings import (CbgSettings, EvalModel, ImpulsesSettings, ProtocolSettings, RealismSettings,
+                                            random_betas)
 
 GROUND_TRUTH = "ground_truth"
 CONTROL_METRICS = ("velocity_error", "facing_error_deg")
@@ -93,7 +94,7 @@ def run(spec: ProtocolRun, models: Sequence[EvalModel], states: InitialStates, s
             gen = None
         if gen is not None:
             vals = {**score_realism(gen.joints, gen.poses, cfg, pose_distance), **spec.scores(gen.joints)}
-            metrics["models"][m.name] = {**summarize(vals, spec.groups), **model_info(m, gen, n_rows, t)}
+            metrics["models"][m.name] = {**finite_means_by_group(vals, spec.groups), **model_info(m, gen, n_rows, t)}
             rows += result_rows(m.name, spec.info, vals, spec.variant)
             curves[m.name] = {**traces(gen.joints, cfg), **spec.curves(gen.joints)}
         if spec.reference is not None:
@@ -112,7 +113,7 @@ def state_info(states: InitialStates, index: Sequence[int] | None = None) -> dic
             "start": [states.starts[i] for i in idx]}
 
 
-def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings,
+def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: RealismSettings,
                 cfg: MetricConfig, pose_distance=None, skipped: Mapping[str, str] | None = None) -> ProtocolResult:
     """Tab. 1: every initial state, random betas, ``num_frames`` frames; groups by subset."""
     check_models(models, states, settings)
@@ -120,12 +121,12 @@ def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: Pr
     groups = {"subset": states.subsets}
     spec = ProtocolRun(conditions=[Condition(np.arange(n))], info=state_info(states), groups=groups,
                        gt_info=state_info(states),
-                       gt_summary=lambda vals, frames: {**summarize(vals, groups), "num_frames": frames})
+                       gt_summary=lambda vals, frames: {**finite_means_by_group(vals, groups), "num_frames": frames})
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
 
 
-def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings,
+def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: ImpulsesSettings,
                  cfg: MetricConfig, impulses: Mapping[str, Any], pose_distance=None,
                  skipped: Mapping[str, str] | None = None) -> ProtocolResult:
     """Tab. 2: every (impulse, initial state) pair, ``num_frames`` frames; groups by impulse.
@@ -141,7 +142,7 @@ def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: P
     spec = ProtocolRun(conditions=[Condition(np.arange(n), impulse=impulses[k]) for k in names],
                        info={"impulse": labels, **{k: v * len(names) for k, v in base.items()}},
                        groups={"impulse": labels}, gt_info={"impulse": ["none"] * n, **base},
-                       gt_summary=lambda vals, frames: {**summarize(vals), "num_frames": frames},
+                       gt_summary=lambda vals, frames: {**finite_means_by_group(vals), "num_frames": frames},
                        header={"impulses": names})
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
@@ -172,7 +173,7 @@ def cbg_goals(states: InitialStates, directions_deg: Sequence[float], speeds: Se
             "velocity": direction * ss[:, None]}
 
 
-def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings, cfg: MetricConfig,
+def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: CbgSettings, cfg: MetricConfig,
             pose_distance=None, skipped: Mapping[str, str] | None = None) -> ProtocolResult:
     """CBG: every (direction, speed, initial state), ``num_frames`` frames, errors from
     ``cfg.control_start_frame``; groups by speed and direction. With ``unguided_reference`` each
@@ -192,13 +193,11 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
     vel3 = np.stack([goals["velocity"][:, 0], np.zeros(len(st)), goals["velocity"][:, 1]], -1)
     dir3 = np.stack([goals["direction"][:, 0], np.zeros(len(st)), goals["direction"][:, 1]], -1)
     dev = torch.device(settings.device)
+    how = settings.guidance
 
     def guidance(rows: np.ndarray) -> GuidanceTarget:
-        return GuidanceTarget(velocity=torch.from_numpy(vel3[rows]).float().to(dev),
-                              facing=torch.from_numpy(dir3[rows]).float().to(dev) if settings.facing else None,
-                              w_move=settings.w_move, w_facing=settings.w_facing, horizontal=settings.horizontal,
-                              mode=settings.guidance_mode, max_dv=settings.max_dv,
-                              max_turn_deg=settings.max_turn_deg, final=settings.guidance_final)
+        return GuidanceTarget.of(how, velocity=torch.from_numpy(vel3[rows]).float().to(dev),
+                                 facing=torch.from_numpy(dir3[rows]).float().to(dev) if settings.facing else None)
 
     groups = {"speed": [f"{s:g}" for s in goals["speed"]], "direction": [f"{d:g}" for d in goals["direction_deg"]]}
     info = {"direction_deg": goals["direction_deg"].tolist(), "speed": goals["speed"].tolist(),
@@ -210,7 +209,7 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
         ref = generate_batched(m, states, np.arange(n), betas, t, settings, noise_generator(settings))
         rv = score_realism(ref.joints, ref.poses, cfg, pose_distance)
         ce = control_errors(ref.joints[torch.as_tensor(st)], goals, cfg)
-        summ = summarize(ce, groups)
+        summ = finite_means_by_group(ce, groups)
         summ.update({k: finite_mean(v) for k, v in rv.items()})
         metrics["unguided"][m.name] = {**summ, **model_info(m, ref, n, t)}
         rows += result_rows(m.name, info, {**{k: v[st] for k, v in rv.items()}, **ce}, "unguided")
@@ -218,7 +217,7 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: Protoc
     spec = ProtocolRun(
         conditions=[Condition(st, guidance=guidance)], info=info, groups=groups,
         gt_info={"direction_deg": [None] * n, "speed": [None] * n, **state_info(states)},
-        gt_summary=lambda vals, frames: {**summarize(vals), **{k: None for k in CONTROL_METRICS},
+        gt_summary=lambda vals, frames: {**finite_means_by_group(vals), **{k: None for k in CONTROL_METRICS},
                                          "num_frames": frames,
                                          "note": "real motion has no goal: control errors are not defined"},
         header={"conditions": {"directions_deg": list(settings.directions_deg), "speeds": list(settings.speeds),

@@ -85,7 +85,8 @@ def finite_mean(x) -> float | None:
     return float(x.mean()) if x.size else None
 
 
-def summarize(values: Mapping[str, np.ndarray], groups: Mapping[str, Sequence[Any]] | None = None) -> dict[str, Any]:
+def finite_means_by_group(values: Mapping[str, np.ndarray],
+                          groups: Mapping[str, Sequence[Any]] | None = None) -> dict[str, Any]:
     """Means of the finite per-sequence values, overall and per group ({group_name: per-sequence
     labels}); ``non_finite`` counts the sequences that had a NaN or inf value."""
     n = len(next(iter(values.values())))

@@ -1,4 +1,4 @@
-"""Rollout fidelity: does generated motion keep moving like its data? (issue: speed loss and jitter)
+"""Rollout fidelity measures: does generated motion keep moving like its data? (speed loss and jitter)
 
 Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
 
@@ -15,7 +15,8 @@ Per sequence of world joints (B, T, 22, 3), Y-up, 30 fps:
 - ASR and ANCR of :mod:`primal.eval.metrics`.
 
 :func:`fidelity_stats` computes them; :func:`summarize_fidelity` gives their means and, against a
-reference (the data's own rows), the ratios the study's targets are stated in.
+reference (the data's own rows), the ratios the fidelity diagnostic's targets are stated in
+(:func:`meets_targets`; the thresholds are the constants below, which the captions quote).
 
 :func:`segment_transitions` says how often a motion starts moving again from standing and stops
 from moving, window by window (a rollout that never restarts ends standing, however well it walks).
@@ -33,6 +34,18 @@ from primal.eval.metrics import MetricConfig, ancr, asr, facing_directions
 
 WINDOWS_S: tuple[tuple[float, float], ...] = ((0.0, 2.0), (6.0, 8.0))
 STOPPED_SPEED = 0.2  # m/s
+SEGMENT_FRAMES = 14  # frames of one segment: the windows of :func:`segment_transitions` and :func:`still_seed_frames`
+# the targets (:func:`meets_targets`): speed over the last window within SPEED_TOLERANCE of the data's,
+# jitter within JITTER_FACTOR x the data's, ASR <= max(ASR_FACTOR x the data's, ASR_FLOOR)
+SPEED_TOLERANCE = 0.25
+JITTER_FACTOR = 1.5
+ASR_FACTOR = 2
+ASR_FLOOR = 0.05
+# continuations of real clips (:func:`pace_outcomes`): at the clip's pace within PACE x its speed,
+# running away above RUNAWAY x; :func:`unseen_joints`: beyond the training range in over UNSEEN_SHARE of the frames
+PACE = (0.5, 1.5)
+RUNAWAY = 2.0
+UNSEEN_SHARE = 0.5
 
 
 def window_key(window: tuple[float, float]) -> str:
@@ -131,7 +144,7 @@ def _window_speeds(speed: np.ndarray, frames: int) -> np.ndarray:
     return speed[..., : k * frames].reshape(*speed.shape[:-1], k, frames).mean(-1)
 
 
-def segment_transitions(joints, cfg: MetricConfig | None = None, frames_per_segment: int = 14,
+def segment_transitions(joints, cfg: MetricConfig | None = None, frames_per_segment: int = SEGMENT_FRAMES,
                         threshold: float = MOVING_SPEED) -> dict[str, float | int | None]:
     """How a motion switches between standing and moving, window by window (consecutive windows of
     ``frames_per_segment`` frames, standing when their mean pelvis speed is below ``threshold``).
@@ -156,7 +169,7 @@ def segment_transitions(joints, cfg: MetricConfig | None = None, frames_per_segm
     return {"start": start, "stop": stop, "standing": still, "moving": moving, "moving_share": share}
 
 
-def still_seed_frames(speeds: Sequence[np.ndarray], frames: int = 14, threshold: float = MOVING_SPEED,
+def still_seed_frames(speeds: Sequence[np.ndarray], frames: int = SEGMENT_FRAMES, threshold: float = MOVING_SPEED,
                       still: float = STILL_SPEED, stride: int = 5) -> list[tuple[int, int, float]]:
     """Moments where the data stands still: (sequence, frame f, the data's mean speed over the
     segment of ``frames`` frames that f starts, f .. f + frames - 1) for every ``stride``-th frame f
@@ -204,8 +217,8 @@ def summarize_fidelity(stats: Mapping[str, np.ndarray], reference: Mapping[str, 
     return out
 
 
-def pace_outcomes(speeds, clip_speed: float, pace: tuple[float, float] = (0.5, 1.5),
-                  runaway: float = 2.0) -> dict[str, float]:
+def pace_outcomes(speeds, clip_speed: float, pace: tuple[float, float] = PACE,
+                  runaway: float = RUNAWAY) -> dict[str, float]:
     """Shares of continuations (their pelvis speed over the last window, (B,)) that stopped (below
     ``STOPPED_SPEED``), kept the clip's pace (within ``pace`` x ``clip_speed``) or ran away (above
     ``runaway`` x ``clip_speed``)."""
@@ -223,7 +236,7 @@ def joint_angles_deg(pose_aa) -> np.ndarray:
     return np.degrees(np.linalg.norm(np.asarray(pose_aa, np.float64)[:, 1:], axis=-1))
 
 
-def unseen_joints(pose_aa, training_max_deg, share: float = 0.5) -> list[str]:
+def unseen_joints(pose_aa, training_max_deg, share: float = UNSEEN_SHARE) -> list[str]:
     """The body joints whose local rotation is larger than anything in the training data
     (``training_max_deg`` (21,): the largest angle per joint there) in more than ``share`` of a
     clip's frames: poses the model never saw, in the order of ``JOINT_NAMES``."""
@@ -232,14 +245,14 @@ def unseen_joints(pose_aa, training_max_deg, share: float = 0.5) -> list[str]:
 
 
 def meets_targets(summary: Mapping[str, float | None], reference: Mapping[str, float | None],
-                  speed_tolerance: float = 0.25, jitter_factor: float = 1.5,
-                  asr_floor: float = 0.05) -> dict[str, bool]:
-    """The study's targets: speed over the last window within ``speed_tolerance`` of the data's,
-    jitter (pelvis and feet) within ``jitter_factor`` x the data's, ASR <= max(2 x the data's, floor)."""
+                  speed_tolerance: float = SPEED_TOLERANCE, jitter_factor: float = JITTER_FACTOR,
+                  asr_floor: float = ASR_FLOOR) -> dict[str, bool]:
+    """The fidelity targets: speed over the last window within ``speed_tolerance`` of the data's,
+    jitter (pelvis and feet) within ``jitter_factor`` x the data's, ASR <= max(ASR_FACTOR x the data's, floor)."""
     def ok(x):
         return x is not None and np.isfinite(x)
     sr, jp, jf = (summary.get(k) for k in ("speed_ratio", "jitter_ratio_pelvis", "jitter_ratio_feet"))
     a, ra = summary.get("asr"), reference.get("asr") or 0.0
     return {"speed": ok(sr) and abs(sr - 1.0) <= speed_tolerance,
             "jitter": ok(jp) and ok(jf) and jp <= jitter_factor and jf <= jitter_factor,
-            "asr": ok(a) and a <= max(2 * ra, asr_floor)}
+            "asr": ok(a) and a <= max(ASR_FACTOR * ra, asr_floor)}

@@ -1,0 +1,98 @@
+"""Activity scripts: the timed segments (idle, walk, turn, run, jump) of each kind of sequence."""
+from __future__ import annotations
+
+import numpy as np
+
+from primal.data.synthetic.common import KINDS, Segment
+
+
+# --------------------------------------------------------------------------------------------
+# Plans: timed segments per kind of sequence
+
+def _fit(items: list[tuple], seconds: float, min_flex: float = 2.5) -> list[tuple[str, float, dict]]:
+    """Lay out items (type, fixed_seconds | None, weight, params, optional) over ``seconds``.
+
+    Fixed items keep their length, flexible ones share the rest by weight; optional flexible items
+    are dropped from the end while they would get less than ``min_flex`` seconds each."""
+    items = list(items)
+    while True:
+        fixed = sum(it[1] for it in items if it[1] is not None)
+        flex = [it for it in items if it[1] is None]
+        wsum = sum(it[2] for it in flex) or 1.0
+        rest = seconds - fixed
+        short = [it for it in flex if rest * it[2] / wsum < min_flex]
+        optional = [i for i, it in enumerate(items) if it[4]]
+        if (short or rest < 0) and optional:
+            items.pop(optional[-1])
+            continue
+        break
+    if rest < 0:  # only required items left and still too long: shrink the fixed ones, drop the rest
+        scale = seconds / fixed
+        return [(it[0], it[1] * scale, it[3]) for it in items if it[1] is not None]
+    return [(it[0], it[1] if it[1] is not None else rest * it[2] / wsum, it[3]) for it in items]
+
+
+def _jump_length(flight: float) -> float:
+    """Seconds of a jump segment (lead-in, crouch, push, flight, absorb, recover, settle)."""
+    return 0.25 + 0.45 + 0.22 + flight + 0.25 + 0.6 + 0.2
+
+
+def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
+    walk_v = lambda: float(rng.uniform(0.6, 1.8))            # noqa: E731
+    run_v = lambda: float(rng.uniform(2.5, 4.0))             # noqa: E731
+    turn = lambda lo, hi: float(rng.choice([-1, 1]) * rng.uniform(lo, hi))  # noqa: E731
+    idle = lambda lo, hi: ("idle", float(rng.uniform(lo, hi)), 0, {}, False)  # noqa: E731
+
+    def jump(optional=False):
+        t = float(rng.uniform(0.38, 0.55))
+        return ("jump", _jump_length(t), 0, {"flight_time": t, "jump_distance": float(rng.uniform(0.0, 0.9))},
+                optional)
+
+    if kind == "walk":
+        items = [idle(1.0, 2.0), ("walk", None, 1.0, {"speed": walk_v()}, False),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(15, 40)}, True),
+                 ("walk", None, 1.0, {"speed": walk_v()}, True), idle(1.0, 1.5)]
+    elif kind == "run":
+        items = [idle(0.8, 1.2), ("walk", None, 0.5, {"speed": walk_v()}, True),
+                 ("run", None, 1.0, {"speed": run_v()}, False),
+                 ("run", None, 1.0, {"speed": run_v(), "yaw_rate": turn(10, 30)}, True),
+                 ("walk", None, 0.5, {"speed": walk_v()}, True), idle(1.0, 1.5)]
+    elif kind == "turn":
+        v = walk_v()
+        sign = float(rng.choice([-1, 1]))
+        items = [idle(0.8, 1.2), ("walk", None, 1.0, {"speed": v, "yaw_rate": sign * rng.uniform(25, 60)}, False),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": -sign * rng.uniform(25, 60)}, True),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(5, 20)}, True), idle(1.0, 1.5)]
+    elif kind == "idle":
+        items = [("idle", None, 1.0, {}, False),
+                 ("walk", None, 0.5, {"speed": float(rng.uniform(0.6, 1.0)), "yaw_rate": turn(0, 30)}, True),
+                 ("idle", None, 1.0, {}, True)]
+    elif kind == "jump":
+        items = [idle(0.6, 1.2), jump()]
+        total = sum(it[1] for it in items)
+        while True:
+            gap, nxt = idle(0.8, 1.6), jump(optional=True)
+            if total + gap[1] + nxt[1] + 1.0 > seconds:
+                break
+            items += [gap, nxt]
+            total += gap[1] + nxt[1]
+        items.append(("idle", None, 1.0, {}, False))
+    elif kind == "mixed":
+        items = [idle(0.8, 1.2), ("walk", None, 1.0, {"speed": walk_v()}, False),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(20, 45)}, True),
+                 ("run", None, 1.0, {"speed": run_v()}, True),
+                 ("walk", None, 0.6, {"speed": walk_v()}, True), idle(1.2, 1.6), jump(optional=True),
+                 idle(1.0, 1.2)]
+    else:
+        raise ValueError(f"unknown synthetic sequence kind {kind!r}; known: {', '.join(KINDS)}")
+    laid = _fit(items, seconds, min_flex=2.5 if kind != "jump" else 0.8)
+    segs, t = [], 0.0
+    for typ, dur, params in laid:
+        seg = Segment(typ, t, t + dur, **params)
+        if typ == "jump":
+            seg.takeoff = t + 0.25 + 0.45 + 0.22
+            seg.landing = seg.takeoff + seg.flight_time
+        segs.append(seg)
+        t += dur
+    segs[-1].end = seconds
+    return segs

@@ -1,0 +1,111 @@
+"""Diagnostic ``fidelity`` (DVC stage): why rollouts lose speed or jitter, one measured cause per row.
+
+    python pipelines/fidelity.py profile=cpu
+
+From the realism protocol's initial states (or ``diagnostics.fidelity.subsets``; test split, random
+betas, ``eval.seed``), InContext rolls out ``diagnostics.fidelity.num_frames`` frames under one
+change per row, grouped by cause (:func:`primal.diagnostics.rows.settings`):
+
+- training recipe (``compare_models``): the same network trained on raw states, as released, vs
+  the profile's recipe (``train.normalize``: standardised states; docs/state.md);
+- training budget: the checkpoints saved during the model's own pretraining (``steps/``, from
+  ``train.keep_steps``), EMA vs raw weights;
+- sampler: K, the timestep spacing and the temperature (``temperatures``: x the noise of the early
+  steps, where a segment's branch is chosen; does the start mode come back?);
+- post-processing: reprojection, snapping, inertialization (and its velocity term) switched off;
+- seed velocity: the next seed's velocity from the predicted channel vs from FK differences;
+- exposure: every segment seeded from the real data (teacher forcing) instead of from the model.
+
+Each row gives the pelvis speed over seconds 0-2 and 6-8 against the test chunks', the jitter of
+pelvis and feet against the data's, ASR, ANCR and whether the targets hold
+(:func:`primal.diagnostics.measures.meets_targets`); the pipeline, recipe and temperature rows also
+restart from still moments of the data (:mod:`primal.diagnostics.restarts`). Continuations of real
+clips are a separate diagnostic (:mod:`primal.diagnostics.real_seeds`). Writes
+``reports/diagnostics/fidelity/{fidelity,skating,transitions}.{md,csv,tex}``, ``fidelity.json`` and
+``speed.png`` at once; logs to MLflow. Rollouts run on ``eval.device``.
+"""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from primal.diagnostics.context import make_context
+from primal.diagnostics.fidelity_tables import fidelity_table, skating_table, transitions_table
+from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, segment_transitions,
+                                         skating_breakdown, summarize_fidelity, window_key)
+from primal.diagnostics.restarts import restarts, still_seeds
+from primal.diagnostics.rollouts import rollout
+from primal.diagnostics.rows import generator, public, seeds_real, settings
+from primal.eval.protocols import finite_or_none, traces
+from primal.io_utils import atomic_path
+from primal.report.figures import plot_traces
+from primal.stages.common import tracked
+
+
+def fmt(v, spec: str) -> str:
+    return "—" if v is None else format(v, spec)
+
+
+def run(cfg: DictConfig, root: Path) -> None:
+    """Stage ``fidelity``: every row of :func:`settings` -> ``diagnostics.fidelity.out_dir``."""
+    e, f = cfg.eval, cfg.diagnostics.fidelity
+    frames = int(f.num_frames)
+    subsets = OmegaConf.to_container(f.subsets if f.subsets is not None else e.realism.subsets)
+    ctx = make_context(cfg, root, subsets, frames, num_betas=int(f.num_betas))
+    states, metric_cfg, test, seed = ctx.states, ctx.metric_cfg, ctx.store("test"), ctx.seed
+    betas = ctx.betas.to(ctx.device)
+    ref = summarize_fidelity(fidelity_stats(states.joints[:, :frames], metric_cfg))
+    data_joints = torch.from_numpy(states.joints[:, :frames]).double()
+    rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
+    skating = {"data": skating_breakdown(data_joints, metric_cfg)}
+    test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
+    data_transitions = segment_transitions(test_joints, metric_cfg)
+    still = still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), seed)
+    with tracked(cfg, "fidelity") as run_:
+        for spec in settings(f, ctx.root / e.model_dir):
+            if not Path(spec["checkpoint"]).is_file():
+                rows.append({**public(spec, ctx.root), "missing": f"{ctx.relative(spec['checkpoint'])} not found"})
+                print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
+                continue
+            gen = generator(spec, ctx.device)
+            joints, breaks, spread, per = rollout(gen, spec, states, betas, frames, seed, int(e.batch_size), ctx.device)
+            s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
+            ok = meets_targets(s, ref)
+            rows.append({**public(spec, ctx.root), **s, "targets": ok,
+                         "transitions": segment_transitions(joints, metric_cfg, per)})
+            if seeds_real(spec):  # + restarts from the data's still moments
+                rows[-1]["restarts"] = restarts(gen, test, still, int(f.num_betas), metric_cfg, seed, ctx.device)
+                curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
+            if spec["group"] == "pipeline":
+                skating["model"] = skating_breakdown(joints, metric_cfg, per)
+            print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
+                  f"(x{fmt(s['speed_ratio'], '.2f')}), jitter feet x{fmt(s['jitter_ratio_feet'], '.2f')}, "
+                  f"ASR {fmt(s['asr'], '.3f')}", flush=True)
+        data = ctx.data
+        report = finite_or_none({"profile": ctx.profile, "data": data, "reference": ref, "rows": rows,
+                                 "skating": skating, "transitions_data": data_transitions,
+                                 "still_seeds": still["summary"], "states": len(states), "num_frames": frames,
+                                 "seed": seed})
+        tables = [fidelity_table(rows, ref, ctx.profile, data, len(states), frames, seed),
+                  transitions_table(rows, data_transitions, still["summary"], ctx.profile, data)]
+        if "model" in skating:
+            tables.append(skating_table(skating, f.model, ctx.profile, data, len(states)))
+        out_dir = ctx.root / f.out_dir
+        with atomic_path(out_dir) as tmp:
+            tmp.mkdir()
+            for t in tables:
+                t.write(tmp)
+            (tmp / "fidelity.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+            plot_traces(curves, "speed", tmp / "speed.png", f"rollout fidelity ({ctx.profile} profile, {data})",
+                        metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)")
+        for r in rows:
+            if r.get("speed_ratio") is not None:
+                name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset
+                run_.log_metrics({name.replace(" ", "_")[:240]: r["speed_ratio"]})
+        for name in ("fidelity.md", "fidelity.json", "transitions.md", "speed.png"):
+            run_.log_artifact(out_dir / name, "diagnostics/fidelity")
+    print(f"wrote {out_dir}/fidelity.md")

@@ -1,0 +1,166 @@
+"""Real seeds: continuations of real clips the models never saw (``pipelines/real_seeds.py``, not a DVC stage).
+
+    python pipelines/real_seeds.py profile=cpu
+
+The clips (``diagnostics.real_seeds.clips`` under ``clips_dir``, outside the repository: a clone
+may lack them, so no DVC stage reads them) seed the fidelity rows that seed from real data
+(:func:`primal.diagnostics.rows.seeds_real`: the pipeline's model, each training recipe, each
+temperature row of ``diagnostics.fidelity``) at ``seed_frame``, with the clip's own betas; each
+continuation's speed is compared with the clip's own, and ``seed_sweep`` seed frames spread over
+the clip say how often continuations stop, keep the clip's pace or run away. Writes
+``reports/diagnostics/real_seeds/real_seeds.{md,csv,tex,json}`` and ``manifest.json`` (the sha256 of
+every clip read and every checkpoint used) at once. Without ``clips_dir`` it says so in one line
+and writes nothing.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from primal.body.skeleton import JOINT_NAMES
+from primal.data.errors import MotionFileError
+from primal.data.initial_states import initial_state_from_motion
+from primal.data.loading import load_motion
+from primal.diagnostics.context import Context, make_context
+from primal.diagnostics.fidelity_tables import span
+from primal.diagnostics.measures import (PACE, RUNAWAY, STOPPED_SPEED, UNSEEN_SHARE, WINDOWS_S, fidelity_stats,
+                                         joint_angles_deg, pace_outcomes, summarize_fidelity, unseen_joints,
+                                         window_key)
+from primal.diagnostics.rows import generator, public, seeds_real, settings
+from primal.eval.metrics import MetricConfig
+from primal.eval.protocols import finite_or_none, traces
+from primal.io_utils import atomic_path, file_sha256
+from primal.motion.layout import FPS
+from primal.report.tables import Table
+from primal.stages.common import body_from_cfg, tracked
+
+KEEPS_MOVING = 0.5   # a continuation keeps moving when its last window is at least this x the clip's speed
+NARROW_DEG = 10      # the caption lists the joints the training data rotate by less than this (deg)
+
+
+def _share(x: float) -> str:
+    return "half" if x == 0.5 else f"{x:.0%}"
+
+
+def real_seed_rows(r: DictConfig, clips: Path, body, gen, setting: str, cfg: MetricConfig, seed: int,
+                   training_max_deg: np.ndarray, device: str = "cpu") -> list[dict]:
+    """Continuations of the clips ``r.clips`` under ``clips`` by one row's rollout ``gen`` (named
+    ``setting``): the clip's own speed vs the continuation's (0-2 s, 6-8 s), and the clip's joints
+    that rotate beyond anything in the training data (``training_max_deg``)."""
+    rows = []
+    for name in r.clips:
+        path = clips / name
+        try:
+            m = load_motion(path, body, fps=FPS)
+        except (MotionFileError, FileNotFoundError) as err:
+            rows.append({"clip": name, "setting": setting, "error": str(err)})
+            continue
+        t = lambda a: torch.from_numpy(np.asarray(a, np.float32))  # noqa: E731
+        betas = torch.zeros(1, int(r.num_betas))
+        src = t(m.betas).reshape(-1)[: betas.shape[1]]
+        betas[0, : src.numel()] = src
+        with torch.no_grad():  # the whole clip's joints, for its own speed
+            clip_j = body.joints(betas[:, : body.num_betas], t(m.transl), t(m.root_orient), t(m.body_pose))
+        clip_speed = float(traces(clip_j[None].double(), cfg)["speed"][1:].mean())
+        tr, rot = initial_state_from_motion(m, body, int(r.seed_frame), gen.required_frames).init_frames(
+            gen.required_frames, device)
+        joints = gen.generate(tr, rot, betas.to(device), int(r.num_frames), torch.Generator().manual_seed(seed)).joints.cpu()
+        st = summarize_fidelity(fidelity_stats(joints, cfg))
+        sweep = seed_frame_sweep(gen, m, body, betas, r, cfg, seed, device)
+        pose = np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
+        rows.append({"clip": name, "setting": setting, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
+                     "unseen_joints": unseen_joints(pose, training_max_deg),
+                     "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
+                     and st[window_key(WINDOWS_S[-1])] >= KEEPS_MOVING * clip_speed,
+                     "sweep_frames": sweep.pop("frames"), **{f"sweep_{k}": v for k, v in
+                                                              pace_outcomes(sweep["speeds"], clip_speed).items()}})
+    return rows
+
+
+def seed_frame_sweep(gen, motion, body, betas, r: DictConfig, cfg: MetricConfig, seed: int, device: str = "cpu") -> dict:
+    """Continuations of one clip from ``r.seed_sweep`` seed frames spread over it (one batch):
+    the seed frames and each continuation's pelvis speed over the last window."""
+    n = gen.required_frames
+    frames = sorted({int(a) for a in np.linspace(2, motion.num_frames - n, int(r.seed_sweep))})
+    tr, rot = initial_state_from_motion(motion, body, frames, n).init_frames(n, device)  # one FK of the clip
+    joints = gen.generate(tr, rot, betas.to(device).expand(len(frames), -1), int(r.num_frames),
+                          torch.Generator().manual_seed(seed)).joints.cpu()
+    return {"frames": frames, "speeds": fidelity_stats(joints, cfg)[window_key(WINDOWS_S[-1])]}
+
+
+def seeds_table(rows: list[dict], profile: str, f: DictConfig, r: DictConfig, training_max_deg: np.ndarray) -> Table:
+    """The continuations of every clip by every row (``f``: ``diagnostics.fidelity``, ``r``: ``diagnostics.real_seeds``)."""
+    a, b = (window_key(w) for w in WINDOWS_S)
+    first, last = (span(w) for w in WINDOWS_S)
+    narrow = [f"{JOINT_NAMES[j + 1]} {m:.0f}°" for j, m in enumerate(training_max_deg) if m < NARROW_DEG]
+    range_note = f" (the training data rotates these joints by at most: {', '.join(narrow)})" if narrow else ""
+    cols = ["Clip", "Setting", "Clip speed (m/s)", f"Speed {first} s", f"Speed {last} s", "Jitter pelvis (m/s²)",
+            "Jitter feet (m/s²)", "Turn rate (deg/s)", "ASR", f"Keeps moving ({last} s >= {_share(KEEPS_MOVING)} the clip's)",
+            "Seed frames swept", "Stopped", "At the clip's pace", "Runs away", "Joints beyond the training range"]
+    fm = ["", "", ".2f", ".2f", ".2f", ".1f", ".1f", ".0f", ".3f", "", "", ".2f", ".2f", ".2f", ""]
+    body = [[x["clip"], x["setting"], *[None] * 7, x["error"], None, None, None, None, None] if "error" in x else
+            [x["clip"], x["setting"], x["clip_speed"], x[a], x[b], x["jitter_pelvis"], x["jitter_feet"], x["turn_rate"], x["asr"],
+             "yes" if x["keeps_moving"] else "no", len(x["sweep_frames"]), x["sweep_stopped"], x["sweep_at_pace"],
+             x["sweep_runs_away"], ", ".join(x["unseen_joints"]) or "none"] for x in rows]
+    caption = (f"Profile: {profile}; K={f.num_steps}; real clips from {r.clips_dir} (never trained on), "
+               f"seeded at their frame {r.seed_frame} ({FPS:g} fps), the clip's own betas, {r.num_frames} frames. "
+               f"Setting: {f.model} as evaluated, each training recipe (its own model) and {f.model} under each "
+               f"temperature row of fidelity.md. "
+               f"Sweep: the same from {r.seed_sweep} seed frames spread over each clip, the shares of continuations "
+               f"that stopped ({last} s below {STOPPED_SPEED:g} m/s), kept the clip's pace ({PACE[0]:g}x-{PACE[1]:g}x its speed) or ran away "
+               f"(above {RUNAWAY:g}x). Why so many end standing: transitions.md (once it stands, the model hardly ever starts "
+               f"again). Joints beyond the training range: those whose "
+               f"local rotation exceeds the largest the training data has for that joint in over {_share(UNSEEN_SHARE)} the clip's "
+               f"frames{range_note}. "
+               "Clip speed: its mean pelvis speed over the whole clip.")
+    return Table("real_seeds", "Continuations of real motion the model never saw", cols, body, fm, caption, [])
+
+
+def manifest(ctx: Context, r: DictConfig, clips: Path, checkpoints: list[Path]) -> dict:
+    """What the rows were computed from: the sha256 of every clip read and every checkpoint used."""
+    return {"profile": ctx.profile, "clips_dir": str(r.clips_dir),
+            "clips": {str(name): file_sha256(clips / name) if (clips / name).is_file() else None for name in r.clips},
+            "checkpoints": {ctx.relative(p): file_sha256(p) for p in checkpoints}}
+
+
+def run(cfg: DictConfig, root: Path) -> None:
+    """The real-seed rows of every fidelity row that seeds from real data -> ``diagnostics.real_seeds.out_dir``."""
+    f, r = cfg.diagnostics.fidelity, cfg.diagnostics.real_seeds
+    clips = (Path(root) / r.clips_dir).resolve()
+    if not clips.is_dir():
+        print(f"real_seeds: skipped, no clips at {r.clips_dir} ({clips} not found)")
+        return
+    ctx = make_context(cfg, root)
+    training_max = joint_angles_deg(ctx.store("train").pose).max(0)
+    body = body_from_cfg(cfg)
+    seeds, used = [], []
+    with tracked(cfg, "real_seeds") as run_:
+        for spec in filter(seeds_real, settings(f, ctx.root / cfg.eval.model_dir)):
+            if not Path(spec["checkpoint"]).is_file():
+                print(f"{spec['setting']}: {ctx.relative(spec['checkpoint'])} not found", flush=True)
+                continue
+            gen = generator(spec, ctx.device)
+            used.append(spec)
+            seeds += real_seed_rows(r, clips, body, gen, spec["setting"], ctx.metric_cfg, ctx.seed, training_max,
+                                    ctx.device)
+            print(f"{spec['setting']}: {len(r.clips)} clips", flush=True)
+        table = seeds_table(seeds, ctx.profile, f, r, training_max)
+        report = finite_or_none({"profile": ctx.profile, "data": ctx.data, "clips_dir": str(r.clips_dir),
+                                 "settings": [public(s, ctx.root) for s in used], "rows": seeds, "seed": ctx.seed,
+                                 "seed_frame": int(r.seed_frame), "seed_sweep": int(r.seed_sweep),
+                                 "num_frames": int(r.num_frames),
+                                 "training_max_deg": dict(zip(JOINT_NAMES[1:], map(float, training_max)))})
+        out_dir = ctx.root / r.out_dir
+        with atomic_path(out_dir) as tmp:
+            tmp.mkdir()
+            table.write(tmp)
+            (tmp / "real_seeds.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+            (tmp / "manifest.json").write_text(json.dumps(manifest(ctx, r, clips, [Path(s["checkpoint"]) for s in used]),
+                                                          indent=2, sort_keys=True) + "\n")
+        for name in ("real_seeds.md", "real_seeds.json", "manifest.json"):
+            run_.log_artifact(out_dir / name, "diagnostics/real_seeds")
+    print(f"wrote {out_dir}/real_seeds.md")

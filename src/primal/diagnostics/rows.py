@@ -1,0 +1,74 @@
+"""The rows of the fidelity diagnostic: one change against the pipeline's model each, grouped by cause.
+
+A row (a *spec*) is ``{group, setting, checkpoint, num_steps, spacing, ema, teacher, sampler,
+overrides}`` (sampler: the temperature keys of :func:`~primal.rollout.factory.load_generator`;
+overrides: :class:`~primal.rollout.generator.RolloutConfig` fields). :func:`settings` lists them from
+``diagnostics.fidelity``; :func:`seeds_real` says which rows also seed from still moments of the
+data (restarts) and from real clips (the real-seeds diagnostic).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from primal.diffusion.settings import SamplerSettings
+from primal.rollout.factory import load_generator
+from primal.stages.common import relative
+
+
+def row(group: str, setting: str, checkpoint: Path, num_steps: int, *, spacing: str = SamplerSettings.spacing, ema: bool = True,
+        teacher: bool = False, sampler: dict | None = None, **overrides) -> dict:
+    """One row: ``checkpoint`` at K = ``num_steps``, with its spacing, weights, temperature and overrides."""
+    return {"group": group, "setting": setting, "checkpoint": checkpoint, "num_steps": num_steps,
+            "spacing": spacing, "ema": ema, "teacher": teacher, "sampler": {} if sampler is None else sampler,
+            "overrides": overrides}
+
+
+def settings(f: DictConfig, model_dir: Path) -> list[dict]:
+    """The rows of ``diagnostics.fidelity`` (``f``), checkpoints under ``model_dir``, in table order."""
+    main = model_dir / f.model / "model.ckpt"
+    k = int(f.num_steps)
+
+    def of(group: str, name: str, **kw) -> dict:
+        return row(group, name, kw.pop("checkpoint", main), kw.pop("num_steps", k), **kw)
+
+    rows = [of("pipeline", f"{f.model} as evaluated (K={k})")]
+    for name in f.compare_models:
+        rows.append(of("training recipe", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
+    steps = sorted((model_dir / f.steps_model / "steps").glob("step=*.ckpt"), key=lambda p: int(p.stem.split("=")[1]))
+    if f.steps_model == f.model:
+        steps = steps[:-1]  # the last one is the evaluated model itself: the pipeline row
+    rows += [of("training budget", f"{f.steps_model} after {p.stem.split('=')[1]} steps", checkpoint=p) for p in steps]
+    rows.append(of("training budget", "raw weights (no EMA)", ema=False))
+    rows += [of("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
+    rows.append(of("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
+                   spacing="linspace"))
+    for hot in f.temperatures:
+        hot = {key: hot[key] for key in ("temperature", "temperature_from_t")}
+        rows.append(of("sampler", f"noise x{hot['temperature']:g} on steps t >= {hot['temperature_from_t']} (temperature)",
+                       sampler=hot))
+    rows += [of("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
+    rows.append(of("post-processing", "inertialization with its velocity term", inertial_velocity=True))
+    rows.append(of("seed velocity", "next seed's velocity from FK differences", seed_velocity="fk"))
+    rows.append(of("exposure", "teacher forcing: every segment seeded from the data", teacher=True))
+    return rows
+
+
+def seeds_real(spec: dict) -> bool:
+    """Whether a row also seeds from the data's still moments and from real clips: the pipeline's
+    model, each training recipe and the temperature rows."""
+    return spec["group"] in ("pipeline", "training recipe") or bool(spec["sampler"])
+
+
+def generator(spec: dict, device: str):
+    """The rollout of one row on ``device``: its checkpoint, K, spacing, weights, temperature and overrides."""
+    return load_generator(str(spec["checkpoint"]), device, num_steps=spec["num_steps"], ema=spec["ema"],
+                          spacing=spec["spacing"], **spec["sampler"], **spec["overrides"])
+
+
+def public(spec: dict, root: Path) -> dict:
+    """A row as reported (JSON): its checkpoint relative to the repository root."""
+    return {"group": spec["group"], "setting": spec["setting"], "checkpoint": relative(spec["checkpoint"], root),
+            "num_steps": spec["num_steps"], "spacing": spec["spacing"], "ema": spec["ema"],
+            "sampler": dict(spec["sampler"]), "overrides": dict(spec["overrides"]), "teacher_forcing": spec["teacher"]}

@@ -1,0 +1,116 @@
+"""The fidelity diagnostic (primal.diagnostics.fidelity and its rows, rollouts, restarts and tables) on fakes."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import primal.diagnostics.fidelity as fidelity
+import primal.diagnostics.fidelity_tables as tables
+from fakes import FakeRollout, diagnostics_config, diagnostics_workspace
+from primal.body.models import MannequinBody
+from primal.data.store import MotionStore, SequenceRecord, write_split
+from primal.diagnostics.context import make_context
+from primal.diagnostics.measures import MOVING_SPEED, SPEED_TOLERANCE
+from primal.diagnostics.restarts import restarts, still_seeds
+from primal.diagnostics.rollouts import rollout, spread, teacher_forced
+from primal.diagnostics.rows import public, seeds_real, settings
+
+
+def touch(path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"not a checkpoint: the generator is faked")
+    return path
+
+
+def test_rows_one_cause_each_in_table_order(tmp_path):
+    f = diagnostics_config().diagnostics.fidelity
+    for step in (2, 4, 6):
+        touch(tmp_path / "models" / "incontext_15f" / "steps" / f"step={step}.ckpt")
+    rows = settings(f, tmp_path / "models")
+    assert [r["group"] for r in rows][:4] == ["pipeline", "training recipe", "training recipe", "training recipe"]
+    assert rows[0]["setting"] == "incontext_15f as evaluated (K=5)"
+    budget = [r["setting"] for r in rows if r["group"] == "training budget"]
+    assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"]
+    assert [r["setting"] for r in rows if r["group"] == "sampler"] == [
+        "K=2", "K=2, linspace spacing", "noise x2 on steps t >= 25 (temperature)"]
+    assert [r["overrides"] for r in rows if r["group"] == "post-processing"] == [
+        {"reproject": False}, {"snap": False}, {"inertialize": False}, {"inertial_velocity": True}]
+    assert rows[-1]["teacher"] and rows[-2]["overrides"] == {"seed_velocity": "fk"}
+    seeded = [r["setting"] for r in rows if seeds_real(r)]
+    assert seeded == [rows[0]["setting"], *f.compare_models, "noise x2 on steps t >= 25 (temperature)"]
+    assert public(rows[1], tmp_path)["checkpoint"] == "models/incontext_15f_release/model.ckpt"
+
+
+def test_rollouts_free_running_teacher_forced_and_spread(tmp_path):
+    ws = diagnostics_workspace(tmp_path)
+    ctx = make_context(diagnostics_config(), ws, {"SFU": 3}, 45)
+    gen = FakeRollout(speed=1.0)
+    joints, breaks, sp, per = rollout(gen, {"teacher": False}, ctx.states, ctx.betas, 40, 0, batch=2)
+    assert joints.shape == (3, 40, 22, 3) and breaks == () and per == 14 and sp == 0.0
+    assert [c for c in gen.calls if c[1] == 40] == [(2, 40), (1, 40)]  # in batches
+    forced = teacher_forced(gen, ctx.states, ctx.betas, 40, torch.Generator().manual_seed(0))
+    assert forced.shape == (3, 40, 22, 3)  # segments of 14, 14 and 12 frames, each from the real frames
+    _, breaks, _, _ = rollout(gen, {"teacher": True}, ctx.states, ctx.betas, 40, 0, batch=2)
+    assert list(breaks) == [0, 14, 28]
+    assert spread(FakeRollout(noise=0.5), ctx.states, ctx.betas, 0) > 0.1  # the draws differ: the noise is heard
+
+
+def test_restarts_from_the_still_moments_of_the_data(tmp_path):
+    body, frames = MannequinBody(), 80
+    transl = np.tile(np.array([[0.0, 0.95, 0.0]], np.float32), (frames, 1))  # standing still
+    pose = np.zeros((frames, 22, 3), np.float32)
+    with torch.no_grad():
+        joints = body.joints(torch.zeros(16), torch.from_numpy(transl), torch.from_numpy(pose[:, 0]),
+                             torch.from_numpy(pose[:, 1:])).numpy()
+    write_split(tmp_path / "test", [SequenceRecord("S/still", "SFU", transl, pose, joints, np.zeros(16, np.float32), 30.0)])
+    test = MotionStore(tmp_path / "test")
+    cfg = make_context(diagnostics_config(), diagnostics_workspace(tmp_path / "ws")).metric_cfg
+    still = still_seeds(test, [test.joints[:]], cfg, count=4, seed=0)
+    assert len(still["frame"]) == 4 and still["summary"]["start"] == 0.0 and still["summary"]["found"] > 4
+    moving = restarts(FakeRollout(speed=1.0), test, still, 10, cfg, 0)
+    standing = restarts(FakeRollout(speed=0.0), test, still, 10, cfg, 0)
+    assert moving["start"] == 1.0 and moving["median"] == pytest.approx(1.0, rel=1e-3) and standing["start"] == 0.0
+    assert restarts(FakeRollout(), test, {"frame": np.zeros(0, int), "sequence": np.zeros(0, int)}, 10, cfg, 0)["seeds"] == 0
+
+
+def test_captions_state_the_thresholds_of_their_constants(monkeypatch):
+    ref = {k: 1.0 for k in ("speed_0_2s", "speed_6_8s", "stopped", "peak_speed_max", "turn_rate", "turn_bias", "asr",
+                            "ancr", "jitter_pelvis", "jitter_feet")}
+    caption = tables.fidelity_table([], ref, "smoke", "data", 2, 45, 0).caption
+    assert f"within {SPEED_TOLERANCE * 100:g} % of the data's" in caption and "max(2x the data's, 0.05)" in caption
+    assert "slower than 0.2 m/s over seconds 6-8" in caption and "over 8 noise draws" in caption
+    monkeypatch.setattr(tables, "SPEED_TOLERANCE", 0.3)
+    monkeypatch.setattr(tables, "STOPPED_SPEED", 0.1)
+    caption = tables.fidelity_table([], ref, "smoke", "data", 2, 45, 3).caption
+    assert "within 30 % of the data's" in caption and "slower than 0.1 m/s" in caption and "seed 3)" in caption
+    rates = {"start": 0.1, "stop": 0.2, "moving_share": 0.3}
+    still = {"seeds": 4, "found": 9, "start": 0.5, "median": 0.2, "p90": 0.4}
+    text = tables.transitions_table([], rates, still, "smoke", "data").caption
+    assert f"Windows of 14 frames (one segment) stand when their mean pelvis speed is below {MOVING_SPEED} m/s" in text
+    monkeypatch.setattr(tables, "SEGMENT_FRAMES", 10)
+    assert "Windows of 10 frames" in tables.transitions_table([], rates, still, "smoke", "data").caption
+
+
+def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
+    ws = diagnostics_workspace(tmp_path)
+    touch(ws / "models" / "incontext_15f" / "model.ckpt")
+    touch(ws / "models" / "incontext_15f_release" / "model.ckpt")
+    used = []
+    monkeypatch.setattr(fidelity, "generator",
+                        lambda spec, device: used.append((spec["setting"], device)) or FakeRollout(0.8))
+    fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40"), ws)
+    out = ws / "reports" / "diagnostics" / "fidelity"
+    assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions")
+                                              for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png"}
+    report = json.loads((out / "fidelity.json").read_text())
+    assert "real_seeds" not in report and report["profile"] == "smoke" and report["states"] == 2
+    missing = {r["setting"]: r["missing"] for r in report["rows"] if "missing" in r}
+    assert missing == {n: f"models/{n}/model.ckpt not found" for n in ("incontext_15f_fk_unscaled", "incontext_15f_cosine")}
+    assert len(used) == len(report["rows"]) - 2 and {d for _, d in used} == {"cpu"}  # eval.device
+    assert "restarts" in report["rows"][0]
+    assert report["rows"][0]["checkpoint"] == "models/incontext_15f/model.ckpt"
+    text = (out / "fidelity.md").read_text()
+    assert "NOT a reproduction" in text and "| pipeline | incontext_15f as evaluated (K=5) |" in text
