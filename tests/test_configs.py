@@ -6,9 +6,9 @@ sizes (every model kind, the adaptors, the R-precision classifier) and the evalu
 settings, and, for ``profile=paper``, checks the sizes against the paper. Sources of the paper's
 numbers, cited next to each check:
 
-- "paper §x": /work/shared/paper/primal-iccv2025.txt (PRIMAL, ICCV 2025), by section;
-- "SPEC §x": /work/shared/docs/SPEC.md, the facts of the paper's (unavailable) supplementary
-  material under which its tables were produced.
+- "paper §x": the paper (PRIMAL, ICCV 2025), by section;
+- "SPEC §x": the facts of the paper's (unavailable) supplementary material under which its tables
+  were produced, as docs/ restates them (docs/evaluation.md, docs/models.md, docs/diffusion.md).
 """
 from __future__ import annotations
 

@@ -72,6 +72,16 @@ train:
   precision: 32-true
   log_every_n_steps: 25
   keep_steps: false
+  validation:
+    every: 100
+    windows: 256
+    buckets:
+    - 0.0
+    - 0.2
+    - 0.5
+    - 1.0
+    batch_size: 256
+    split: test
   resume: true
   variant: incontext_15f
   ckpt_dir: checkpoints/incontext_15f
@@ -196,7 +206,7 @@ eval:
     - 3.0
     sweep_methods:
     - controlnet
-    sweep_dir: reports/studies/gamma_sweep
+    sweep_dir: reports/diagnostics/gamma_sweep
   target:
     methods:
     - controlnet
@@ -218,6 +228,17 @@ eval:
     chunk_frames: null
     success_radius: 0.3
     gamma: 1.0
+  tables:
+    eval_dir: reports/eval
+    out_dir: reports/tables
+    protocols:
+    - realism
+    - impulses
+    - cbg
+    adapt_protocols:
+    - action
+    - target
+diagnostics:
   cbg_weights:
     models:
     - incontext_15f
@@ -231,7 +252,7 @@ eval:
     - 50.0
     - 100.0
     facing_ratio: 0.5
-    out_dir: reports/studies/cbg_weights
+    out_dir: reports/diagnostics/cbg_weights
   cbg_long:
     models:
     - incontext_15f
@@ -244,7 +265,7 @@ eval:
     modes:
     - gradient
     - projection
-    out_dir: reports/studies/cbg_long
+    out_dir: reports/diagnostics/cbg_long
   fidelity:
     model: incontext_15f
     compare_models:
@@ -267,8 +288,11 @@ eval:
     - temperature: 2.0
       temperature_from_t: 40
     num_betas: 16
-    seed_dir: ../shared/data/mocap
-    seed_files:
+    still_seeds: 192
+    out_dir: reports/diagnostics/fidelity
+  real_seeds:
+    clips_dir: ../shared/data/mocap
+    clips:
     - amass-smplh/human_body_prior_amass_sample.npz
     - bvh/deep-motion-editing_example.bvh
     - bvh/xia_neutral_01_000.bvh
@@ -276,18 +300,16 @@ eval:
     - bvh/xia_angry_13_000.bvh
     seed_frame: 10
     seed_sweep: 8
-    still_seeds: 192
-    out_dir: reports/studies/fidelity
-  tables:
-    eval_dir: reports/eval
-    out_dir: reports/tables
-    protocols:
-    - realism
-    - impulses
-    - cbg
-    adapt_protocols:
-    - action
-    - target
+    num_frames: 240
+    num_betas: 16
+    out_dir: reports/diagnostics/real_seeds
+  corpus_coverage:
+    clips_dir: ../shared/data/mocap
+    clips: null
+    target: 0.95
+    max_poses: 20000
+    candidates: 32
+    out_dir: reports/diagnostics/corpus_coverage
 study:
   protocol: realism
   ours: incontext_15f

@@ -102,7 +102,7 @@ def run(cfg: DictConfig, root: Path) -> float:
     from primal.data.dataset import window_statistics
     from primal.data.store import MotionStore
     from primal.motion.normalization import normalizer_of
-    from primal.report.curves import plot_loss_curve
+    from primal.report.curves import plot_loss_curve, validation_curve
     from primal.train.data_module import WindowDataModule
     from primal.train.validation import HeldOutLoss, ValidationSettings
 
@@ -141,25 +141,28 @@ def run(cfg: DictConfig, root: Path) -> float:
         metrics = training_figures(trainer, report_dir, resume is not None)
         metrics.update({"steps": trainer.global_step, "parameters": sum(p.numel() for p in module.model.parameters()),
                         "variant": t.variant, "profile": cfg.profile_name})
-        if held_out.last is not None:
-            metrics["validation"] = validation_summary(held_out, t.validation)
+        logs = sorted((report_dir / "log").glob("version_*/metrics.csv"))
+        curve = validation_curve(logs)  # every evaluation, a resumed run's earlier ones included
+        if len(curve):
+            metrics["validation"] = validation_summary(curve, t.validation)
             print(validation_line(t.variant, metrics["validation"]))
         write_json(report_dir / "metrics.json", metrics)
-        plot_loss_curve(sorted((report_dir / "log").glob("version_*/metrics.csv")), report_dir / "loss.csv",
-                        report_dir / "loss.png", title=f"{t.variant} ({cfg.profile_name} profile)",
-                        validation_csv=report_dir / "validation.csv")
+        plot_loss_curve(logs, report_dir / "loss.csv", report_dir / "loss.png",
+                        title=f"{t.variant} ({cfg.profile_name} profile)", validation_csv=report_dir / "validation.csv")
         run.set_tags({"checkpoint": str(out_dir / "model.ckpt")})
         run.log_artifact(report_dir / "loss.png")
         run.log_artifact(root / cfg.data.report_dir / "data_report.json")
         return metrics.get("loss", float("nan"))
 
 
-def validation_summary(held_out, settings: dict) -> dict:
-    """The metrics file's ``validation`` block: the last held-in / held-out losses, their gap, the
-    lowest held-out loss seen and its step, and what was held out."""
-    last = {k: v for k, v in held_out.last.items() if k != "step"}
-    best = min(held_out.history, key=lambda r: r["val/loss"])
-    return {"step": held_out.last["step"], **last, "best_val_loss": best["val/loss"], "best_val_step": best["step"],
+def validation_summary(curve, settings: dict) -> dict:
+    """The metrics file's ``validation`` block from the held-out curve (primal.report.curves.
+    validation_curve): the last held-in / held-out losses, their gap, the lowest held-out loss and
+    its step, and what was held out."""
+    rows = curve.to_dict("records")
+    last, best = rows[-1], min(rows, key=lambda r: r["val/loss"])
+    return {"step": int(last["step"]), **{k: float(v) for k, v in last.items() if k != "step"},
+            "best_val_loss": float(best["val/loss"]), "best_val_step": int(best["step"]),
             "held_out": f"{settings['windows']} windows of the store's {settings['split']} split (whole sequences "
                         f"never trained on); held-in: as many training windows; eval mode, fixed noise"}
 

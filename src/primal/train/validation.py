@@ -54,7 +54,7 @@ def bucket_name(lo: int, hi: int) -> str:
 
 class HeldOutLoss(L.Callback):
     """Logs ``<set>/loss`` and ``<set>/loss_t<lo>-<hi>`` for both sets to every logger of the trainer
-    (the CSV log, MLflow); ``history`` keeps every evaluation, ``last`` the final one."""
+    (the CSV log, MLflow); ``history`` keeps this process's evaluations."""
 
     def __init__(self, store_dir: str, settings: ValidationSettings, seed: int) -> None:
         self.store_dir, self.settings, self.seed = store_dir, settings, seed
@@ -125,7 +125,3 @@ class HeldOutLoss(L.Callback):
     def on_train_end(self, trainer, pl_module) -> None:
         if self.settings.every:
             self._log(trainer, pl_module)
-
-    @property
-    def last(self) -> dict | None:
-        return self.history[-1] if self.history else None
