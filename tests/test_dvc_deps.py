@@ -125,7 +125,7 @@ def test_every_stage_depends_on_the_code_it_imports_and_the_config_it_records(na
             f"stage {name}: code dependency {d} does not exist"
 
 
-def test_the_closure_follows_lazy_relative_and_package_imports(tmp_path):
+def test_the_closure_follows_lazy_relative_and_package_imports():
     closure = {f.relative_to(ROOT).as_posix() for f in import_closure(ROOT / "pipelines" / "evaluate.py", set())}
     assert "src/primal/__init__.py" in closure and "src/primal/stages/evaluation.py" in closure
     assert "src/primal/stages/common.py" in closure and "src/primal/tracking.py" in closure
