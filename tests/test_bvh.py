@@ -156,3 +156,22 @@ def test_bad_files_raise_one_line_errors(body, clip, tmp_path, kind):
 def test_missing_file(body, tmp_path):
     with pytest.raises(MotionFileError, match="no such file"):
         read_bvh(tmp_path / "nope.bvh", body)
+
+
+def test_a_leading_bind_pose_is_dropped_with_a_note(body, tmp_path):
+    """Frame 0 at the rest pose, then a smooth take posed far from it: frame 0 is dropped; the same
+    take without the bind frame keeps every frame."""
+    with torch.no_grad():
+        rest = body.rest_joints(torch.zeros(1, 10))[0].double().numpy()
+    offsets = np.zeros((22, 3))
+    offsets[1:] = rest[1:] - rest[list(PARENTS[1:])]
+    t = np.arange(20)[:, None, None] / 60.0
+    take = 30.0 + 5.0 * np.sin(2 * np.pi * t + np.arange(22)[None, :, None]) * np.ones((1, 22, 3))
+    root = np.tile(rest[0] * 100.0, (21, 1))
+    with_bind = np.concatenate([np.zeros((1, 22, 3)), take])
+    (tmp_path / "bind.bvh").write_text(bvh_text(offsets * 100.0, root, with_bind))
+    (tmp_path / "take.bvh").write_text(bvh_text(offsets * 100.0, root[1:], take))
+    dropped, kept = read_bvh(tmp_path / "bind.bvh", body), read_bvh(tmp_path / "take.bvh", body)
+    assert dropped.num_frames == 20 and any(n.startswith("dropped frame 0: a bind pose") for n in dropped.notes)
+    assert kept.num_frames == 20 and not any("dropped" in n for n in kept.notes)
+    np.testing.assert_allclose(dropped.body_pose, kept.body_pose, atol=1e-6)

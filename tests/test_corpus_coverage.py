@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import primal.diagnostics.corpus_coverage as coverage
+import primal.diagnostics.normaliser_reach as normaliser_reach
 from fakes import diagnostics_config, diagnostics_workspace, smooth_motion
 from primal.body.models import MannequinBody
 from primal.body.skeleton import JOINT_NAMES
@@ -19,6 +21,7 @@ from primal.data.prepare import (RANGE_DEFINITION, build_report, inside_range, j
 from primal.data.store import MotionStore, SequenceRecord
 from primal.io.export import write_amass_npz
 from primal.io_utils import file_sha256, folder_sha256
+from primal.motion.layout import LAYOUT
 
 ROOT = Path(__file__).resolve().parents[1]
 KNEE = JOINT_NAMES.index("left_knee")
@@ -163,6 +166,35 @@ def test_coverage_of_fake_clips_tables_and_manifest(tmp_path):
     assert "| left_hip |" in md and "| fail |" in md and "broken.bvh" in md and coverage.TEST_LABEL in md
     csv = (out / "coverage.csv").read_text()
     assert "Real frames inside" in csv and csv.count("\nleft_hip,") == 1
+    reach = report["normaliser"]
+    assert [g["group"] for g in reach["groups"]] == list(normaliser_reach.GROUPS)
+    assert reach["windows"] == {"inside.npz": (60 - 16) // 4 + 1, "outside.npz": 2} and reach["target"] == 10.0
+    assert reach["max_abs_z"] == max(g["max_abs_z"] for g in reach["groups"]) > 0
+    assert "How far real states reach in the normaliser's units" in md and "| velocities |" in md
+
+
+def test_z_reach_names_the_worst_channel_and_clip():
+    mean, std = torch.zeros(LAYOUT.dim), torch.ones(LAYOUT.dim)
+    calm, wild = torch.zeros(2, 15, LAYOUT.dim), torch.zeros(1, 15, LAYOUT.dim)
+    wild[0, 3, LAYOUT.vels.start + 3 * 10 + 1] = -12.5          # left_foot's vertical velocity
+    r = normaliser_reach.z_reach({"calm.npz": calm, "wild.bvh": wild}, mean, std)
+    vel = {g["group"]: g for g in r["groups"]}["velocities"]
+    assert vel["max_abs_z"] == 12.5 and vel["clip"] == "wild.bvh" and vel["channel"] == "vels.left_foot.y"
+    assert vel["floor"] == normaliser_reach.STD_FLOORS["velocities"] and vel["unit"] == "m/frame"
+    assert r["max_abs_z"] == 12.5 and not r["passes"] and r["windows"] == {"calm.npz": 2, "wild.bvh": 1}
+    assert normaliser_reach.channel_name(LAYOUT.rot6d.start + 6 * 13 + 2) == "rot6d.left_collar[2]"
+    assert normaliser_reach.channel_name(1) == "transl.y"
+
+
+def test_clip_states_cut_every_window_as_training_does():
+    from primal.data.clip import Motion
+
+    transl, pose, betas = smooth_motion(40, 0)
+    m = Motion(transl, pose[:, 0], pose[:, 1:], betas, 30.0)
+    x = normaliser_reach.clip_states(m, MannequinBody(), 15)
+    assert x.shape == ((40 - 16) // 4 + 1, 15, LAYOUT.dim) and torch.isfinite(x).all()
+    short = Motion(transl[:10], pose[:10, 0], pose[:10, 1:], betas, 30.0)
+    assert normaliser_reach.clip_states(short, MannequinBody(), 15).shape == (0, 15, LAYOUT.dim)
 
 
 def test_a_lower_target_passes_and_a_clip_list_is_read_as_given(tmp_path):

@@ -7,7 +7,8 @@ from torch import nn
 
 from primal.diffusion.sampler import DDPMSampler
 from primal.diffusion.schedule import NoiseSchedule
-from primal.motion.normalization import MIN_STD, StateNormalizer, running_statistics
+from primal.motion.layout import LAYOUT
+from primal.motion.normalization import MIN_STD, STD_FLOORS, StateNormalizer, running_statistics, std_floor
 
 
 def test_normalizer_round_trip_and_floor():
@@ -21,6 +22,33 @@ def test_normalizer_round_trip_and_floor():
         norm.fit(torch.zeros(2), torch.ones(2))
     with pytest.raises(ValueError, match="not finite"):
         norm.fit(torch.tensor([0.0, float("nan"), 0.0]), torch.ones(3))
+
+
+def test_state_channels_are_floored_per_group_in_physical_units():
+    floor = std_floor()
+    assert floor.shape == (LAYOUT.dim,)
+    assert (floor[LAYOUT.transl] == STD_FLOORS["transl"]).all()
+    assert (floor[LAYOUT.rot6d] == STD_FLOORS["rotations"]).all()
+    assert (floor[LAYOUT.joints] == STD_FLOORS["joints"]).all()
+    assert (floor[LAYOUT.vels] == STD_FLOORS["velocities"]).all()
+    assert torch.allclose(std_floor(vel_scale=30.0)[LAYOUT.vels], torch.tensor(STD_FLOORS["velocities"] * 30.0))
+    norm = StateNormalizer(LAYOUT.dim)          # a state-sized normaliser floors by group by default
+    std = torch.full((LAYOUT.dim,), 1e-4)
+    std[0] = 2.0
+    norm.fit(torch.zeros(LAYOUT.dim), std)
+    assert norm.std[0] == 2.0 and torch.equal(norm.std[1:], floor[1:])
+    norm.fit(torch.zeros(LAYOUT.dim), std, floor=0.5)   # an explicit floor wins
+    assert norm.std[0] == 2.0 and (norm.std[1:] == 0.5).all()
+
+
+def test_checkpoint_statistics_load_unchanged():
+    """An old checkpoint's statistics (floored at MIN_STD when it was trained) are buffers: loading keeps them."""
+    old = StateNormalizer(LAYOUT.dim)
+    old.mean.fill_(0.25)
+    old.std.fill_(MIN_STD)
+    new = StateNormalizer(LAYOUT.dim)
+    new.load_state_dict(old.state_dict())
+    assert torch.equal(new.std, old.std) and torch.equal(new.mean, old.mean)
 
 
 def test_running_statistics_match_torch():
@@ -75,7 +103,7 @@ def test_training_with_normalization_saves_its_statistics():
     from primal.train.module import MotorModule
 
     module = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10, "normalize": True}, BODY)
-    mean, std = torch.linspace(-1, 1, 267), torch.linspace(0.1, 2, 267)
+    mean, std = torch.linspace(-1, 1, 267), torch.linspace(0.25, 2, 267)   # above every std floor
     module.fit_normalizer(mean, std)
     state = module.state_dict()
     assert torch.equal(state["model.normalizer.mean"], mean) and torch.equal(state["ema.model.normalizer.std"], std)

@@ -153,7 +153,9 @@ def test_profiles():
         assert set(prof.sequences) <= set(TRAIN_SUBSETS) | set(TEST_SUBSETS)
     smoke, cpu = PROFILES["smoke"], PROFILES["cpu"]
     assert sum(smoke.sequences.values()) <= 8 and smoke.seconds[1] <= 8
-    assert 40 <= sum(cpu.sequences.values()) <= 80 and 20 <= cpu.seconds[0] <= cpu.seconds[1] <= 30
+    train = sum(k for name, k in cpu.sequences.items() if name not in TEST_SUBSETS)
+    assert train * sum(cpu.seconds) / 2 >= 3 * 3600                         # at least 3 h of training motion
+    assert cpu.subjects * len(TRAIN_SUBSETS) >= train / 5                   # many body shapes
 
 
 def test_one_count_for_every_subset():
@@ -245,7 +247,7 @@ def test_walking_speed_matches_request(clips):
             assert abs(speed / s["speed"] - 1) < 0.2, (entry["path"], s, speed)
     assert len(checked) >= 3
     speeds = [c[0] for c in checked]
-    assert min(speeds) >= 0.6 and max(speeds) <= 1.8
+    assert min(speeds) >= 0.4 and max(speeds) <= 2.0          # walks 0.5-2.0 m/s, backwards 0.4-1.0
 
 
 def test_running_is_fast_and_has_flight(clips):

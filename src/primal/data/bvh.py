@@ -18,6 +18,10 @@ its left on +x, like SMPL-X's rest pose):
 - local rotations are R_parent^T R_j; translation = BVH hips position x scale - P(beta), with
   scale (metres per BVH unit) from the leg length (SMPL-X hip -> ankle over the BVH's), unless given.
 
+A leading bind frame (many exports start with the rest or T-pose and cut to the take: some joint
+turns more than ``BIND_JUMP_DEG`` and ``BIND_JUMP_RATIO`` times the clip's median per-frame turn
+between frames 0 and 1) is dropped, with a note.
+
 Betas are zero (a BVH has no body shape); the notes of the ``Motion`` say how it was retargeted.
 """
 from __future__ import annotations
@@ -232,6 +236,24 @@ def skeleton_map(clip: BvhClip, path: str | Path) -> tuple[str, list[int]]:
                                       for k, m in missing.items()))
 
 
+BIND_JUMP_DEG = 30.0    # a leading frame is a bind pose when its step to frame 1 turns some joint this far
+BIND_JUMP_RATIO = 10.0  # ... and that many times the clip's median per-frame turn
+
+
+def leading_bind_frame(g_rot: np.ndarray) -> float | None:
+    """The largest joint turn (deg) from frame 0 to frame 1 when frame 0 is a bind pose that the motion
+    jumps away from (many BVH exports start with the rest or T-pose, then cut to the take), else None.
+
+    ``g_rot``: global rotations (T, J, 3, 3) of the mapped joints at the file's rate."""
+    if g_rot.shape[0] < 3:
+        return None
+    rel = np.swapaxes(g_rot[:-1], -1, -2) @ g_rot[1:]                 # (T-1, J, 3, 3)
+    cos = np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    turn = np.degrees(np.arccos(cos)).max(-1)                          # (T-1,) largest joint turn per step
+    first, rest = float(turn[0]), float(np.median(turn[1:]))
+    return first if first > BIND_JUMP_DEG and first > BIND_JUMP_RATIO * rest else None
+
+
 def read_bvh(path: str | Path, body: Any, scale: float | None = None) -> Motion:
     """BVH file -> Y-up SMPL-X ``Motion`` at the file's rate (module docstring for the retargeting).
 
@@ -262,15 +284,20 @@ def read_bvh(path: str | Path, body: Any, scale: float | None = None) -> Motion:
     for j, c in enumerate(BONE_CHILD):
         if c is not None:
             align[j] = rotation_between(rest[c] - rest[j], rest_bvh[idx[c]] - rest_bvh[idx[j]])
+    notes = []
+    jump = leading_bind_frame(g_rot[:, idx])
+    if jump is not None:
+        g_rot, g_pos = g_rot[1:], g_pos[1:]
+        notes.append(f"dropped frame 0: a bind pose the take jumps away from ({jump:.0f} deg in one frame)")
     glob = g_rot[:, idx] @ align                                      # (T, 22, 3, 3) SMPL-X globals
     parents = np.array(PARENTS[1:])
     local = np.swapaxes(glob[:, parents], -1, -2) @ glob[:, 1:]       # (T, 21, 3, 3)
     aa = mat_to_aa(torch.from_numpy(np.concatenate([glob[:, :1], local], 1))).numpy()  # (T, 22, 3)
     transl = g_pos[:, idx[0]] * scale - rest[0]
     fps = clip.fps
-    notes = [f"retargeted from BVH ({kind} joint names) onto SMPL-X: global rotations with rest-bone "
-             f"alignment, {scale:.4g} m per BVH unit{' (from the leg length)' if inferred else ''}, "
-             "zero betas"]
+    notes.insert(0, f"retargeted from BVH ({kind} joint names) onto SMPL-X: global rotations with rest-bone "
+                    f"alignment, {scale:.4g} m per BVH unit{' (from the leg length)' if inferred else ''}, "
+                    "zero betas")
     return Motion(transl.astype(np.float32), aa[:, 0].astype(np.float32), aa[:, 1:].astype(np.float32),
                   betas.astype(np.float32), fps=fps, gender="neutral", model_type="smplx", source=str(path),
                   source_fps=fps, notes=notes)

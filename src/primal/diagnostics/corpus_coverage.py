@@ -25,6 +25,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 from omegaconf import DictConfig
 
 from primal.body.skeleton import JOINT_NAMES
@@ -32,6 +33,7 @@ from primal.data.errors import MotionFileError
 from primal.data.loading import iter_motion_files, load_motion
 from primal.data.prepare import RANGE_ANGLE_PERCENTILE, RANGE_DEFINITION, inside_range, joint_ranges, joint_rotations
 from primal.diagnostics.context import Context, make_context
+from primal.diagnostics.normaliser_reach import STRIDE, clip_states, z_reach
 from primal.eval.protocols import build_pose_distance, finite_or_none
 from primal.io_utils import atomic_path, file_sha256, folder_sha256
 from primal.motion.layout import FPS
@@ -51,18 +53,26 @@ def clip_names(clips: Path, names) -> list[str]:
     return [p.relative_to(clips).as_posix() for p in iter_motion_files(clips)]
 
 
-def read_clips(clips: Path, names: list[str], body) -> tuple[dict[str, np.ndarray], list[dict]]:
-    """Poses in the store's layout (T, 22, 3: root orientation, then the 21 body joints) at 30 fps of
-    every clip the readers read -> ({clip: pose}, rejected [{clip, reason}])."""
-    poses, rejected = {}, []
+def read_motions(clips: Path, names: list[str], body) -> tuple[dict, list[dict]]:
+    """Every clip the readers read, at 30 fps -> ({clip: Motion}, rejected [{clip, reason}])."""
+    motions, rejected = {}, []
     for name in names:
         try:
-            m = load_motion(clips / name, body, fps=FPS)
+            motions[name] = load_motion(clips / name, body, fps=FPS)
         except (MotionFileError, FileNotFoundError) as err:
             rejected.append({"clip": name, "reason": getattr(err, "reason", None) or str(err)})
-            continue
-        poses[name] = np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
-    return poses, rejected
+    return motions, rejected
+
+
+def store_pose(m) -> np.ndarray:
+    """A motion's poses in the store's layout (T, 22, 3: root orientation, then the 21 body joints)."""
+    return np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
+
+
+def read_clips(clips: Path, names: list[str], body) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """Poses in the store's layout at 30 fps of every clip the readers read -> ({clip: pose}, rejected)."""
+    motions, rejected = read_motions(clips, names, body)
+    return {n: store_pose(m) for n, m in motions.items()}, rejected
 
 
 def _share(inside: np.ndarray) -> np.ndarray | None:
@@ -157,6 +167,35 @@ def coverage_tables(report: dict, notes: list[str]) -> tuple[Table, Table]:
     return coverage, dist
 
 
+def normaliser_reach(cfg: DictConfig, train_store, motions: dict, body) -> dict:
+    """The real clips' largest |z| per channel group under the statistics pretraining fits
+    (:mod:`primal.diagnostics.normaliser_reach`)."""
+    from primal.data.dataset import window_statistics
+    from primal.motion.normalization import std_floor
+
+    vel_scale = FPS if cfg.data.vel_unit == "m/s" else 1.0
+    horizon = int(cfg.data.horizon)
+    mean, std = window_statistics(train_store, horizon, body, cfg.data.shape_noise, vel_scale, seed=cfg.seed)
+    std = torch.maximum(std, std_floor(vel_scale=vel_scale))
+    states = {n: clip_states(m, body, horizon, vel_scale) for n, m in motions.items()}
+    return z_reach(states, mean, std, vel_scale)
+
+
+def reach_table(report: dict) -> Table:
+    """The normaliser's reach: per channel group, the floor and the real clips' largest |z|."""
+    r = report["normaliser"]
+    body = [[g["group"], f"{g['floor']:g} {g['unit']}", f"{g['at_floor']} of {g['channels']}", g["max_abs_z"],
+             g["clip"], g["channel"], "pass" if g["max_abs_z"] <= r["target"] else "fail"] for g in r["groups"]]
+    caption = (f"Profile: {report['profile']}; data: {report['data']}. Every window (stride {STRIDE} frames) of "
+               f"each real clip, canonicalised as training windows are, standardised with the mean and the floored "
+               f"std pretraining fits on the train split (primal.data.dataset.window_statistics, the training seed; "
+               f"primal.motion.normalization.std_floor). Target: every channel of every clip within |z| <= "
+               f"{r['target']:g}; largest |z| over all channels: {r['max_abs_z']:.2f}.")
+    return Table("normaliser", "How far real states reach in the normaliser's units (|z|), per channel group",
+                 ["Channel group", "Std floor", "Channels at the floor", "Real clips' largest |z|", "Clip",
+                  "Channel", f"Target (<= {r['target']:g})"], body, ["", "", "", ".2f", "", "", ""], caption, [])
+
+
 def manifest(ctx: Context, clips_dir: str, clips: Path, names: list[str]) -> dict:
     """What the coverage was computed from: the sha256 of every clip and of the train and test stores."""
     stores = {split: {"path": ctx.relative(ctx.store(split).root), "sha256": folder_sha256(ctx.store(split).root)}
@@ -174,7 +213,9 @@ def run(cfg: DictConfig, root: Path) -> None:
         return
     ctx = make_context(cfg, root)
     names = clip_names(clips, c.clips)
-    real, rejected = read_clips(clips, names, body_from_cfg(cfg))
+    body = body_from_cfg(cfg)
+    motions, rejected = read_motions(clips, names, body)
+    real = {n: store_pose(m) for n, m in motions.items()}
     if not real:
         print(f"corpus_coverage: skipped, no readable clip at {c.clips_dir} ({len(rejected)} refused)")
         return
@@ -199,18 +240,22 @@ def run(cfg: DictConfig, root: Path) -> None:
                        "minutes": len(train) / FPS / 60, "ranges": ranges},
             "joints": joints, "seed": ctx.seed,
             "nearest_pose": {"unit": "deg/joint", "percentiles": list(PERCENTILES), "reference": pm.describe(),
-                             "rows": distance_rows(pm, sets)}})
+                             "rows": distance_rows(pm, sets)},
+            "normaliser": normaliser_reach(cfg, train_store, motions, body)})
         coverage, dist = coverage_tables(report, ctx.notes)
+        reach = reach_table(report)
         out_dir = ctx.root / c.out_dir
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()
-            (tmp / "coverage.md").write_text(coverage.to_markdown() + "\n" + dist.to_markdown())
+            (tmp / "coverage.md").write_text(coverage.to_markdown() + "\n" + dist.to_markdown() + "\n"
+                                             + reach.to_markdown())
             (tmp / "coverage.csv").write_text(coverage.to_csv())
             (tmp / "coverage.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
             (tmp / "manifest.json").write_text(json.dumps(manifest(ctx, str(c.clips_dir), clips, names),
                                                           indent=2, sort_keys=True) + "\n")
         run_.log_metrics({"joints_passing": sum(r["passes"] for r in joints),
-                          "min_real_inside": min(r["real_inside"] for r in joints)})
+                          "min_real_inside": min(r["real_inside"] for r in joints),
+                          "real_max_abs_z": report["normaliser"]["max_abs_z"]})
         for name in ("coverage.md", "coverage.json", "manifest.json"):
             run_.log_artifact(out_dir / name, "diagnostics/corpus_coverage")
     print(f"wrote {out_dir}/coverage.md ({sum(r['passes'] for r in joints)} of {len(joints)} joints meet the target)")

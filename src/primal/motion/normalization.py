@@ -12,7 +12,26 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-MIN_STD = 1e-3  # a channel (nearly) constant over the data is scaled as if it varied by this much
+from primal.motion.layout import LAYOUT, StateLayout
+
+MIN_STD = 1e-3  # the floor of a channel outside the state layout's groups (any other state size)
+# The std floor per channel group, in physical units: a channel the training data barely varies is
+# scaled as if it varied this much, so a real state that does move it stays within a few z (the states
+# of the real clips stay within |z| <= 10: pipelines/corpus_coverage.py, docs/state.md#normalization).
+STD_FLOORS = {"transl": 0.05,      # m
+              "rotations": 0.2,    # 6D components (unitless; ~11 deg)
+              "joints": 0.03,      # m
+              "velocities": 0.035}  # m/frame (x vel_scale; 1.05 m/s)
+
+
+def std_floor(layout: StateLayout = LAYOUT, vel_scale: float = 1.0) -> torch.Tensor:
+    """(D,) the std floor of every channel of ``layout`` (:data:`STD_FLOORS`; velocities x ``vel_scale``)."""
+    floor = torch.empty(layout.dim)
+    floor[layout.transl] = STD_FLOORS["transl"]
+    floor[layout.rot6d] = STD_FLOORS["rotations"]
+    floor[layout.joints] = STD_FLOORS["joints"]
+    floor[layout.vels] = STD_FLOORS["velocities"] * vel_scale
+    return floor
 
 
 class StateNormalizer(nn.Module):
@@ -25,14 +44,18 @@ class StateNormalizer(nn.Module):
         self.register_buffer("std", torch.ones(dim))
 
     @torch.no_grad()
-    def fit(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+    def fit(self, mean: torch.Tensor, std: torch.Tensor, floor: torch.Tensor | float | None = None) -> None:
+        """Set the statistics; ``std`` is raised to ``floor`` (default: :func:`std_floor` for a state of the
+        layout's size, else :data:`MIN_STD`)."""
         if mean.shape != self.mean.shape or std.shape != self.std.shape:
             raise ValueError(f"expected statistics of shape {tuple(self.mean.shape)}, got {tuple(mean.shape)} "
                              f"and {tuple(std.shape)}")
         if not (torch.isfinite(mean).all() and torch.isfinite(std).all()):
             raise ValueError("state statistics are not finite")
         self.mean.copy_(mean)
-        self.std.copy_(std.clamp_min(MIN_STD))
+        if floor is None:
+            floor = std_floor() if std.shape[0] == LAYOUT.dim else MIN_STD
+        self.std.copy_(torch.maximum(std, torch.as_tensor(floor, dtype=std.dtype)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Raw states (..., D) -> z."""

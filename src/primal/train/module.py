@@ -21,7 +21,8 @@ from primal.diffusion.schedule import NoiseSchedule
 from primal.diffusion.settings import SamplerSettings
 from primal.models.checkpoint import read_checkpoint
 from primal.models.registry import build_network, make_sampler, training_module
-from primal.motion.normalization import normalizer_of
+from primal.motion.layout import LAYOUT
+from primal.motion.normalization import normalizer_of, std_floor
 from primal.motion.states import make_windows
 from primal.rollout.generator import Rollout, RolloutConfig
 from primal.train.ema import EMA
@@ -97,8 +98,9 @@ class MotorModule(L.LightningModule):
 
     def fit_normalizer(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """Set the state statistics of the model and of its EMA copy (models that normalise)."""
+        floor = std_floor(vel_scale=self.cfg.vel_scale) if mean.shape[0] == LAYOUT.dim else None
         for net in (self.model, self.ema.model):
-            net.normalizer.fit(mean, std)
+            net.normalizer.fit(mean, std, floor)
 
     @property
     def window_states(self) -> int:

@@ -22,11 +22,13 @@ readers ignore it (it is not a motion file).
 
 How the motions are made
 ------------------------
-Per frame, a planner gives a requested speed, heading rate, walk/run blend and an idle weight
-(segments such as idle -> walk -> turn -> run -> stop -> jump, smoothly joined). A gait phase drives
+Per frame, a planner gives a requested speed, heading rate, walk/run blend, direction (forwards or
+backwards) and an idle weight (segments such as idle -> walk -> turn -> stop -> step back -> run -> jump,
+of random lengths and speeds, smoothly joined; the gait turns round only while standing). A gait phase drives
 periodic joint-angle curves (hips, knees, feet, pelvis, spine, counter-swinging arms) whose amplitude
-grows with speed; the cadence and amplitude are chosen per subject from a one-cycle calibration of
-the stride length their legs produce, so the walked speed matches the requested one. Ankles are
+grows with speed; the cadence and amplitude are chosen per sequence (its own gait style) from a
+one-cycle calibration of the stride length the subject's legs produce, so the walked speed matches the
+requested one. A posture layer (``posture``) adds per-sequence and drifting offsets on every joint. Ankles are
 solved analytically so each foot has a prescribed pitch and the heading's yaw (feet flat in stance,
 heel strike, toe-off). Forward kinematics (batched over frames) then gives the joints at zero
 translation, and the translation is derived, not invented:
@@ -42,16 +44,17 @@ looking around. Jumps crouch, push off, fly ballistically (0.38-0.55 s) and land
 Known simplifications: the trailing foot of a fast walk (> ~1.5 m/s) may leave the floor a little
 early (the IK runs out of leg), and a landing foot can hover up to a few cm for the first frames of
 double support; turning walkers lose ~5% of the requested speed.
-Body shapes: betas ~ N(0, 0.7^2) per subject (first 10; the 6 extra SMPL-X betas are zero).
+Body shapes: betas ~ N(0, 0.7^2) per subject (first 10; the 6 extra SMPL-X betas are zero); the cpu
+profile has 30 subjects per subset.
 
 Everything is deterministic for a seed (numpy ``Generator`` streams derived from the seed, subset
-and index; no global random state), and fast: the ``cpu`` profile generates in seconds on one core.
+and index; no global random state), and fast: the ``cpu`` profile's 3.6 h generate in minutes on one core.
 
 Modules
 -------
 ``common`` (subsets, kinds, profiles, the plan and clip records, rotations), ``plans`` (the timed
 segments of each kind), ``controls`` (stride calibration and the per-frame driving signals),
-``gait`` (gait curves), ``pose`` (joint rotations, FK, soles, contacts), ``contacts`` (translation
+``gait`` (gait curves), ``posture`` (the posture layer), ``pose`` (joint rotations, FK, soles, contacts), ``contacts`` (translation
 and the trailing-leg IK), ``shapes`` (betas, rest joints), ``sequence`` (one clip) and ``dataset``
 (AMASS members, the files and their manifest). This package's public names are exported here.
 """

@@ -31,8 +31,8 @@ class SyntheticProfile:
 PROFILES: dict[str, SyntheticProfile] = {
     # ~6 files of 6 s: what tests and CI use
     "smoke": SyntheticProfile({"CMU": 2, "BMLmovi": 1, "ACCAD": 1, "HumanEva": 1, "SFU": 1}, (6.0, 6.0), 2),
-    # 60 files of 20-30 s: ~25 min, ~45 k frames once resampled to 30 fps
-    "cpu": SyntheticProfile({"CMU": 18, "BMLmovi": 12, "ACCAD": 10, "HumanEva": 8, "SFU": 12}, (20.0, 30.0), 4),
+    # 440 files of 20-40 s: 400 training sequences (~3.3 h, ~360 k frames at 30 fps) of 90 subjects, 40 test ones
+    "cpu": SyntheticProfile({"CMU": 180, "BMLmovi": 120, "ACCAD": 100, "HumanEva": 16, "SFU": 24}, (20.0, 40.0), 30),
 }
 
 
@@ -49,6 +49,7 @@ class Segment:
     flight_time: float = 0.0    # s, jumps only
     takeoff: float = 0.0        # s from the sequence start, jumps only
     landing: float = 0.0        # s from the sequence start, jumps only
+    backward: bool = False      # walks only: walking backwards (the body faces its heading)
 
 
 @dataclass

@@ -100,7 +100,8 @@ def _hold_trailing(posed: _Posed, transl: np.ndarray, rest: np.ndarray) -> _Pose
         target = target_ball[idx] - np.einsum("nij,j->ni", r_f, rest[foot] - rest[ankle])
         hip_w = posed.joints[idx, hip] + transl[idx]
         t = np.einsum("nji,nj->ni", r0, target - hip_w)                    # in the pelvis frame
-        b1, b2 = rest[knee] - rest[hip], rest[ankle] - rest[knee]
+        off = posed.knee_off[k]                                            # R_knee = Rx(flexion) @ off
+        b1, b2 = rest[knee] - rest[hip], off @ (rest[ankle] - rest[knee])
         a_ = b1[1] * b2[1] + b1[2] * b2[2]
         b_ = b1[2] * b2[1] - b1[1] * b2[2]
         c_ = 0.5 * ((t ** 2).sum(-1) - b1 @ b1 - b2 @ b2) - b1[0] * b2[0]
@@ -112,20 +113,23 @@ def _hold_trailing(posed: _Posed, transl: np.ndarray, rest: np.ndarray) -> _Pose
         d_hip = np.zeros((n, 3, 3)) + np.eye(3)
         d_knee = np.zeros(n)
         d_hip[idx] = new_h @ np.swapaxes(r_h, -1, -2)
-        old_k = np.arctan2(rot[idx, knee, 2, 1], rot[idx, knee, 1, 1])
+        flex = rot[:, knee] @ off.T                                        # Rx(flexion)
+        old_k = np.arctan2(flex[idx, 2, 1], flex[idx, 1, 1])
         d_knee[idx] = kappa - old_k
         last = np.maximum.accumulate(np.where(hold, np.arange(n), -1))
         p = posed.phase[:, k]
         fade = np.where(hold, 1.0, 0.0)
-        after = ~hold & (last >= 0) & ~posed.contact[:, k] & (p >= posed.stance) \
-            & (p < posed.stance + _RELEASE) & (np.arange(n) - last < n)
-        fade[after] = 1.0 - _smoothstep((p[after] - posed.stance[after]) / _RELEASE)
+        # the share of the swing since toe-off (walking backwards the phase runs down from 1)
+        since = np.where(posed.direction > 0, p - posed.stance, 1.0 - p)
+        after = ~hold & (last >= 0) & ~posed.contact[:, k] & (p >= posed.stance) & (since >= 0) \
+            & (since < _RELEASE)
+        fade[after] = 1.0 - _smoothstep(since[after] / _RELEASE)
         sel = np.flatnonzero(fade > 0)
         src = np.where(hold, np.arange(n), np.maximum(last, 0))[sel]
         dh = mat_to_aa(torch.from_numpy(d_hip[src])).numpy() * fade[sel, None]
         rot[sel, hip] = aa_to_mat(torch.from_numpy(dh)).numpy() @ rot[sel, hip]
-        kap = np.arctan2(rot[sel, knee, 2, 1], rot[sel, knee, 1, 1]) + d_knee[src] * fade[sel]
-        rot[sel, knee] = _rx(kap)
+        kap = np.arctan2(flex[sel, 2, 1], flex[sel, 1, 1]) + d_knee[src] * fade[sel]
+        rot[sel, knee] = _rx(kap) @ off
         g_hip = rot[sel, 0] @ rot[sel, hip]
         g_knee = g_hip @ rot[sel, knee]
         rot[sel, ankle] = np.swapaxes(g_knee, -1, -2) @ posed.feet[sel, k]
@@ -138,4 +142,4 @@ def _hold_trailing(posed: _Posed, transl: np.ndarray, rest: np.ndarray) -> _Pose
     yaw = np.arctan2(posed.feet[:, :, 0, 2], posed.feet[:, :, 2, 2])      # yaw of each foot's forward axis
     soles = _soles(joints, posed.feet, yaw, _sole_offsets(rest))
     return _Posed(rot, joints, posed.feet, soles, posed.contact, posed.weight, posed.trailing, posed.phase,
-                  posed.stance)
+                  posed.stance, posed.direction, posed.knee_off)

@@ -8,6 +8,7 @@ from scipy.ndimage import gaussian_filter1d
 from primal.data.synthetic.common import _DEG, GRAVITY, Segment
 from primal.data.synthetic.gait import S_RUN, S_WALK
 from primal.data.synthetic.pose import _JUMP_CHANNELS, _Controls, _pose, _Style, _zero_controls
+from primal.data.synthetic.posture import sample_posture
 
 
 # --------------------------------------------------------------------------------------------
@@ -99,10 +100,11 @@ def _controls(segs: list[Segment], fps: float, n: int, rng: np.random.Generator,
               style: _Style, table: np.ndarray) -> _Controls:
     t = np.arange(n) / fps
     sig = lambda sec: sec * fps  # noqa: E731
-    v_t, w_t, g_t, u_t = (np.zeros(n) for _ in range(4))
+    v_t, w_t, g_t, u_t, b_t = (np.zeros(n) for _ in range(5))
     for seg in segs:
         m = (t >= seg.start) & (t < seg.end)
         v_t[m] = seg.speed
+        b_t[m] = 1.0 if seg.backward else 0.0
         w_t[m] = seg.yaw_rate * _DEG
         g_t[m] = 1.0 if seg.type == "run" else 0.0
         u_t[m] = 1.0 if seg.type in ("idle", "jump") else 0.0
@@ -118,7 +120,10 @@ def _controls(segs: list[Segment], fps: float, n: int, rng: np.random.Generator,
     # costs omega * lateral offset of ground speed, which the legs make up by striding longer
     pelvis_h = float(rest[0, 1] - rest[(10, 11), 1].mean())
     amp, freq = _amplitude(v * (1.0 + pelvis_h * omega ** 2 / GRAVITY), g, table, style)
-    phase = rng.uniform(0.0, 1.0) + np.cumsum(freq) / fps
+    # backwards the phase runs down; it turns round where the (smoothed) plan is half backwards, which
+    # plans put inside a standstill (the legs are still there)
+    direction = np.where(gaussian_filter1d(b_t, sig(0.35), mode="nearest") > 0.5, -1.0, 1.0)
+    phase = rng.uniform(0.0, 1.0) + np.cumsum(direction * freq) / fps
 
     # weight shifts: random targets every 2-5 s, smoothed
     shift_t = np.zeros(n)
@@ -137,7 +142,7 @@ def _controls(segs: list[Segment], fps: float, n: int, rng: np.random.Generator,
     for seg in segs:
         if seg.type != "jump":
             continue
-        ov = _jump_overlay(t, seg, depth=float(rng.uniform(0.75, 1.0)))
+        ov = _jump_overlay(t, seg, depth=float(rng.uniform(0.6, 1.3)))
         for ch in _JUMP_CHANNELS:
             jump[ch] = jump[ch] + ov[ch]
         fly = (t >= seg.takeoff) & (t < seg.landing)
@@ -149,6 +154,8 @@ def _controls(segs: list[Segment], fps: float, n: int, rng: np.random.Generator,
     shift = shift * (1.0 - quiet)
 
     return _Controls(p_left=phase % 1.0, p_right=(phase + 0.5) % 1.0, amp=amp, run=g, idle=u, heading=heading,
-                     speed=v, lean_roll=lean, shift=shift, noise=_noise(rng, t, 10), jump=jump,
+                     speed=direction * v, lean_roll=lean, shift=shift, noise=_noise(rng, t, 10), jump=jump,
                      airborne=airborne, v_air=v_air,
-                     turn_lead=omega * 0.5 * (S_WALK * (1.0 - g) + S_RUN * g) / np.maximum(freq, 1e-3))
+                     turn_lead=omega * 0.5 * (S_WALK * (1.0 - g) + S_RUN * g) / np.maximum(freq, 1e-3),
+                     direction=direction,
+                     posture=sample_posture(rng, n, fps, legs=not any(sg.type == "jump" for sg in segs)))

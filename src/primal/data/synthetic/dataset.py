@@ -90,9 +90,7 @@ def generate_dataset(out_dir: str | Path,
                 subj = i % len(subj_betas)
                 rng = np.random.default_rng(np.random.SeedSequence([seed, s_idx, i]))
                 length = float(rng.uniform(*secs)) if secs[1] > secs[0] else secs[0]
-                style_rng = np.random.default_rng(np.random.SeedSequence([seed, s_idx, 1_000_000 + subj, 7]))
-                seq = generate_sequence(kind, length, rate, subj_betas[subj], rng, body=body,
-                                        style_rng=style_rng, _cache=cache)
+                seq = generate_sequence(kind, length, rate, subj_betas[subj], rng, body=body, _cache=cache)
                 subject = f"subject_{subj + 1:02d}"
                 rel = Path(subset) / subject / f"{kind}_{i:02d}_stageii.npz"
                 (tmp / rel).parent.mkdir(parents=True, exist_ok=True)

@@ -56,9 +56,17 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def _master(p_own: np.ndarray, p_other: np.ndarray, c_own: np.ndarray, c_other: np.ndarray) -> np.ndarray:
-    """Whether a leg carries the body: in contact, and the later one down in double support."""
-    return c_own & (~c_other | (p_own < p_other))
+def _master(p_own: np.ndarray, p_other: np.ndarray, c_own: np.ndarray, c_other: np.ndarray,
+            direction: np.ndarray | float = 1.0) -> np.ndarray:
+    """Whether a leg carries the body: in contact, and the later one down in double support (walking
+    backwards, ``direction`` -1, the phase runs down: the later one down has the larger phase)."""
+    later = np.where(np.asarray(direction) < 0, p_own > p_other, p_own < p_other)
+    return c_own & (~c_other | later)
+
+
+def _swing_weight(p: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """0 in stance, rising to 1 at mid-swing and back to 0 at the next contact."""
+    return np.where(p < s, 0.0, np.sin(np.pi * np.clip((p - s) / (1.0 - s), 0.0, 1.0)))
 
 
 def _foot_yaw(p: np.ndarray, s: np.ndarray, heading: np.ndarray, lead: np.ndarray) -> np.ndarray:
@@ -67,7 +75,7 @@ def _foot_yaw(p: np.ndarray, s: np.ndarray, heading: np.ndarray, lead: np.ndarra
     n = p.shape[0]
     target = heading + lead
     strike = np.zeros(n, bool)
-    strike[1:] = p[1:] < p[:-1]                                            # the phase wrapped
+    strike[1:] = np.abs(p[1:] - p[:-1]) > 0.5                              # the phase wrapped
     last = np.maximum.accumulate(np.where(strike, np.arange(n), 0))
     held = target[last]
     swing = np.where(p < s, 0.0, _smoothstep((p - s) / (1.0 - s)))

@@ -38,8 +38,8 @@ def _jump_length(flight: float) -> float:
 
 
 def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
-    walk_v = lambda: float(rng.uniform(0.6, 1.8))            # noqa: E731
-    run_v = lambda: float(rng.uniform(2.5, 4.0))             # noqa: E731
+    walk_v = lambda: float(rng.uniform(0.5, 2.0))            # noqa: E731
+    run_v = lambda: float(rng.uniform(2.2, 4.5))             # noqa: E731
     turn = lambda lo, hi: float(rng.choice([-1, 1]) * rng.uniform(lo, hi))  # noqa: E731
     idle = lambda lo, hi: ("idle", float(rng.uniform(lo, hi)), 0, {}, False)  # noqa: E731
 
@@ -48,25 +48,33 @@ def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
         return ("jump", _jump_length(t), 0, {"flight_time": t, "jump_distance": float(rng.uniform(0.0, 0.9))},
                 optional)
 
+    def backwards() -> list[tuple]:
+        """A standstill, some steps backwards, a standstill (the gait turns round standing), or nothing."""
+        if rng.uniform() > 0.4:
+            return []
+        return [idle(0.8, 1.4), ("walk", None, 0.4, {"speed": float(rng.uniform(0.4, 1.0)), "backward": True}, True),
+                idle(0.8, 1.4)]
+
     if kind == "walk":
-        items = [idle(1.0, 2.0), ("walk", None, 1.0, {"speed": walk_v()}, False),
-                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(15, 40)}, True),
-                 ("walk", None, 1.0, {"speed": walk_v()}, True), idle(1.0, 1.5)]
+        items = [idle(0.5, 2.5), ("walk", None, 1.0, {"speed": walk_v()}, False),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(10, 60)}, True), *backwards(),
+                 ("walk", None, 1.0, {"speed": walk_v()}, True), idle(0.8, 2.0)]
     elif kind == "run":
-        items = [idle(0.8, 1.2), ("walk", None, 0.5, {"speed": walk_v()}, True),
+        items = [idle(0.6, 1.5), ("walk", None, 0.5, {"speed": walk_v()}, True),
                  ("run", None, 1.0, {"speed": run_v()}, False),
-                 ("run", None, 1.0, {"speed": run_v(), "yaw_rate": turn(10, 30)}, True),
-                 ("walk", None, 0.5, {"speed": walk_v()}, True), idle(1.0, 1.5)]
+                 ("run", None, 1.0, {"speed": run_v(), "yaw_rate": turn(5, 40)}, True),
+                 ("walk", None, 0.5, {"speed": walk_v()}, True), idle(0.8, 2.0)]
     elif kind == "turn":
         v = walk_v()
         sign = float(rng.choice([-1, 1]))
-        items = [idle(0.8, 1.2), ("walk", None, 1.0, {"speed": v, "yaw_rate": sign * rng.uniform(25, 60)}, False),
-                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": -sign * rng.uniform(25, 60)}, True),
-                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(5, 20)}, True), idle(1.0, 1.5)]
+        items = [idle(0.6, 1.5), ("walk", None, 1.0, {"speed": v, "yaw_rate": sign * rng.uniform(20, 90)}, False),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": -sign * rng.uniform(20, 90)}, True),
+                 *backwards(), ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(0, 30)}, True),
+                 idle(0.8, 2.0)]
     elif kind == "idle":
         items = [("idle", None, 1.0, {}, False),
-                 ("walk", None, 0.5, {"speed": float(rng.uniform(0.6, 1.0)), "yaw_rate": turn(0, 30)}, True),
-                 ("idle", None, 1.0, {}, True)]
+                 ("walk", None, 0.5, {"speed": float(rng.uniform(0.4, 1.0)), "yaw_rate": turn(0, 60)}, True),
+                 ("idle", None, 1.0, {}, True), *backwards(), ("idle", None, 0.5, {}, True)]
     elif kind == "jump":
         items = [idle(0.6, 1.2), jump()]
         total = sum(it[1] for it in items)
@@ -78,11 +86,11 @@ def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
             total += gap[1] + nxt[1]
         items.append(("idle", None, 1.0, {}, False))
     elif kind == "mixed":
-        items = [idle(0.8, 1.2), ("walk", None, 1.0, {"speed": walk_v()}, False),
-                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(20, 45)}, True),
+        items = [idle(0.5, 1.5), ("walk", None, 1.0, {"speed": walk_v()}, False),
+                 ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(10, 70)}, True),
                  ("run", None, 1.0, {"speed": run_v()}, True),
-                 ("walk", None, 0.6, {"speed": walk_v()}, True), idle(1.2, 1.6), jump(optional=True),
-                 idle(1.0, 1.2)]
+                 ("walk", None, 0.6, {"speed": walk_v()}, True), idle(1.0, 1.8), jump(optional=True),
+                 *backwards(), idle(1.0, 1.5)]
     else:
         raise ValueError(f"unknown synthetic sequence kind {kind!r}; known: {', '.join(KINDS)}")
     laid = _fit(items, seconds, min_flex=2.5 if kind != "jump" else 0.8)

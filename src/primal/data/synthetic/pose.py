@@ -9,7 +9,8 @@ import torch
 
 from primal.body.kinematics import forward_kinematics
 from primal.data.synthetic.common import _DEG, _rx, _ry, _rz
-from primal.data.synthetic.gait import S_RUN, S_WALK, _curve_mean, _foot_yaw, _leg_curve, _master
+from primal.data.synthetic.gait import S_RUN, S_WALK, _curve_mean, _foot_yaw, _leg_curve, _master, _swing_weight
+from primal.data.synthetic.posture import Posture
 
 
 # --------------------------------------------------------------------------------------------
@@ -25,7 +26,7 @@ class _Controls:
     run: np.ndarray             # walk (0) .. run (1)
     idle: np.ndarray            # idle weight (1 = standing still)
     heading: np.ndarray         # rad, yaw of the path
-    speed: np.ndarray           # m/s requested
+    speed: np.ndarray           # m/s requested (negative walking backwards)
     lean_roll: np.ndarray       # rad, lean into turns
     shift: np.ndarray           # weight shift, -1 (on left foot) .. 1 (on right foot)
     noise: np.ndarray           # (T, 10) slow idle noise in [-1, 1]
@@ -33,6 +34,8 @@ class _Controls:
     airborne: np.ndarray        # bool: a jump's flight
     v_air: np.ndarray           # (T, 2) horizontal x/z velocity in flight, m/s
     turn_lead: np.ndarray       # rad, heading change expected until mid-stance (feet are placed for it)
+    direction: np.ndarray       # +1 walking forwards, -1 backwards (the gait phase runs backwards)
+    posture: Posture            # joint offsets and the feet's swing rotation (primal.data.synthetic.posture)
 
 
 _JUMP_CHANNELS = ("root_pitch", "hip", "knee", "foot", "shoulder", "elbow", "spine")
@@ -41,12 +44,13 @@ _JUMP_CHANNELS = ("root_pitch", "hip", "knee", "foot", "shoulder", "elbow", "spi
 def _zero_controls(n: int) -> _Controls:
     z = np.zeros(n)
     return _Controls(z, (z + 0.5) % 1.0, z, z, z, z, z, z, z, np.zeros((n, 10)),
-                     {k: z for k in _JUMP_CHANNELS}, np.zeros(n, bool), np.zeros((n, 2)), z)
+                     {k: z for k in _JUMP_CHANNELS}, np.zeros(n, bool), np.zeros((n, 2)), z, z + 1.0,
+                     Posture.none(n))
 
 
 @dataclass(frozen=True)
 class _Style:
-    """Per-subject manner: small multipliers and offsets on the gait curves."""
+    """Per-sequence manner of walking: multipliers and offsets on the gait curves."""
 
     cadence: float = 1.0
     arm_swing: float = 1.0
@@ -54,12 +58,16 @@ class _Style:
     toe_out: float = 6.0      # deg
     lean: float = 0.0         # deg, extra trunk lean
     pelvis: float = 1.0       # pelvis rotation/obliquity multiplier
+    knee_lift: float = 1.0    # knee flexion multiplier
+    push_off: float = 1.0     # toe-off plantarflexion multiplier
+    head_bob: float = 1.0     # head and neck motion multiplier
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> "_Style":
-        return cls(cadence=rng.uniform(0.93, 1.07), arm_swing=rng.uniform(0.7, 1.3),
-                   arm_lower=rng.uniform(66.0, 78.0), toe_out=rng.uniform(2.0, 10.0),
-                   lean=rng.uniform(-1.5, 2.5), pelvis=rng.uniform(0.7, 1.3))
+        return cls(cadence=rng.uniform(0.85, 1.15), arm_swing=rng.uniform(0.3, 1.7),
+                   arm_lower=rng.uniform(60.0, 82.0), toe_out=rng.uniform(-3.0, 16.0),
+                   lean=rng.uniform(-4.0, 10.0), pelvis=rng.uniform(0.5, 1.6),
+                   knee_lift=rng.uniform(0.8, 1.3), head_bob=rng.uniform(0.5, 2.0), push_off=rng.uniform(0.8, 2.2))
 
 
 def _set(ang: np.ndarray, j: int, x=0.0, y=0.0, z=0.0) -> None:
@@ -89,6 +97,8 @@ class _Posed:
     trailing: np.ndarray   # (T, 2) bool: in contact but not carrying (double support): held by IK
     phase: np.ndarray      # (T, 2) leg phases
     stance: np.ndarray     # (T,) stance fraction
+    direction: np.ndarray  # (T,) +1 forwards, -1 backwards
+    knee_off: np.ndarray   # (2, 3, 3) each knee's constant off-axis rotation (R_knee = Rx(flexion) @ knee_off)
 
 
 def _sole_offsets(rest: np.ndarray) -> np.ndarray:
@@ -131,8 +141,10 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     # --- legs (gait)
     hip_l0, hip_r0 = _leg_curve("hip", c.p_left, s, g), _leg_curve("hip", c.p_right, s, g)
     hip_l, hip_r = ga * hip_l0, ga * hip_r0
+    gk = gk * style.knee_lift
     knee_l, knee_r = gk * _leg_curve("knee", c.p_left, s, g), gk * _leg_curve("knee", c.p_right, s, g)
-    foot_l, foot_r = gf * _leg_curve("foot", c.p_left, s, g), gf * _leg_curve("foot", c.p_right, s, g)
+    foot_l, foot_r = (gf * _leg_curve("foot", p, s, g) for p in (c.p_left, c.p_right))
+    foot_l, foot_r = (np.where(f < 0.0, style.push_off * f, f) for f in (foot_l, foot_r))
     hip_mean = (1.0 - g) * _curve_mean("walk", "hip") + g * _curve_mean("run", "hip")
 
     # --- idle layer: weight shift (legs tilt in parallel about z), unloaded knee bends, sway
@@ -153,6 +165,7 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     # stance foot on the floor); in swing they turn to where they will land. The hips rotate the legs.
     yaw_l = _foot_yaw(c.p_left, s, c.heading, c.turn_lead)
     yaw_r = _foot_yaw(c.p_right, s, c.heading, c.turn_lead)
+    sw = c.posture.foot_swing * np.stack([_swing_weight(c.p_left, s), _swing_weight(c.p_right, s)], 1)[..., None]
     body_yaw = c.heading
 
     ang = np.zeros((n, 22, 3))
@@ -181,8 +194,9 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     for j, share in ((3, 0.35), (6, 0.35), (9, 0.3)):
         _set(ang, j, x=share * lean, y=twist, z=share * bend)
     head_pitch = -0.5 * (lean + root_pitch - jp["root_pitch"] * 0.5) + 6.0 * nz[:, 5]
-    _set(ang, 12, x=0.5 * head_pitch, y=8.0 * nz[:, 4])
-    _set(ang, 15, x=0.5 * head_pitch, y=12.0 * nz[:, 4])
+    bob = style.head_bob * 2.0 * np.minimum(ga, 1.2) * np.cos(4 * np.pi * c.p_left)
+    _set(ang, 12, x=0.5 * head_pitch + bob, y=8.0 * style.head_bob * nz[:, 4])
+    _set(ang, 15, x=0.5 * head_pitch - 0.5 * bob, y=12.0 * style.head_bob * nz[:, 4])
 
     # --- arms: counter-swing (left arm with the right leg), elbows bent, more when running
     arm_gain = style.arm_swing * ((1.0 - g) * 0.8 + g * 1.1) * (1.0 - u)
@@ -196,20 +210,28 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     _pair(ang, 16, 17, (-sh_l, 0.0, -lower), (-sh_r, 0.0, -lower))
     _pair(ang, 18, 19, (0.0, -el_l, 0.0), (0.0, -el_r, 0.0))
     _pair(ang, 20, 21, (0.0, 0.0, -5.0), (0.0, 0.0, -5.0))
+    # --- toes bend while the heel is up, and the posture layer on every joint
+    _pair(ang, 10, 11, (np.minimum(foot_l, 0.0), 0.0, 0.0), (np.minimum(foot_r, 0.0), 0.0, 0.0))
+    ang += c.posture.offsets * _DEG
 
     # --- compose: R = Rx(x) Rz(z) Ry(y) per joint; root = Ry(heading + yaw) Rx(pitch) Rz(roll)
     rot = _rx(ang[..., 0]) @ _rz(ang[..., 2]) @ _ry(ang[..., 1])            # (T, 22, 3, 3)
     rot[:, 0] = _ry(c.heading + pel_yaw * _DEG) @ _rx(root_pitch * _DEG) @ _rz(root_roll * _DEG)
+    # the posture's pelvis tilt: the upper body follows it, the hips take it back (the legs keep their globals)
+    tilt = _rx(np.asarray(c.posture.pelvis_tilt[0] * _DEG)) @ _rz(np.asarray(c.posture.pelvis_tilt[1] * _DEG))
+    rot[:, 0] = rot[:, 0] @ tilt
+    rot[:, 1], rot[:, 2] = tilt.T @ rot[:, 1], tilt.T @ rot[:, 2]
 
     # --- ankles solved so each foot has its yaw (toed out) and the prescribed pitch
     feet = []
     for hip, knee, ankle, pitch, toe, yaw in ((1, 4, 7, foot_l, style.toe_out, yaw_l),
                                               (2, 5, 8, foot_r, -style.toe_out, yaw_r)):
         g_knee = rot[:, 0] @ rot[:, hip] @ rot[:, knee]
-        r_foot = _ry(yaw + toe * _DEG) @ _rx(-pitch * _DEG)
+        k = len(feet)
+        r_foot = (_ry(yaw + (toe + sw[:, k, 1]) * _DEG) @ _rx(-(pitch + sw[:, k, 0]) * _DEG)
+                  @ _rz((1 - 2 * k) * sw[:, k, 2] * _DEG))
         rot[:, ankle] = np.swapaxes(g_knee, -1, -2) @ r_foot
         feet.append(r_foot)
-    rot[:, 10] = rot[:, 11] = np.eye(3)
 
     feet = np.stack(feet, 1)                                               # (T, 2, 3, 3)
     joints = _fk(rot, rest)
@@ -220,7 +242,8 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     # one is held on the floor by IK until toe-off. Standing: weights follow the weight shift. As
     # soon as the legs really step the gait's weights take over (a blend would let both feet slide).
     c_l, c_r = c.p_left < s, c.p_right < s
-    m_l, m_r = _master(c.p_left, c.p_right, c_l, c_r), _master(c.p_right, c.p_left, c_r, c_l)
+    m_l = _master(c.p_left, c.p_right, c_l, c_r, c.direction)
+    m_r = _master(c.p_right, c.p_left, c_r, c_l, c.direction)
     wg = np.stack([m_l, m_r], 1).astype(np.float64)
     uw = (u * np.clip(1.0 - a / 0.1, 0.0, 1.0))[:, None]
     wi = np.stack([0.5 - 0.45 * ws, 0.5 + 0.45 * ws], 1)
@@ -231,4 +254,6 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     wsum = w.sum(1, keepdims=True)
     w = np.where(wsum > 0, w / np.where(wsum > 0, wsum, 1.0), 0.0)
     trailing = np.stack([c_l & m_r, c_r & m_l], 1) & (uw < 0.5) & contact
-    return _Posed(rot, joints, feet, soles, contact, w, trailing, np.stack([c.p_left, c.p_right], 1), s)
+    knee_off = _rz(c.posture.offsets[0, (4, 5), 2] * _DEG) @ _ry(c.posture.offsets[0, (4, 5), 1] * _DEG)
+    return _Posed(rot, joints, feet, soles, contact, w, trailing, np.stack([c.p_left, c.p_right], 1), s,
+                  c.direction, knee_off)
