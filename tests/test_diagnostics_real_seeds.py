@@ -38,6 +38,7 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     real_seeds.run(cfg, ws)
     out = ws / "reports" / "diagnostics" / "real_seeds"
     assert {p.name for p in out.iterdir()} == {"real_seeds.md", "real_seeds.csv", "real_seeds.tex", "real_seeds.json",
+                                              "real_seed_targets.md", "real_seed_targets.csv", "real_seed_targets.tex",
                                               "manifest.json"}
     report = json.loads((out / "real_seeds.json").read_text())
     settings = ["incontext_15f as evaluated (K=5)", "noise x2 on steps t >= 25 (temperature)"]  # the recipes: missing
@@ -47,6 +48,14 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     assert walk["speed_6_8s"] == pytest.approx(1.0) and walk["keeps_moving"]  # the fake walks on at 1 m/s
     assert len(walk["sweep_frames"]) == 8 and (walk["sweep_at_pace"], walk["sweep_runs_away"]) == (1.0, 0.0)
     assert "error" in report["rows"][1] and [s["setting"] for s in report["settings"]] == settings
+    assert len(walk["sweep_speeds"]) == 8 and len(walk["sweep_jitter_ratios"]) == 8 and walk["clip_jitter_pelvis"] > 0
+    targets = {t["setting"]: t for t in report["targets"]}   # the walk's sweep, pooled per setting
+    assert list(targets) == settings and targets[settings[0]]["clips"] == ["walk.npz"]
+    t = targets[settings[0]]
+    assert t["continuations"] == 8 and (t["moving"], t["runs_away"]) == (1.0, 0.0) and t["moving_ok"] and t["runs_away_ok"]
+    assert t["jitter_ratio"] == pytest.approx(sorted(walk["sweep_jitter_ratios"])[4], rel=0.6)
+    md = (out / "real_seed_targets.md").read_text()
+    assert "Real walks continued from every seed frame: the targets" in md and "| pass |" in md
     assert gens[0].calls[0] == (1, 240) and gens[0].calls[1] == (8, 240)  # the seed frame, then the sweep in one batch
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["clips"] == {"walk.npz": file_sha256(clip), "missing.bvh": None}
@@ -54,3 +63,17 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     caption = (out / "real_seeds.md").read_text()
     assert f"real clips from {tmp_path / 'clips'} (never trained on), seeded at their frame 10 (30 fps)" in caption
     assert "kept the clip's pace (0.5x-1.5x its speed) or ran away (above 2x)" in caption
+
+
+def test_sweep_targets_pool_walking_clips_and_judge_each_target():
+    def row(clip, speed, sweep, ratios, setting="m"):
+        return {"clip": clip, "setting": setting, "clip_speed": speed, "sweep_speeds": sweep, "sweep_jitter_ratios": ratios}
+    rows = [row("walk", 1.0, [0.6, 0.5, 0.1, 2.5], [1.0, 3.0, 1.5, 1.5]),
+            row("fast", 2.0, [2.0, 2.0, 0.0, float("nan")], [1.0, 1.0, 1.0, 1.0]),
+            row("stand", 0.1, [0.0, 0.0], [9.0, 9.0]),           # not a walk: left out
+            {"clip": "broken", "setting": "m", "error": "unreadable"}]
+    (t,) = real_seeds.sweep_targets(rows)
+    assert t["clips"] == ["walk", "fast"] and t["continuations"] == 7
+    assert t["moving"] == pytest.approx(5 / 7) and not t["moving_ok"]        # 0.6, 0.5, 2.5, 1.0, 1.0 of 7
+    assert t["runs_away"] == pytest.approx(1 / 7) and not t["runs_away_ok"]   # 2.5x
+    assert t["jitter_ratio"] == 1.0 and t["jitter_ok"]

@@ -38,8 +38,9 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
 real_seeds:                  # pipelines/real_seeds.py (NOT a DVC stage: the clips lie outside the repository): the
                              # fidelity rows that seed from real data (pipeline, recipes, temperatures) continue real clips
   clips_dir: ../shared/data/mocap   # real clips to seed from (relative to the repository root); absent: nothing is written
-  clips: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,
-          bvh/xia_neutral_01_000.bvh, bvh/xia_neutral_16_000.bvh, bvh/xia_angry_13_000.bvh]
+  clips: [amass-smplh/human_body_prior_amass_sample.npz, bvh/deep-motion-editing_example.bvh,   # every walk among
+          bvh/xia_neutral_01_000.bvh, bvh/xia_neutral_16_000.bvh, bvh/xia_angry_13_000.bvh,  # the shared clips
+          bvh/xia_sexy_01_000.bvh]
   seed_frame: 10             # first of the two seed frames (30 fps)
   seed_sweep: 8              # and continuations from this many seed frames spread over each clip
   num_frames: ${diagnostics.fidelity.num_frames}

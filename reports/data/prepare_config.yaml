@@ -298,6 +298,7 @@ diagnostics:
     - bvh/xia_neutral_01_000.bvh
     - bvh/xia_neutral_16_000.bvh
     - bvh/xia_angry_13_000.bvh
+    - bvh/xia_sexy_01_000.bvh
     seed_frame: 10
     seed_sweep: 8
     num_frames: 240

@@ -7,9 +7,11 @@ may lack them, so no DVC stage reads them) seed the fidelity rows that seed from
 (:func:`primal.diagnostics.rows.seeds_real`: the pipeline's model, each training recipe, each
 temperature row of ``diagnostics.fidelity``) at ``seed_frame``, with the clip's own betas; each
 continuation's speed is compared with the clip's own, and ``seed_sweep`` seed frames spread over
-the clip say how often continuations stop, keep the clip's pace or run away. Writes
-``reports/diagnostics/real_seeds/real_seeds.{md,csv,tex,json}`` and ``manifest.json`` (the sha256 of
-every clip read and every checkpoint used) at once. Without ``clips_dir`` it says so in one line
+the clip say how often continuations stop, keep the clip's pace or run away; pooled over the walking
+clips, ``real_seed_targets`` judges each setting against the targets (``MOVING_TARGET``,
+``RUNAWAY_TARGET``, ``JITTER_TARGET``). Writes ``reports/diagnostics/real_seeds/real_seeds.{md,csv,tex,json}``,
+``real_seed_targets.{md,csv,tex}`` and ``manifest.json`` (the sha256 of every clip read and every
+checkpoint used) at once. Without ``clips_dir`` it says so in one line
 and writes nothing.
 """
 from __future__ import annotations
@@ -40,6 +42,11 @@ from primal.stages.common import body_from_cfg, tracked
 
 KEEPS_MOVING = 0.5   # a continuation keeps moving when its last window is at least this x the clip's speed
 NARROW_DEG = 10      # the caption lists the joints the training data rotate by less than this (deg)
+# the targets over the seed sweep of every walking clip (issue 21): at least MOVING_TARGET of the continuations
+# keep moving, at most RUNAWAY_TARGET run away (above RUNAWAY x the clip's speed), and their pelvis jitter is at
+# most JITTER_TARGET x the clip's (the median ratio)
+WALKING_SPEED = 0.3  # m/s: a clip whose mean pelvis speed is at least this is a walk
+MOVING_TARGET, RUNAWAY_TARGET, JITTER_TARGET = 0.75, 0.10, 2.0
 
 
 def _share(x: float) -> str:
@@ -66,13 +73,17 @@ def real_seed_rows(r: DictConfig, clips: Path, body, gen, setting: str, cfg: Met
         with torch.no_grad():  # the whole clip's joints, for its own speed
             clip_j = body.joints(betas[:, : body.num_betas], t(m.transl), t(m.root_orient), t(m.body_pose))
         clip_speed = float(traces(clip_j[None].double(), cfg)["speed"][1:].mean())
+        clip_jitter = float(fidelity_stats(clip_j[None], cfg)["jitter_pelvis"][0])
         tr, rot = initial_state_from_motion(m, body, int(r.seed_frame), gen.required_frames).init_frames(
             gen.required_frames, device)
         joints = gen.generate(tr, rot, betas.to(device), int(r.num_frames), torch.Generator().manual_seed(seed)).joints.cpu()
         st = summarize_fidelity(fidelity_stats(joints, cfg))
         sweep = seed_frame_sweep(gen, m, body, betas, r, cfg, seed, device)
         pose = np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
-        rows.append({"clip": name, "setting": setting, "clip_frames": int(m.num_frames), "clip_speed": clip_speed, **st,
+        v, jit = np.asarray(sweep["speeds"], np.float64), np.asarray(sweep.pop("jitter"), np.float64)
+        rows.append({"clip": name, "setting": setting, "clip_frames": int(m.num_frames), "clip_speed": clip_speed,
+                     "clip_jitter_pelvis": clip_jitter, "sweep_speeds": v.tolist(),
+                     "sweep_jitter_ratios": (jit / clip_jitter).tolist() if clip_jitter > 0 else None, **st,
                      "unseen_joints": unseen_joints(pose, training_max_deg),
                      "keeps_moving": st[window_key(WINDOWS_S[-1])] is not None
                      and st[window_key(WINDOWS_S[-1])] >= KEEPS_MOVING * clip_speed,
@@ -89,7 +100,50 @@ def seed_frame_sweep(gen, motion, body, betas, r: DictConfig, cfg: MetricConfig,
     tr, rot = initial_state_from_motion(motion, body, frames, n).init_frames(n, device)  # one FK of the clip
     joints = gen.generate(tr, rot, betas.to(device).expand(len(frames), -1), int(r.num_frames),
                           torch.Generator().manual_seed(seed)).joints.cpu()
-    return {"frames": frames, "speeds": fidelity_stats(joints, cfg)[window_key(WINDOWS_S[-1])]}
+    st = fidelity_stats(joints, cfg)
+    return {"frames": frames, "speeds": st[window_key(WINDOWS_S[-1])], "jitter": st["jitter_pelvis"]}
+
+
+def sweep_targets(rows: list[dict]) -> list[dict]:
+    """Per setting, over the seed sweeps of its walking clips (clip speed >= ``WALKING_SPEED``): the shares of
+    continuations that keep moving (>= ``KEEPS_MOVING`` x the clip's speed over the last window) and that run
+    away (> ``RUNAWAY`` x), the median of their pelvis jitter over the clip's, and whether each meets its target."""
+    out = {}
+    for x in rows:
+        if "error" in x or x["clip_speed"] < WALKING_SPEED:
+            continue
+        o = out.setdefault(x["setting"], {"setting": x["setting"], "clips": [], "speeds": [], "ratios": []})
+        o["clips"].append(x["clip"])
+        o["speeds"] += [v / x["clip_speed"] for v in x["sweep_speeds"] if np.isfinite(v)]
+        o["ratios"] += [r for r in (x["sweep_jitter_ratios"] or []) if np.isfinite(r)]
+    table = []
+    for o in out.values():
+        rel, ratios = np.asarray(o.pop("speeds")), np.asarray(o.pop("ratios"))
+        moving = float((rel >= KEEPS_MOVING).mean()) if rel.size else float("nan")
+        away = float((rel > RUNAWAY).mean()) if rel.size else float("nan")
+        jitter = float(np.median(ratios)) if ratios.size else float("nan")
+        table.append({**o, "continuations": int(rel.size), "moving": moving, "runs_away": away,
+                      "jitter_ratio": jitter, "moving_ok": moving >= MOVING_TARGET,
+                      "runs_away_ok": away <= RUNAWAY_TARGET, "jitter_ok": jitter <= JITTER_TARGET})
+    return table
+
+
+def targets_table(targets: list[dict], profile: str, r: DictConfig) -> Table:
+    """The seed-sweep targets of every setting (:func:`sweep_targets`)."""
+    last = span(WINDOWS_S[-1])
+    ok = lambda b: "pass" if b else "fail"  # noqa: E731
+    cols = ["Setting", "Walking clips", "Continuations", f"Keep moving ({last} s >= {_share(KEEPS_MOVING)} the clip's)",
+            f"Target (>= {MOVING_TARGET:.0%})", f"Run away (> {RUNAWAY:g}x)", f"Target (<= {RUNAWAY_TARGET:.0%})",
+            "Pelvis jitter / the clip's (median)", f"Target (<= {JITTER_TARGET:g}x)"]
+    body = [[t["setting"], len(t["clips"]), t["continuations"], t["moving"], ok(t["moving_ok"]), t["runs_away"],
+             ok(t["runs_away_ok"]), t["jitter_ratio"], ok(t["jitter_ok"])] for t in targets]
+    caption = (f"Profile: {profile}; the seed sweeps of real_seeds.md ({r.seed_sweep} seed frames spread over each clip) "
+               f"pooled over the walking clips (mean pelvis speed >= {WALKING_SPEED:g} m/s): "
+               f"{', '.join(sorted({c for t in targets for c in t['clips']}))}. Each continuation is compared with "
+               f"its own clip: its pelvis speed over {last} s against the clip's mean speed, its pelvis jitter over "
+               "the whole continuation against the clip's.")
+    return Table("real_seed_targets", "Real walks continued from every seed frame: the targets",
+                 cols, body, ["", "", "", ".0%", "", ".0%", "", ".2f", ""], caption, [])
 
 
 def seeds_table(rows: list[dict], profile: str, f: DictConfig, r: DictConfig, training_max_deg: np.ndarray) -> Table:
@@ -149,8 +203,10 @@ def run(cfg: DictConfig, root: Path) -> None:
                                     ctx.device)
             print(f"{spec['setting']}: {len(r.clips)} clips", flush=True)
         table = seeds_table(seeds, ctx.profile, f, r, training_max)
+        targets = sweep_targets(seeds)
         report = finite_or_none({"profile": ctx.profile, "data": ctx.data, "clips_dir": str(r.clips_dir),
                                  "settings": [public(s, ctx.root) for s in used], "rows": seeds, "seed": ctx.seed,
+                                 "targets": targets,
                                  "seed_frame": int(r.seed_frame), "seed_sweep": int(r.seed_sweep),
                                  "num_frames": int(r.num_frames),
                                  "training_max_deg": dict(zip(JOINT_NAMES[1:], map(float, training_max)))})
@@ -158,9 +214,10 @@ def run(cfg: DictConfig, root: Path) -> None:
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()
             table.write(tmp)
+            targets_table(targets, ctx.profile, r).write(tmp)
             (tmp / "real_seeds.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
             (tmp / "manifest.json").write_text(json.dumps(manifest(ctx, r, clips, [Path(s["checkpoint"]) for s in used]),
                                                           indent=2, sort_keys=True) + "\n")
-        for name in ("real_seeds.md", "real_seeds.json", "manifest.json"):
+        for name in ("real_seeds.md", "real_seed_targets.md", "real_seeds.json", "manifest.json"):
             run_.log_artifact(out_dir / name, "diagnostics/real_seeds")
     print(f"wrote {out_dir}/real_seeds.md")
