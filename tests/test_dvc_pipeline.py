@@ -78,15 +78,15 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert set(long) == {"gradient", "projection"}
     assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
     fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler", "post-processing",
-                                                 "seed velocity", "exposure"}   # the recipes: diagnostics/dvc.yaml
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe", "training budget", "sampler",
+                                                 "post-processing", "seed velocity", "exposure"}
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
     assert all(r["num_sequences"] > 0 for r in fid["rows"])
     assert "real_seeds" not in fid  # the real clips lie outside the repository: pipelines/real_seeds.py, no stage
     assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
-    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "sampler"}
+    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "training recipe", "sampler"}
     hot = [r["sampler"] for r in fid["rows"] if r["sampler"]]  # the temperature rows
     assert hot and all(h["temperature"] > 1 for h in hot)
     assert fid["transitions_data"]["standing"] + fid["transitions_data"]["moving"] > 0
@@ -101,11 +101,6 @@ def test_dvc_repro_smoke_then_noop(repo):
     check_adaptation(repo, runs)
     again = sh(["dvc", "repro"], repo)
     assert "Running stage" not in again, again
-    assert not (repo / "models/incontext_15f_release").exists()   # the recipe rows are not in the default DAG ...
-    dry = sh(["dvc", "repro", "--dry", "diagnostics/dvc.yaml"], repo)  # ... but in the diagnostics pipeline
-    for stage in ("pretrain@incontext_15f_release", "pretrain@incontext_15f_fk_unscaled", "pretrain@incontext_15f_cosine",
-                  "fidelity_recipes"):
-        assert f"Running stage '{stage}'" in dry or f"Running stage 'diagnostics/dvc.yaml:{stage}'" in dry, dry
     metrics = sh(["dvc", "metrics", "show"], repo)
     assert "incontext_15f" in metrics and "accepted" in metrics
 
