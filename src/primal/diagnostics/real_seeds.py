@@ -166,8 +166,8 @@ def seeds_table(rows: list[dict], profile: str, f: DictConfig, r: DictConfig, tr
                f"temperature row of fidelity.md. "
                f"Sweep: the same from {r.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped ({last} s below {STOPPED_SPEED:g} m/s), kept the clip's pace ({PACE[0]:g}x-{PACE[1]:g}x its speed) or ran away "
-               f"(above {RUNAWAY:g}x). Why so many end standing: transitions.md (once it stands, the model hardly ever starts "
-               f"again). Joints beyond the training range: those whose "
+               f"(above {RUNAWAY:g}x); how often rollouts start and stop: transitions.md of the fidelity study; the targets "
+               f"over every walking clip: real_seed_targets.md. Joints beyond the training range: those whose "
                f"local rotation exceeds the largest the training data has for that joint in over {_share(UNSEEN_SHARE)} the clip's "
                f"frames{range_note}. "
                "Clip speed: its mean pelvis speed over the whole clip.")
