@@ -1,4 +1,5 @@
-"""How far the training corpus is from real motion (primal.diagnostics.corpus_coverage): NOT a DVC stage,
+"""How far the training corpus is from real motion, and how far real states reach in the normaliser's units
+(primal.diagnostics.corpus_coverage): NOT a DVC stage,
 its clips (diagnostics.corpus_coverage.clips_dir, by default the real seeds' ../shared/data/mocap) lie
 outside the repository.
 

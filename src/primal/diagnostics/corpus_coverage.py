@@ -9,7 +9,8 @@ beside the same share for the synthetic test split and the training frames thems
 distribution (percentiles 50/90/99) of every frame's nearest-training-pose distance
 (:class:`primal.eval.metrics.PoseManifold`, the ARD's licence-free distance), real clips against the
 synthetic test split. The target: at least ``target`` (95 %) of the real frames inside the range for
-every body joint.
+every body joint. Last, the normaliser's reach (:mod:`primal.diagnostics.normaliser_reach`): the real
+clips' largest |z| per channel group under the statistics pretraining fits (target: |z| <= 10).
 
 The clips (``diagnostics.corpus_coverage.clips_dir``, by default the real seeds' folder, outside the
 repository: a clone may lack them, so no DVC stage reads them): every motion file below it that the
