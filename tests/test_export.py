@@ -48,6 +48,23 @@ def test_bvh_round_trip_gives_the_same_joints(body, tmp_path):
     assert np.abs(joints(body, back) - joints(body, m)).max() < MM
 
 
+def test_an_independent_bvh_reader_gets_the_same_joints(body, tmp_path):
+    """bvhio (PyPI; its own parser and forward kinematics) reads the export: every joint of every frame
+    within 1 mm of the body model's, for a shaped body."""
+    bvhio = pytest.importorskip("bvhio", reason="bvhio (the dev extra) is not installed")
+    from primal.io.bvh_export import JOINT_NAMES
+
+    m = motion()
+    root = bvhio.readAsHierarchy(str(write_bvh(tmp_path / "walk.bvh", m, body)))
+    layout = [j for j, _, _ in root.layout()]
+    order = [[j.Name for j in layout].index(name) for name in JOINT_NAMES]
+    pos = np.zeros((m.num_frames, len(layout), 3))
+    for f in range(m.num_frames):
+        root.loadPose(f)
+        pos[f] = [[j.PositionWorld.x, j.PositionWorld.y, j.PositionWorld.z] for j in layout]
+    assert len(layout) == 22 and np.abs(pos[:, order] - joints(body, m)).max() < MM
+
+
 def test_bvh_holds_the_shaped_skeleton_exactly(body, tmp_path):
     """With non-zero betas the file's own joint positions are the shaped body's (the reader, which
     has no shape, retargets them onto the neutral body)."""
