@@ -42,7 +42,7 @@ from primal.stages.common import body_from_cfg, tracked
 
 KEEPS_MOVING = 0.5   # a continuation keeps moving when its last window is at least this x the clip's speed
 NARROW_DEG = 10      # the caption lists the joints the training data rotate by less than this (deg)
-# the targets over the seed sweep of every walking clip (issue 21): at least MOVING_TARGET of the continuations
+# the targets over the seed sweep of every walking clip: at least MOVING_TARGET of the continuations
 # keep moving, at most RUNAWAY_TARGET run away (above RUNAWAY x the clip's speed), and their pelvis jitter is at
 # most JITTER_TARGET x the clip's (the median ratio)
 WALKING_SPEED = 0.3  # m/s: a clip whose mean pelvis speed is at least this is a walk
