@@ -283,3 +283,20 @@ def test_jumps_fly(clips):
             rise = pel[flight].max() - pel[i0]
             expect = 9.81 * s["flight_time"] ** 2 / 8
             assert 0.5 * expect < rise < 1.5 * expect, (rise, expect)
+
+
+def test_backward_segments_walk_backwards_at_the_requested_speed():
+    from primal.body.rotations import aa_to_mat
+
+    checked = 0
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        seq = generate_sequence("walk", 30.0, 30.0, sample_betas(rng), rng)
+        facing = aa_to_mat(torch.from_numpy(seq.root_orient)).numpy()[:, :, 2]   # the body's forward axis
+        along = (np.diff(seq.transl, axis=0) * 30.0 * facing[1:]).sum(1)        # m/s along it
+        for s in seq.segments:
+            if s.backward and s.end - s.start > 2.0:
+                m = slice(int(s.start * 30) + 15, int(s.end * 30) - 15)
+                assert along[m].mean() < 0 and abs(-along[m].mean() / s.speed - 1) < 0.25, (seed, s)
+                checked += 1
+    assert checked >= 2
