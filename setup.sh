@@ -9,5 +9,5 @@ PY=${PYTHON:-python3}
 python -m pip install -q --upgrade pip
 python -m pip install -q "torch==${TORCH_VERSION:-2.13.0}"
 python -m pip install -q -e ".[dev,smplx,slurm,render,demo,browser]"
-python tests/fetch_threejs.py || echo "warning: three.js not fetched: the glb browser test will skip" >&2
+python -m primal.web_libs || echo "warning: three.js / vega not fetched: the tests that need them skip" >&2
 echo "primal installed in .venv (torch $(python -c 'import torch; print(torch.__version__)'))"

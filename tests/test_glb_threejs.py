@@ -1,9 +1,8 @@
 """The glb export opened where people use it: three.js's GLTFLoader in a real headless Chromium loads it,
 plays its clip and renders it; the skeleton, the clip and a foot's path match the source motion.
 
-three.js comes from the npm registry: ``npm install --prefix .cache/web three@0.171.0`` (``.ci/run``
-does it). ``PRIMAL_GLB_SCREENSHOT=path.png`` keeps the rendered frame (``reports/export/glb_threejs.png``
-is one).
+three.js comes from the npm registry (``setup.sh`` runs ``python -m primal.web_libs``).
+``PRIMAL_GLB_SCREENSHOT=path.png`` keeps the rendered frame (``reports/export/glb_threejs.png`` is one).
 """
 from __future__ import annotations
 
@@ -22,15 +21,16 @@ import torch
 from fakes import smooth_motion
 from primal.body.models import MannequinBody
 from primal.data.readers import Motion
+from primal.web_libs import MODULES
 
 ROOT = Path(__file__).resolve().parents[1]
-THREE = ROOT / ".cache" / "web" / "node_modules" / "three"
+THREE = MODULES / "three"
 CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 pytestmark = [
     pytest.mark.slow,
     pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()), reason="Debian's chromium and chromedriver are not installed"),
     pytest.mark.skipif(not (THREE / "build" / "three.module.js").is_file(),
-                       reason="three.js is not installed: npm install --prefix .cache/web three@0.171.0"),
+                       reason="three.js is not in .cache/web: python -m primal.web_libs"),
 ]
 FRAMES, FPS = 30, 30.0
 
