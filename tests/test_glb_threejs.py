@@ -18,17 +18,16 @@ import numpy as np
 import pytest
 import torch
 
+from browser import chromium, needs_chromium
 from fakes import smooth_motion
 from primal.body.models import MannequinBody
 from primal.data.readers import Motion
 from primal.web_libs import MODULES
 
-ROOT = Path(__file__).resolve().parents[1]
 THREE = MODULES / "three"
-CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()), reason="Debian's chromium and chromedriver are not installed"),
+    needs_chromium,
     pytest.mark.skipif(not (THREE / "build" / "three.module.js").is_file(),
                        reason="three.js is not in .cache/web: python -m primal.web_libs"),
 ]
@@ -84,19 +83,6 @@ def _serve(folder: Path):
     return server
 
 
-def _driver():
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (extra `browser`)")
-    from selenium.webdriver.chrome.options import Options
-    from selenium.webdriver.chrome.service import Service
-
-    opts = Options()
-    opts.binary_location = str(CHROMIUM)
-    for arg in ("--headless=new", "--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-                "--disable-dev-shm-usage", "--window-size=640,560"):
-        opts.add_argument(arg)
-    return webdriver.Chrome(service=Service(str(DRIVER)), options=opts)
-
-
 def test_threejs_loads_plays_and_renders_the_glb(tmp_path):
     from primal.io.gltf_export import write_glb
 
@@ -106,7 +92,7 @@ def test_threejs_loads_plays_and_renders_the_glb(tmp_path):
     write_glb(tmp_path / "motion.glb", m)
     (tmp_path / "index.html").write_text(PAGE)
     (tmp_path / "three").symlink_to(THREE, target_is_directory=True)
-    server, driver = _serve(tmp_path), _driver()
+    server, driver = _serve(tmp_path), chromium(width=640, height=560)
     try:
         driver.get(f"http://127.0.0.1:{server.server_address[1]}/index.html")
         end, result = time.monotonic() + 60, None

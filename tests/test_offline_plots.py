@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from browser import chromium, needs_chromium
 from primal.plots import SCRIPTS, template
 from primal.web_libs import MODULES
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM, DRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 HAVE_LIBS = all((MODULES / s).is_file() for s in SCRIPTS)
 
 
@@ -27,13 +27,9 @@ def test_the_template_inlines_the_libraries_and_keeps_the_placeholder(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not (CHROMIUM.exists() and DRIVER.exists()), reason="Debian's chromium and chromedriver are not installed")
+@needs_chromium
 @pytest.mark.skipif(not HAVE_LIBS, reason="vega is not in .cache/web: python -m primal.web_libs")
 def test_the_plots_page_renders_every_chart_with_no_network(tmp_path):
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (extra `browser`)")
-    from selenium.webdriver.chrome.options import Options
-    from selenium.webdriver.chrome.service import Service
-
     out = subprocess.run([sys.executable, "-m", "primal.plots", str(tmp_path / "plots")], cwd=ROOT,
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
@@ -41,12 +37,7 @@ def test_the_plots_page_renders_every_chart_with_no_network(tmp_path):
     html = page.read_text()
     charts = html.count("vegaEmbed(")
     assert charts >= 8 and "cdn.jsdelivr" not in html and "<script src=" not in html   # a loss curve per pretraining
-    opts = Options()
-    opts.binary_location = str(CHROMIUM)
-    for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--host-resolver-rules=MAP * ~NOTFOUND",
-                "--window-size=1200,900"):
-        opts.add_argument(arg)
-    driver = webdriver.Chrome(service=Service(str(DRIVER)), options=opts)
+    driver = chromium("--host-resolver-rules=MAP * ~NOTFOUND")   # no host resolves: no network
     try:
         driver.get(page.as_uri())
         count = "return document.querySelectorAll('.vega-embed canvas, .vega-embed svg.marks').length;"
