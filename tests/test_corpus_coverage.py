@@ -174,16 +174,18 @@ def test_coverage_of_fake_clips_tables_and_manifest(tmp_path):
 
 
 def test_z_reach_names_the_worst_channel_and_clip():
-    mean, std = torch.zeros(LAYOUT.dim), torch.ones(LAYOUT.dim)
+    norm = normaliser_reach.fitted_normalizer(torch.zeros(LAYOUT.dim), torch.ones(LAYOUT.dim))  # above every floor
     calm, wild = torch.zeros(2, 15, LAYOUT.dim), torch.zeros(1, 15, LAYOUT.dim)
     wild[0, 3, LAYOUT.vels.start + 3 * 10 + 1] = -12.5          # left_foot's vertical velocity
-    r = normaliser_reach.z_reach({"calm.npz": calm, "wild.bvh": wild}, mean, std)
+    r = normaliser_reach.z_reach({"calm.npz": calm, "wild.bvh": wild}, norm)
     vel = {g["group"]: g for g in r["groups"]}["velocities"]
     assert vel["max_abs_z"] == 12.5 and vel["clip"] == "wild.bvh" and vel["channel"] == "vels.left_foot.y"
     assert vel["floor"] == normaliser_reach.STD_FLOORS["velocities"] and vel["unit"] == "m/frame"
     assert r["max_abs_z"] == 12.5 and not r["passes"] and r["windows"] == {"calm.npz": 2, "wild.bvh": 1}
     assert normaliser_reach.channel_name(LAYOUT.rot6d.start + 6 * 13 + 2) == "rot6d.left_collar[2]"
     assert normaliser_reach.channel_name(1) == "transl.y"
+    low = normaliser_reach.fitted_normalizer(torch.zeros(LAYOUT.dim), torch.full((LAYOUT.dim,), 1e-4))
+    assert all(g["at_floor"] == g["channels"] for g in normaliser_reach.z_reach({}, low)["groups"])  # all floored
 
 
 def test_clip_states_cut_every_window_as_training_does():

@@ -41,16 +41,6 @@ def test_state_channels_are_floored_per_group_in_physical_units():
     assert norm.std[0] == 2.0 and (norm.std[1:] == 0.5).all()
 
 
-def test_checkpoint_statistics_load_unchanged():
-    """An old checkpoint's statistics (floored at MIN_STD when it was trained) are buffers: loading keeps them."""
-    old = StateNormalizer(LAYOUT.dim)
-    old.mean.fill_(0.25)
-    old.std.fill_(MIN_STD)
-    new = StateNormalizer(LAYOUT.dim)
-    new.load_state_dict(old.state_dict())
-    assert torch.equal(new.std, old.std) and torch.equal(new.mean, old.mean)
-
-
 def test_running_statistics_match_torch():
     xs = [torch.randn(8, 15, 5) * torch.arange(1, 6) + 3 for _ in range(3)]
     mean, std = running_statistics(iter(xs))
@@ -112,3 +102,7 @@ def test_training_with_normalization_saves_its_statistics():
     fresh = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10, "normalize": True}, BODY)
     fresh.load_state_dict(state)
     assert torch.equal(fresh.denoiser().normalizer.std, std)
+    # a checkpoint trained under the old 1e-3 floor keeps its own statistics: loading does not re-floor them
+    old = {**state, **{k: torch.full_like(v, MIN_STD) for k, v in state.items() if k.endswith("normalizer.std")}}
+    fresh.load_state_dict(old)
+    assert (fresh.denoiser().normalizer.std == MIN_STD).all() and (fresh.model.normalizer.std == MIN_STD).all()

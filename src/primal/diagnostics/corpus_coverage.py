@@ -26,7 +26,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
 from omegaconf import DictConfig
 
 from primal.body.skeleton import JOINT_NAMES
@@ -34,7 +33,7 @@ from primal.data.errors import MotionFileError
 from primal.data.loading import iter_motion_files, load_motion
 from primal.data.prepare import RANGE_ANGLE_PERCENTILE, RANGE_DEFINITION, inside_range, joint_ranges, joint_rotations
 from primal.diagnostics.context import Context, make_context
-from primal.diagnostics.normaliser_reach import STRIDE, clip_states, z_reach
+from primal.diagnostics.normaliser_reach import STRIDE, clip_states, fitted_normalizer, z_reach
 from primal.eval.protocols import build_pose_distance, finite_or_none
 from primal.io_utils import atomic_path, file_sha256, folder_sha256
 from primal.motion.layout import FPS
@@ -172,14 +171,12 @@ def normaliser_reach(cfg: DictConfig, train_store, motions: dict, body) -> dict:
     """The real clips' largest |z| per channel group under the statistics pretraining fits
     (:mod:`primal.diagnostics.normaliser_reach`)."""
     from primal.data.dataset import window_statistics
-    from primal.motion.normalization import std_floor
 
     vel_scale = FPS if cfg.data.vel_unit == "m/s" else 1.0
     horizon = int(cfg.data.horizon)
-    mean, std = window_statistics(train_store, horizon, body, cfg.data.shape_noise, vel_scale, seed=cfg.seed)
-    std = torch.maximum(std, std_floor(vel_scale=vel_scale))
+    stats = window_statistics(train_store, horizon, body, cfg.data.shape_noise, vel_scale, seed=cfg.seed)
     states = {n: clip_states(m, body, horizon, vel_scale) for n, m in motions.items()}
-    return z_reach(states, mean, std, vel_scale)
+    return z_reach(states, fitted_normalizer(*stats, vel_scale), vel_scale)
 
 
 def reach_table(report: dict) -> Table:

@@ -16,7 +16,7 @@ import torch
 from primal.body.rotations import aa_to_mat
 from primal.data.clip import Motion
 from primal.motion.layout import LAYOUT
-from primal.motion.normalization import STD_FLOORS, std_floor
+from primal.motion.normalization import STD_FLOORS, StateNormalizer, std_floor
 from primal.motion.states import make_windows
 
 STRIDE = 4
@@ -59,14 +59,18 @@ def channel_name(c: int) -> str:
     return f"{group}.{JOINT_NAMES[j]}.{'xyz'[k]}"
 
 
-def z_reach(states: dict[str, torch.Tensor], mean: torch.Tensor, std: torch.Tensor, vel_scale: float = 1.0) -> dict:
-    """Per channel group: its std floor, its channels at the floor, the largest |z| of the clips' states and
-    where (clip, channel); and overall whether every channel stays within :data:`TARGET_Z`."""
-    floor = std_floor(vel_scale=vel_scale)
-    worst = {}
-    for name, x in states.items():
-        if len(x):
-            worst[name] = ((x.reshape(-1, x.shape[-1]) - mean) / std).abs().amax(0)    # (D,)
+def fitted_normalizer(mean: torch.Tensor, std: torch.Tensor, vel_scale: float = 1.0) -> StateNormalizer:
+    """The normaliser pretraining fits from these statistics (its std floored by :func:`std_floor`)."""
+    norm = StateNormalizer(LAYOUT.dim)
+    norm.fit(mean, std, std_floor(vel_scale=vel_scale))
+    return norm
+
+
+def z_reach(states: dict[str, torch.Tensor], norm: StateNormalizer, vel_scale: float = 1.0) -> dict:
+    """Per channel group: its std floor, its channels at the floor, the largest |z| of the clips' states under
+    ``norm`` and where (clip, channel); and overall whether every channel stays within :data:`TARGET_Z`."""
+    floor, std = std_floor(vel_scale=vel_scale), norm.std
+    worst = {name: norm(x.reshape(-1, x.shape[-1])).abs().amax(0) for name, x in states.items() if len(x)}  # (D,)
     rows = []
     for group, sl in _group_slices().items():
         best = max(((float(z[sl].max()), clip, sl.start + int(z[sl].argmax())) for clip, z in worst.items()),
