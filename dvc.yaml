@@ -27,8 +27,8 @@ stages:
       - data/raw/synthetic
 
   prepare:
-    cmd: python pipelines/prepare.py profile=${profile} data.amass_root="${amass_root}"
-    params: [profile, amass_root]
+    cmd: python pipelines/prepare.py profile=${profile} data.amass_root="${amass_root}" bvh.joint_map="${bvh_joint_map}"
+    params: [profile, amass_root, bvh_joint_map]
     deps:
       - data/raw/synthetic
       - pipelines/prepare.py
@@ -58,9 +58,6 @@ stages:
       incontext_8f: {model: incontext, horizon: 8, extra: ""}
       dip: {model: dip, horizon: 15, extra: ""}      # baselines: window sizes come from conf/model/<model>.yaml
       dart: {model: dart, horizon: 15, extra: ""}
-      incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false}  # fidelity study: the release's recipe
-      incontext_15f_fk_unscaled: {model: incontext, horizon: 15, extra: train.loss.standardised_fk_scale=1.0}  # fidelity study: FK terms at 1
-      incontext_15f_cosine: {model: incontext, horizon: 15, extra: train.lr_schedule=cosine}  # fidelity study: lr decayed to 0
     do:
       cmd: >-
         python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
@@ -102,39 +99,40 @@ stages:
         - reports/pretrain/${key}/loss.png:
             cache: false
 
-  evaluate:  # one (protocol, model) per stage: changing one model re-runs only its own evaluations
-    matrix:
-      protocol: [realism, impulses, cbg]
-      model: [incontext_15f, adaln_15f, incontext_8f, dip, dart]
-    cmd: >-
-      python pipelines/evaluate.py profile=${profile} device=${device} eval.protocol=${item.protocol}
-      eval.part=${item.model}
-    params: [profile, device]
-    deps:
-      - data/prepared
-      - models/${item.model}
-      - reports/data/data_report.json
-      - pipelines/evaluate.py
-      - src/primal/__init__.py
-      - src/primal/body
-      - src/primal/data
-      - src/primal/diffusion
-      - src/primal/eval
-      - src/primal/io_utils.py
-      - src/primal/models
-      - src/primal/motion
-      - src/primal/render
-      - src/primal/report
-      - src/primal/rollout
-      - src/primal/stages/__init__.py
-      - src/primal/stages/common.py
-      - src/primal/stages/evaluation.py
-      - src/primal/stages/sweep_callback.py
-      - src/primal/study
-      - src/primal/tracking.py
-      - conf
-    outs:
-      - reports/eval/parts/${item.protocol}/${item.model}: {cache: false}
+  evaluate:  # one model per stage, its three protocols (parts): changing one model re-runs only its own
+    foreach: [incontext_15f, adaln_15f, incontext_8f, dip, dart]   # evaluations; one stage, not three, per model
+    do:                                                            # saves two start-ups each (reports/stage_times.md)
+      cmd: >-
+        python pipelines/evaluate.py profile=${profile} device=${device} 'eval.protocol=[realism,impulses,cbg]'
+        eval.part=${item}
+      params: [profile, device]
+      deps:
+        - data/prepared
+        - models/${item}
+        - reports/data/data_report.json
+        - pipelines/evaluate.py
+        - src/primal/__init__.py
+        - src/primal/body
+        - src/primal/data
+        - src/primal/diffusion
+        - src/primal/eval
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/render
+        - src/primal/report
+        - src/primal/rollout
+        - src/primal/stages/__init__.py
+        - src/primal/stages/common.py
+        - src/primal/stages/evaluation.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/study
+        - src/primal/tracking.py
+        - conf
+      outs:
+        - reports/eval/parts/realism/${item}: {cache: false}
+        - reports/eval/parts/impulses/${item}: {cache: false}
+        - reports/eval/parts/cbg/${item}: {cache: false}
 
   gather:  # the parts of one protocol -> its report (pipelines/evaluate.py eval.gather=true)
     foreach: [realism, impulses, cbg]
@@ -248,15 +246,13 @@ stages:
       - reports/diagnostics/cbg_long/cbg_long.json: {cache: false}
 
   fidelity:  # why rollouts lose speed or jitter: one measured cause per row (primal.diagnostics.fidelity).
+    # The training-recipe rows (three more pretrainings) are in diagnostics/dvc.yaml, outside the default repro.
     # The real-clip continuations read clips outside the repository: pipelines/real_seeds.py, not a stage.
     cmd: python pipelines/fidelity.py profile=${profile} device=${device}
     params: [profile, device]
     deps:
       - data/prepared
       - models/incontext_15f
-      - models/incontext_15f_release
-      - models/incontext_15f_fk_unscaled
-      - models/incontext_15f_cosine
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/__init__.py
@@ -398,8 +394,8 @@ stages:
       - reports/study/bpr.json: {cache: false}
 
   prepare_actions:  # the few-shot labelled clips (embedded SYNTHETIC ones unless actions_root) -> split store
-    cmd: python pipelines/prepare_actions.py profile=${profile} adapt.data_root="${actions_root}"
-    params: [profile, actions_root]
+    cmd: python pipelines/prepare_actions.py profile=${profile} adapt.data_root="${actions_root}" bvh.joint_map="${bvh_joint_map}"
+    params: [profile, actions_root, bvh_joint_map]
     deps:
       - pipelines/prepare_actions.py
       - src/primal/__init__.py

@@ -1,6 +1,7 @@
 # Pipeline parameters read by dvc.yaml. Change them with `dvc exp run -S profile=smoke` or edit here.
 profile: cpu        # smoke | cpu | paper (conf/profile/)
 amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS-layout SMPL-X N files
+bvh_joint_map: ""   # empty: BVH files use the built-in CMU / Mixamo / 100STYLE / LAFAN1 names; else a map (docs/data.md#bvh)
 actions_root: ""    # empty: the embedded SYNTHETIC action clips; else <root>/<label>/<motion files> (docs/adaptation.md)
 device: cpu         # cpu | cuda
 demo:                  # stages generate@{impulse,goal}: the two `primal generate` demos (docs/pipeline.md)

@@ -2,6 +2,7 @@
 # profiles (conf/profile/) override sizes only. Paths are relative to the repository root.
 defaults:
   - data: default
+  - bvh: default
   - body: mannequin
   - model: incontext
   - diffusion: ddpm

@@ -6,6 +6,7 @@
 #   primal demo --cfg                             # print the resolved config and exit
 defaults:
   - control: impulses        # conf/control/impulses.yaml: one button per impulse
+  - bvh: default             # conf/bvh/default.yaml: bvh.joint_map for a BVH init.file of another skeleton
   - _self_
 
 checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)

@@ -11,6 +11,7 @@
 # and diffusion settings. Relative paths are relative to the working directory.
 defaults:
   - control: impulses        # conf/control/impulses.yaml -> control.impulses.<name>
+  - bvh: default             # conf/bvh/default.yaml: bvh.joint_map for a BVH init.file of another skeleton
   - _self_
 
 checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)

@@ -13,6 +13,7 @@ from primal.eval.action_classifier import (FORMAT, MIRROR, ActionClassifier, Cla
                                            predict_probs, r_precision, save_classifier, train_classifier,
                                            windows_of)
 from primal.eval.metrics import facing_directions
+from test_checkpoint import safe_refusal
 
 SMALL = dict(window=10, stride=5, batch_size=16, lr=3e-3, d_model=32, depth=2, heads=2, ff=64)
 
@@ -139,7 +140,7 @@ def test_bad_files_are_refused_in_one_line(tmp_path, trained):
     payload["model"]["d_model"] = 48
     torch.save(payload, tmp_path / "resized.pt")
     cases = {"junk.pt": "not a readable", "absent.pt": "not found", "wrong.pt": "format 'x'",
-             "partial.pt": "lacks model, state_dict, config, metrics", "pickled.pt": "not a readable",
+             "partial.pt": "lacks model, state_dict, config, metrics", "pickled.pt": "refused: the classifier file carries a pickled Python object",
              "resized.pt": "do not fit"}
     for name, reason in cases.items():
         with pytest.raises(ClassifierFileError) as err:
@@ -147,6 +148,8 @@ def test_bad_files_are_refused_in_one_line(tmp_path, trained):
         msg = str(err.value)
         assert name in msg and reason in msg and "\n" not in msg, msg
         assert isinstance(err.value, ValueError)
+        if name == "pickled.pt":
+            safe_refusal(msg, name)
 
 
 # --- the classifier stage's data (primal.stages.classifier) -------------------------------------------------

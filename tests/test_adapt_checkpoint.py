@@ -6,6 +6,7 @@ import shutil
 import pytest
 import torch
 from adapt_fakes import write_base_checkpoint
+from test_checkpoint import safe_refusal
 
 from primal.models.adapt import build_adaptor
 from primal.models.adapt.checkpoint import (AdaptorCheckpointError, load_adaptor, load_base, read_adaptor_file,
@@ -70,5 +71,6 @@ def test_bad_files_get_one_line_errors(tmp_path):
         read_adaptor_file(tmp_path / "other.pt")
     # a pickled object is refused, never executed
     torch.save({"format": "primal-adaptor/1", "x": object()}, tmp_path / "pickled.pt")
-    with pytest.raises(AdaptorCheckpointError, match="not a readable"):
+    with pytest.raises(AdaptorCheckpointError, match="refused: the adaptor checkpoint carries a pickled") as err:
         read_adaptor_file(tmp_path / "pickled.pt")
+    safe_refusal(str(err.value), "pickled.pt")

@@ -8,47 +8,18 @@ from scipy.spatial.transform import Rotation
 
 from primal.body.models import MannequinBody
 from primal.body.skeleton import PARENTS
-from primal.data.bvh import SKELETONS, parse_bvh, read_bvh
+from primal.data.bvh import parse_bvh, read_bvh
 from primal.data.errors import MotionFileError
 from primal.data.loading import iter_motion_files, load_motion
 
-NAMES = SKELETONS["cmu"]
+from bvh_files import bvh_text
+
 LEAVES = [j for j in range(22) if j not in PARENTS]
 
 
 @pytest.fixture(scope="module")
 def body():
     return MannequinBody()
-
-
-def bvh_text(offsets: np.ndarray, root_pos: np.ndarray, euler_zyx_deg: np.ndarray, frame_time: float = 1 / 60) -> str:
-    """A BVH of the 22-joint SMPL-X tree with CMU names: joint k has parent PARENTS[k], the root
-    6 channels (XYZ position, ZYX rotation), the others ZYX; one End Site per leaf."""
-    children = {j: [k for k in range(22) if PARENTS[k] == j] for j in range(22)}
-
-    def block(j: int, depth: int) -> list[str]:
-        pad = "\t" * depth
-        head = f"{pad}ROOT {NAMES[j]}" if j == 0 else f"{pad}JOINT {NAMES[j]}"
-        chans = "CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation" if j == 0 \
-            else "CHANNELS 3 Zrotation Yrotation Xrotation"
-        out = [head, pad + "{", f"{pad}\tOFFSET {' '.join(f'{v:.6f}' for v in offsets[j])}", f"{pad}\t{chans}"]
-        for c in children[j]:
-            out += block(c, depth + 1)
-        if not children[j]:
-            out += [f"{pad}\tEnd Site", pad + "\t{", f"{pad}\t\tOFFSET 0.0 5.0 0.0", pad + "\t}"]
-        return out + [pad + "}"]
-
-    order = []  # depth-first file order, as the hierarchy lists the joints
-
-    def visit(j):
-        order.append(j)
-        for c in children[j]:
-            visit(c)
-    visit(0)
-    rows = [" ".join(f"{v:.6f}" for v in [*root_pos[t], *euler_zyx_deg[t, order].reshape(-1)])
-            for t in range(root_pos.shape[0])]
-    return "\n".join(["HIERARCHY", *block(0, 0), "MOTION", f"Frames: {len(rows)}", f"Frame Time: {frame_time:.7f}",
-                      *rows]) + "\n"
 
 
 @pytest.fixture(scope="module")

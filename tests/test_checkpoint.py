@@ -45,11 +45,18 @@ def test_load_trained_gives_the_ema_network_and_body_without_lightning(tmp_path)
     torch.testing.assert_close(raw.network.in_proj.weight, module.model.in_proj.weight, rtol=0, atol=0)
 
 
+def safe_refusal(message: str, name: str) -> None:
+    """One line, the file once, what to do, and no advice to switch the check off."""
+    assert "\n" not in message and message.count(name) == 1, message
+    assert "re-save" in message and "weights_only" not in message and "likely" not in message, message
+
+
 def test_a_checkpoint_carrying_a_pickled_object_is_refused(tmp_path):
     module = MotorModule(dict(TINY), dict(TRAIN), dict(BODY))
     save_module(tmp_path / "evil.ckpt", module, payload=Payload())
-    with pytest.raises(CheckpointError, match="refusing to load: it carries pickled Python objects"):
+    with pytest.raises(CheckpointError, match="refused: the checkpoint carries a pickled Python object") as err:
         read_checkpoint(tmp_path / "evil.ckpt")
+    safe_refusal(str(err.value), "evil.ckpt")
     (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="junk.ckpt: not a readable checkpoint"):
         load_trained(tmp_path / "junk.ckpt")

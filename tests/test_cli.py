@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 import torch
 
+from bvh_files import rest_skeleton, walk_cycle, write_bvh, write_custom_map
 from fakes import fake_workspace, run_pipeline
 from primal import cli
 from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
+from primal.data.bvh import read_joint_map
 from primal.data.loading import load_motion
 from primal.data.store import MotionStore
 from primal.eval.metrics import MetricConfig, ancr, asr
@@ -207,6 +209,28 @@ def test_bad_init_file_and_frame(trained, tmp_path, capsys):
     assert "init.frame=59" in capsys.readouterr().err
     assert cli.main(["generate", f"checkpoint={ckpt}", f"init.split={tmp_path}/nothing"]) == 2
     assert "dvc repro prepare" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("skeleton", ["100style", "lafan1", "custom"])
+def test_generate_from_a_bvh_of_each_skeleton(trained, body, tmp_path, capsys, skeleton):
+    """`primal generate init.file=<bvh>` seeds from a 100STYLE, a LAFAN1 and a user-mapped skeleton
+    (`bvh.joint_map=`): the first frame is the file's pose at init.frame; without the map the custom
+    one is refused in one line that says how to pass it."""
+    tmp, ckpt = trained
+    rest, _ = rest_skeleton(body)
+    root, euler = walk_cycle(rest)
+    clip = write_bvh(tmp_path / f"{skeleton}.bvh", body, skeleton, root, euler)
+    extra = [f"bvh.joint_map={write_custom_map(tmp_path / 'map.yaml')}"] if skeleton == "custom" else []
+    out, log = run_generate(tmp, ckpt, f"bvh_{skeleton}", f"init.file={clip}", "init.frame=6", *extra)
+    seed = load_motion(clip, body, joint_map=read_joint_map(tmp_path / "map.yaml") if extra else None)
+    pose = np.concatenate([seed.root_orient[6:7], seed.body_pose[6]])
+    np.testing.assert_allclose(out.rotations[0, 0].numpy(), aa_to_mat(torch.from_numpy(pose)).numpy(), atol=1e-5)
+    assert str(clip) in log
+    if skeleton == "custom":
+        assert cli.main(["generate", f"checkpoint={ckpt}", f"init.file={clip}", "progress=false"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "unknown skeleton" in err and "bvh.joint_map=" in err
 
 
 @pytest.mark.slow

@@ -49,7 +49,7 @@ ROOT_CONFIGS = {
 # top-level key of a root config -> who reads it (a path under the repository root)
 READERS = {
     "config": {
-        "data": "src/primal/stages/data.py", "body": "src/primal/stages/common.py",
+        "data": "src/primal/stages/data.py", "body": "src/primal/stages/common.py", "bvh": "src/primal/stages/common.py",
         "model": "src/primal/stages/pretraining.py", "diffusion": "src/primal/stages/pretraining.py",
         "train": "src/primal/stages/training.py", "sampler": "src/primal/diffusion/settings.py",
         "eval": "src/primal/stages/evaluation.py", "diagnostics": "src/primal/diagnostics",

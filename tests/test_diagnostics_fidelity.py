@@ -19,6 +19,10 @@ from primal.diagnostics.rollouts import rollout, spread, teacher_forced
 from primal.diagnostics.rows import public, seeds_real, settings
 
 
+# the training-recipe rows, as diagnostics/dvc.yaml's stage fidelity_recipes asks for them
+RECIPES = "diagnostics.fidelity.compare_models=[incontext_15f_release,incontext_15f_fk_unscaled,incontext_15f_cosine]"
+
+
 def touch(path):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(b"not a checkpoint: the generator is faked")
@@ -26,7 +30,7 @@ def touch(path):
 
 
 def test_rows_one_cause_each_in_table_order(tmp_path):
-    f = diagnostics_config().diagnostics.fidelity
+    f = diagnostics_config(RECIPES).diagnostics.fidelity
     for step in (2, 4, 6):
         touch(tmp_path / "models" / "incontext_15f" / "steps" / f"step={step}.ckpt")
     rows = settings(f, tmp_path / "models")
@@ -101,7 +105,7 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     used = []
     monkeypatch.setattr(fidelity, "generator",
                         lambda spec, device: used.append((spec["setting"], device)) or FakeRollout(0.8))
-    fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40"), ws)
+    fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40", RECIPES), ws)
     out = ws / "reports" / "diagnostics" / "fidelity"
     assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions")
                                               for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png"}

@@ -78,15 +78,15 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert set(long) == {"gradient", "projection"}
     assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
     fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe", "training budget", "sampler",
-                                                 "post-processing", "seed velocity", "exposure"}
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler",
+                                                 "post-processing", "seed velocity", "exposure"}  # recipes: diagnostics/
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
     assert all(r["num_sequences"] > 0 for r in fid["rows"])
     assert "real_seeds" not in fid  # the real clips lie outside the repository: pipelines/real_seeds.py, no stage
     assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
-    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "training recipe", "sampler"}
+    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "sampler"}
     hot = [r["sampler"] for r in fid["rows"] if r["sampler"]]  # the temperature rows
     assert hot and all(h["temperature"] > 1 for h in hot)
     assert fid["transitions_data"]["standing"] + fid["transitions_data"]["moving"] > 0
@@ -103,6 +103,21 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert "Running stage" not in again, again
     metrics = sh(["dvc", "metrics", "show"], repo)
     assert "incontext_15f" in metrics and "accepted" in metrics
+    check_recipes(repo)
+
+
+def check_recipes(repo: Path) -> None:
+    """The diagnostics outside the default repro: three recipe pretrainings and their fidelity rows,
+    on top of the main DAG's outputs (nothing of it re-runs)."""
+    out = sh(["dvc", "repro", "diagnostics/dvc.yaml"], repo, timeout=1800)
+    ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
+    assert ran == {f"diagnostics/dvc.yaml:{s}" for s in ("pretrain@incontext_15f_release",
+                   "pretrain@incontext_15f_fk_unscaled", "pretrain@incontext_15f_cosine", "fidelity_recipes")}, ran
+    fid = json.loads((repo / "reports/diagnostics/fidelity_recipes/fidelity.json").read_text())
+    recipes = [r for r in fid["rows"] if r["group"] == "training recipe"]
+    assert [r["setting"] for r in recipes] == ["incontext_15f_release", "incontext_15f_fk_unscaled",
+                                               "incontext_15f_cosine"]
+    assert all("restarts" in r and r["num_sequences"] > 0 for r in recipes)
 
 
 def check_adaptation(repo: Path, runs: dict[str, str]) -> None:

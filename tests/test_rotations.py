@@ -131,3 +131,25 @@ def test_yaw_matrix_direction_and_batch():
     # a quarter turn about +y takes forward (+z) to +x
     torch.testing.assert_close(r @ torch.tensor([0.0, 0.0, 1.0], dtype=D),
                                torch.tensor([1.0, 0.0, 0.0], dtype=D).expand(2, 4, 3), atol=1e-12, rtol=0)
+
+
+def test_conversions_match_an_independent_library(gen):
+    """aa <-> matrix <-> quaternion against roma (the reference), near 0 and pi included; gradients finite at 0."""
+    roma = pytest.importorskip("roma")
+    from primal.body.rotations import aa_to_quat, mat_to_quat, quat_to_aa, quat_to_mat
+
+    near_pi = random_aa(gen, 50)
+    near_pi = near_pi / near_pi.norm(dim=-1, keepdim=True) * (math.pi - 1e-7)
+    aa = torch.cat([random_aa(gen, 500), random_aa(gen, 50, max_angle=1e-5), torch.zeros(1, 3, dtype=D), near_pi])
+    torch.testing.assert_close(aa_to_mat(aa), roma.rotvec_to_rotmat(aa), atol=1e-12, rtol=0)
+    q = roma.rotvec_to_unitquat(aa)
+    torch.testing.assert_close(aa_to_quat(aa), q, atol=1e-12, rtol=0)
+    torch.testing.assert_close(quat_to_mat(q), roma.unitquat_to_rotmat(q), atol=1e-12, rtol=0)
+    m = roma.rotvec_to_rotmat(aa)
+    torch.testing.assert_close(quat_to_mat(mat_to_quat(m)), m, atol=1e-12, rtol=0)
+    back = mat_to_aa(m)
+    torch.testing.assert_close(aa_to_mat(back), m, atol=1e-10, rtol=0)
+    torch.testing.assert_close(quat_to_aa(q)[:-50], aa[:-50], atol=1e-10, rtol=0)  # angle < pi: unique
+    x = torch.zeros(2, 3, dtype=D, requires_grad=True)
+    (aa_to_mat(x).sum() + mat_to_aa(aa_to_mat(x + 1e-9)).sum()).backward()
+    assert torch.isfinite(x.grad).all()

@@ -11,7 +11,7 @@ from fakes import compose_config
 from primal.stages import stage_times
 
 T0 = 1_700_000_000_000  # ms since the epoch: 2023-11-14T22:13:20Z
-DAG = ["synthesize", "prepare", "pretrain@dip", "evaluate@realism-dip", "gather@realism", "generate@impulse",
+DAG = ["synthesize", "prepare", "pretrain@dip", "evaluate@dip", "gather@realism", "generate@impulse",
        "generate@goal", "gamma_sweep", "study_score", "tables", "stage_times"]
 
 
@@ -53,7 +53,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     add_run(client, exp, "prepare", 10, 30)
     add_run(client, exp, "pretrain/dip", 30, 90)
     add_run(client, exp, "pretrain/dip", 140, 150, status="FAILED")  # newer but failed: ignored
-    add_run(client, exp, "evaluate/realism/dip", 90, 93)          # a matrix part: evaluate@realism-dip
+    add_run(client, exp, "evaluate/dip", 90, 93)                  # a model's parts: evaluate@dip
     add_run(client, exp, "evaluate/realism", 93, 94)              # a protocol's report: gather@realism
     add_run(client, exp, "generate", 94, 99, profile=None, params={"out": "reports/generate/impulse.npz"})
     parent = add_run(client, exp, None, 100, 128, **{"primal.kind": "sweep"})
@@ -70,7 +70,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     rows = [(r["stage"], r["mlflow_stage"], r["wall_s"], r["status"]) for r in rep["stages"]]
     assert rows == [("synthesize", "synthesize", 10.0, "FINISHED"), ("prepare", "prepare", 20.0, "FINISHED"),
                     ("pretrain@dip", "pretrain/dip", 60.0, "FINISHED"),
-                    ("evaluate@realism-dip", "evaluate/realism/dip", 3.0, "FINISHED"),
+                    ("evaluate@dip", "evaluate/dip", 3.0, "FINISHED"),
                     ("gather@realism", "evaluate/realism", 1.0, "FINISHED"),
                     ("generate@impulse", "generate", 5.0, "FINISHED"),
                     ("gamma_sweep", "gamma_sweep/report", 30.0, "FINISHED")]  # sweep parent's start -> report's end
@@ -142,6 +142,8 @@ def test_the_dvc_stage_list(tmp_path):
     (tmp_path / "dvc.yaml").write_text(
         "stages:\n  a:\n    cmd: echo a\n  b:\n    foreach: [x, y]\n    do:\n      cmd: echo ${item}\n"
         "  c:\n    matrix:\n      p: [u]\n      m: [v, w]\n    cmd: echo ${item.p}\n")
+    (tmp_path / "diagnostics").mkdir()  # another dvc.yaml: not what `dvc repro` runs
+    (tmp_path / "diagnostics" / "dvc.yaml").write_text("stages:\n  d:\n    wdir: ..\n    cmd: echo d\n")
     assert stage_times.dvc_stages(tmp_path) == ["a", "b@x", "b@y", "c@u-v", "c@u-w"]
 
 
@@ -150,6 +152,6 @@ def test_an_evaluate_part_is_a_run_of_its_own(store, tmp_path, monkeypatch):
 
     monkeypatch.setattr(evaluation, "evaluate_models", lambda cfg, protocols, root: None)
     evaluation.run(cfg_for(store, "parts", "eval.protocol=cbg", "eval.part=dart"), tmp_path)
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: ["evaluate@cbg-dart", "gather@cbg"])
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: ["evaluate@dart", "gather@cbg"])
     rep = stage_times.run(cfg_for(store, "parts"), tmp_path)
-    assert [r["stage"] for r in rep["stages"]] == ["evaluate@cbg-dart"] and rep["not_tracked"] == ["gather@cbg"]
+    assert [r["stage"] for r in rep["stages"]] == ["evaluate@dart"] and rep["not_tracked"] == ["gather@cbg"]

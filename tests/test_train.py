@@ -6,6 +6,7 @@ import torch
 
 from primal.body.models import MannequinBody
 from primal.body.rotations import aa_to_mat
+from primal.motion.layout import LAYOUT
 from primal.motion.states import make_windows
 from primal.train.ema import EMA
 from primal.train.losses import LossWeights, diffusion_losses
@@ -45,6 +46,27 @@ def test_the_standardised_fk_scale_weighs_the_fk_terms_only_on_standardised_stat
     assert z["simple"] == pytest.approx(4 * float(raw["simple"]))
     assert z["fk"] == pytest.approx(float(raw["fk"])) and z["fkv"] == pytest.approx(float(raw["fkv"]))
     assert z["loss"] == pytest.approx(float(z["simple"] + 30 * (z["fk"] + 2 * z["fkv"])))
+
+
+def test_the_foot_contact_term_penalises_only_feet_the_data_plants():
+    """MDM's contact term (off by default, as in the paper): zero for a prediction equal to the data;
+    a predicted foot that slides where the data's stands is penalised by its squared velocity."""
+    body = MannequinBody()
+    batch = fake_batch(b=1)
+    batch["transl"][:] = batch["transl"][:, :1]           # the body stands: both feet planted
+    batch["pose"][:] = batch["pose"][:, :1]
+    x0 = make_windows(body, batch["betas"], batch["transl"], aa_to_mat(batch["pose"]))
+    assert "contact" not in diffusion_losses(x0, x0, batch["betas"], body)   # paper default: no term
+    w = LossWeights(foot_contact=10.0)
+    exact = diffusion_losses(x0, x0, batch["betas"], body, w)
+    assert exact["contact"].item() < 1e-12 and exact["loss"].item() < 1e-8
+    drift = torch.zeros(1, x0.shape[1], 3)
+    drift[..., 0] = 0.01 * torch.arange(x0.shape[1])       # the predicted body slides 1 cm/frame: so do its feet
+    slide = LAYOUT.replace(x0, "transl", LAYOUT.get_transl(x0) + drift)
+    slid = diffusion_losses(slide, x0, batch["betas"], body, w)
+    assert slid["contact"].item() == pytest.approx(0.01 ** 2 / 3, rel=1e-3)  # x of 3 coordinates, both feet planted
+    assert slid["loss"].item() == pytest.approx(float(slid["simple"] + slid["fk"] + slid["fkv"] + 10 * slid["contact"]),
+                                                rel=1e-5)
 
 
 def test_ema_update_rule():
@@ -168,7 +190,8 @@ def test_the_module_kwargs_of_the_smoke_profile_keep_their_content_and_order():
                   "num_timesteps": 50},
         "train": {"lr": 0.0001, "lr_schedule": "constant", "lr_min_ratio": 0.0, "adam_betas": [0.9, 0.999],
                   "weight_decay": 0.01, "max_steps": 6, "ema_decay": 0.999, "ema_start_frac": 0.05, "shape_noise": 1.0,
-                  "loss": {"fk": 1.0, "fkv": 1.0, "standardised_fk_scale": 1.0},
+                  "loss": {"fk": 1.0, "fkv": 1.0, "standardised_fk_scale": 1.0, "foot_contact": 0.0,
+                           "contact_speed": 0.005},
                   "self_seed": {"prob": 0.0, "start_frac": 0.2, "num_steps": 5}, "normalize": True, "seed": 0,
                   "vel_scale": 1.0, "num_timesteps": 50},
         "body": {"kind": "mannequin", "model_path": None, "num_betas": 16}})

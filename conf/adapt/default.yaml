@@ -14,7 +14,6 @@ store_dir: data/prepared_actions   # the labelled clips, read and split (train/,
 data_report_dir: reports/adapt/data
 prepare_data: true           # pipelines/adapt.py (re)prepares the labelled store first; DVC: stage prepare_actions does
 test_fraction: 0.25
-min_frames: 16
 on_error: skip               # skip: bad files are reported | raise: stop at the first
 gamma: 1.0                   # CFG scale at inference (0: the base model, 1: the adaptor); stored with the adaptor's config
 # optimisation (the paper: lr 1e-4; action batch 16 for ~1000 epochs, target batch 256 for ~100 epochs)

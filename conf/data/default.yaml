@@ -4,7 +4,6 @@ raw_dir: data/raw/synthetic    # where `synthesize` writes the embedded dataset
 store_dir: data/prepared       # the prepared store (train/ and test/)
 report_dir: reports/data
 fps: 30.0
-min_frames: 17                 # sequences shorter than one 16-frame window are rejected
 on_error: skip                 # skip: record rejected files in the report | raise: stop at the first
 train_subsets: [ACCAD, BMLmovi, BMLrub, CMU, DFaust, Eyes_Japan_Dataset, HDM05, PosePrior, SOMA, MoSh, SSM]
 test_subsets: [HumanEva, SFU]

@@ -19,9 +19,10 @@ cbg_long:                    # stage cbg_long: CBG over 8 s, errors at the end (
 
 fidelity:                    # stage fidelity: why rollouts lose speed or jitter (pipelines/fidelity.py)
   model: incontext_15f       # the pipeline's model (the profile's training recipe)
-  compare_models: [incontext_15f_release, incontext_15f_fk_unscaled, incontext_15f_cosine]   # "training recipe" rows:
-                             # the same network trained on raw states, as released; with the FK terms unscaled on
-                             # standardised states; and with the lr decayed to 0 by a cosine (train.lr_schedule)
+  compare_models: []         # "training recipe" rows, each its own pretrained variant: none in the default DAG (their
+                             # three pretrainings are diagnostics/dvc.yaml's, `dvc repro diagnostics/dvc.yaml`: the
+                             # same network trained on raw states, as released; with the FK terms unscaled on
+                             # standardised states; and with the lr decayed to 0 by a cosine)
   steps_model: incontext_15f # whose steps/ checkpoints (train.keep_steps) give the training-budget rows
   subsets: null              # initial states per test subset; null: the realism protocol's (eval.realism.subsets)
   num_frames: 240            # 8 s

@@ -10,7 +10,7 @@ max_steps: 1000000
 ckpt_every: 5000             # steps between checkpoints (each an exact resume point)
 ema_decay: 0.999
 ema_start_frac: 0.05
-loss: {fk: 1.0, fkv: 1.0, standardised_fk_scale: 1.0}   # the last: on both FK terms when train.normalize (primal.train.losses)
+loss: {fk: 1.0, fkv: 1.0, standardised_fk_scale: 1.0, foot_contact: 0.0, contact_speed: 0.005}   # (primal.train.losses.LossWeights)
 normalize: false             # diffuse per-channel standardised states (primal.motion.normalization); the paper: raw
 self_seed:                   # exposure training (primal.train.module.SelfSeedConfig); PRIMAL's models only
   prob: 0.0                  # share of each batch seeded by the model's own rollout (0: teacher forcing, the paper)

@@ -95,10 +95,12 @@ def to_yaml(cfg: Mapping) -> str:
 
 
 # --- inputs ----------------------------------------------------------------------------------
-def initial_state(init: Mapping, body, num: int = 2):
+def initial_state(init: Mapping, body, num: int = 2, joint_map: str | None = None):
     """``num`` consecutive 30 fps frames (2 for PRIMAL: the seed and its velocity) from ``init.frame``
-    on, of ``init.file`` (any supported reader) or of sequence ``init.split_index`` of a prepared
-    split -> :class:`primal.data.initial_states.InitialStates` of one chunk."""
+    on, of ``init.file`` (any supported reader; a BVH of another skeleton through the ``joint_map``
+    file, ``bvh.joint_map``) or of sequence ``init.split_index`` of a prepared split ->
+    :class:`primal.data.initial_states.InitialStates` of one chunk."""
+    from primal.data.bvh import read_joint_map
     from primal.data.errors import MotionFileError
     from primal.data.initial_states import InitialStateError, initial_state_from_file, initial_state_from_store
     from primal.data.store import MotionStore
@@ -106,7 +108,8 @@ def initial_state(init: Mapping, body, num: int = 2):
     frame = init.get("frame", 0)
     try:
         if init.get("file"):
-            return initial_state_from_file(Path(init["file"]), body, frame, num)
+            names = read_joint_map(joint_map) if joint_map else None
+            return initial_state_from_file(Path(init["file"]), body, frame, num, names)
         return initial_state_from_store(MotionStore(Path(init.get("split") or "data/prepared/test")),
                                         init.get("split_index", 0), frame, num)
     except InitialStateError as e:
@@ -248,7 +251,7 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
         raise CLIError(f"num_steps={num_steps} exceeds the model's {T} diffusion steps")
     body = rollout.body
     n_init = int(getattr(rollout, "required_frames", 2))
-    state = initial_state(cfg.get("init") or {}, body, n_init)
+    state = initial_state(cfg.get("init") or {}, body, n_init, (cfg.get("bvh") or {}).get("joint_map"))
     source = state.describe(0)
     init_transl, init_rot = state.init_frames(n_init)  # (1, n, 3), (1, n, 22, 3, 3)
     b = num_samples

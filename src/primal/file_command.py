@@ -18,16 +18,28 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     return OneLine(prog=prog, description=description)
 
 
-def input_motion(path: Path, smplx_model: str | None = None, fps: float | None = None):
-    """(motion, body) of any readable motion file (resampled to ``fps`` when given); the body is the
-    SMPL-X model of ``smplx_model`` or the mannequin."""
+def add_input_options(p: argparse.ArgumentParser) -> None:
+    """The input options every file command shares: the body model and the BVH joint map."""
+    p.add_argument("--smplx-model", default=None,
+                   help="SMPL-X .npz model file: its skeleton for the Z-up conversion, the BVH offsets and the mesh")
+    p.add_argument("--joint-map", type=Path, default=None,
+                   help="BVH input of a skeleton that is not CMU, Mixamo, 100STYLE or LAFAN1: a YAML map "
+                        "'BVH joint name: SMPL-X joint name' of the 22 body joints (docs/data.md#bvh)")
+
+
+def input_motion(path: Path, smplx_model: str | None = None, fps: float | None = None,
+                 joint_map: Path | None = None):
+    """(motion, body) of any readable motion file (resampled to ``fps`` when given; a BVH through the
+    ``joint_map`` file when given); the body is the SMPL-X model of ``smplx_model`` or the mannequin."""
     from primal.body import make_body
+    from primal.data.bvh import read_joint_map
     from primal.data.loading import MOTION_SUFFIXES, load_motion
 
     if path.suffix.lower() not in MOTION_SUFFIXES:
         raise ValueError(f"{path}: unknown extension {path.suffix!r} (expected {', '.join(MOTION_SUFFIXES)})")
     body = make_body("smplx", smplx_model) if smplx_model else make_body()
-    return load_motion(path, body, fps=fps), body
+    names = read_joint_map(joint_map) if joint_map else None
+    return load_motion(path, body, fps=fps, joint_map=names), body
 
 
 def run(prog: str, action: Callable[[], str], errors: tuple[type[BaseException], ...] = ()) -> int:

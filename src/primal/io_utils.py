@@ -59,3 +59,25 @@ def folder_sha256(path: str | Path) -> str:
     for f in sorted(p for p in root.rglob("*") if p.is_file()):
         h.update(f.relative_to(root).as_posix().encode() + b"\0" + file_sha256(f).encode())
     return h.hexdigest()
+
+
+def load_weights(path: str | Path, error: type[Exception], what: str, *, mmap: bool = False) -> Any:
+    """``torch.load`` of a file of tensors and plain values, never unpickling: a pickled object or an
+    unreadable file raises ``error`` with one line naming the file once, the reason and what to do."""
+    import pickle
+    import re
+    import zipfile
+
+    import torch
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
+    except pickle.UnpicklingError as e:  # torch's message advises switching the check off: never quoted
+        found = re.search(r"GLOBAL (\S+)", str(e))
+        if found is None:  # no pickled object: bytes that are no torch file of plain values
+            raise error(f"{path}: not a readable {what} (not a torch file of tensors and plain values)") from None
+        raise error(f"{path}: refused: the {what} carries a pickled Python object ({found.group(1)}), which could "
+                    "run code on loading; re-save its weights with primal (tensors and plain values only) or load it "
+                    "only from a source you trust") from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as e:
+        raise error(f"{path}: not a readable {what} ({type(e).__name__}: {' '.join(str(e).split())[:160]})") from None

@@ -6,12 +6,13 @@ channels are Euler angles in degrees composed in the order they are listed (``Zr
 Yrotation Xrotation`` -> R = Rz Ry Rx); a joint's rotation is relative to its parent, and its
 children's OFFSETs are rotated by its global rotation.
 
-Retargeting (skeletons with CMU or Mixamo joint names, Y-up, resting with the body facing +z and
-its left on +x, like SMPL-X's rest pose):
+Retargeting (skeletons with CMU, Mixamo, 100STYLE or LAFAN1 joint names, or any skeleton with a user
+map, :func:`read_joint_map`; Y-up, resting with the body facing +z and its left on +x, like SMPL-X's
+rest pose):
 
 - every SMPL-X joint j is paired with the BVH joint whose global rotation moves the same body
-  segment (``SKELETONS``; intermediate BVH joints such as CMU's ``LHipJoint`` fold into the
-  globals of their descendants);
+  segment (``SKELETONS`` or the user map; intermediate BVH joints such as CMU's ``LHipJoint`` or
+  100STYLE's ``Chest3`` fold into the globals of their descendants);
 - global rotations transfer as R_j(t) = G_j(t) A_j, where A_j is the smallest rotation taking
   SMPL-X's rest bone j -> child onto the BVH's rest bone (so the BVH rest stance, e.g. CMU's splayed
   legs, is reproduced, not added); leaf joints (feet, head, wrists) get A_j = I;
@@ -28,12 +29,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from primal.body.rotations import mat_to_aa
-from primal.body.skeleton import NUM_BETAS, PARENTS
+from primal.body.skeleton import JOINT_NAMES, NUM_BETAS, PARENTS
 from primal.data.clip import Motion
 from primal.data.errors import MotionFileError
 
@@ -46,6 +47,12 @@ SKELETONS: dict[str, tuple[str, ...]] = {
             "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand"),
     "mixamo": ("Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", "Spine1", "LeftFoot", "RightFoot",
                "Spine2", "LeftToeBase", "RightToeBase", "Neck", "LeftShoulder", "RightShoulder", "Head", "LeftArm",
+               "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand"),
+    "100style": ("Hips", "LeftHip", "RightHip", "Chest", "LeftKnee", "RightKnee", "Chest2", "LeftAnkle", "RightAnkle",
+                 "Chest4", "LeftToe", "RightToe", "Neck", "LeftCollar", "RightCollar", "Head", "LeftShoulder",
+                 "RightShoulder", "LeftElbow", "RightElbow", "LeftWrist", "RightWrist"),
+    "lafan1": ("Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", "Spine1", "LeftFoot", "RightFoot",
+               "Spine2", "LeftToe", "RightToe", "Neck", "LeftShoulder", "RightShoulder", "Head", "LeftArm",
                "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand"),
 }
 # the child whose rest bone aligns each SMPL-X joint (None: leaf or root, A = I)
@@ -224,16 +231,52 @@ def parse_bvh(path: str | Path) -> BvhClip:
     return BvhClip(names, parents, np.array(offsets, dtype=np.float64), channels, frame_time, motion)
 
 
-def skeleton_map(clip: BvhClip, path: str | Path) -> tuple[str, list[int]]:
-    """(convention, BVH joint index per SMPL-X joint); namespaces such as ``mixamorig:`` are ignored."""
+def read_joint_map(path: str | Path) -> tuple[str, ...]:
+    """A user's joint map, a YAML mapping ``BVH joint name: SMPL-X body joint name`` (``pelvis``,
+    ``left_hip``, ... ``right_wrist``: :data:`primal.body.skeleton.JOINT_NAMES`) that names every one of
+    the 22 body joints once -> the BVH name per SMPL-X joint, like a ``SKELETONS`` entry.
+    Raises ``MotionFileError`` naming the map file and what is wrong with it."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MotionFileError(path, "no such joint map") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        raise MotionFileError(path, f"not a readable YAML joint map ({' '.join(str(e).split())})") from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
+        raise MotionFileError(path, "a joint map is a YAML mapping of BVH joint name: SMPL-X joint name")
+    unknown = sorted(set(data.values()) - set(JOINT_NAMES))
+    if unknown:
+        raise MotionFileError(path, f"not SMPL-X body joints: {', '.join(unknown)} (known: {', '.join(JOINT_NAMES)})")
+    by_joint: dict[str, list[str]] = {}
+    for bvh_name, joint in data.items():
+        by_joint.setdefault(joint, []).append(bvh_name)
+    twice = [f"{j} ({', '.join(n)})" for j, n in by_joint.items() if len(n) > 1]
+    if twice:
+        raise MotionFileError(path, f"SMPL-X joints mapped more than once: {'; '.join(twice)}")
+    missing = [j for j in JOINT_NAMES if j not in by_joint]
+    if missing:
+        raise MotionFileError(path, f"the map leaves out SMPL-X joints: {', '.join(missing)}")
+    return tuple(by_joint[j][0] for j in JOINT_NAMES)
+
+
+def skeleton_map(clip: BvhClip, path: str | Path, joint_map: Sequence[str] | None = None) -> tuple[str, list[int]]:
+    """(convention, BVH joint index per SMPL-X joint): the first of ``joint_map`` (the BVH name per
+    SMPL-X joint, :func:`read_joint_map`) and ``SKELETONS`` whose names the file has, so that one map
+    serves a folder that mixes its skeleton with built-in ones; namespaces such as ``mixamorig:`` are
+    ignored."""
     bare = [n.split(":")[-1] for n in clip.names]
-    for kind, wanted in SKELETONS.items():
+    maps = {"user-mapped": tuple(joint_map)} if joint_map is not None else {}
+    for kind, wanted in {**maps, **SKELETONS}.items():
         if all(w in bare for w in wanted):
             return kind, [bare.index(w) for w in wanted]
-    missing = {k: [w for w in v if w not in bare] for k, v in SKELETONS.items()}
-    raise MotionFileError(path, "unknown skeleton: joint names match neither "
-                          + "; ".join(f"{k} (missing {', '.join(m[:6])}{'...' if len(m) > 6 else ''})"
-                                      for k, m in missing.items()))
+    lacks = f"; the joint map's names it lacks: {', '.join(w for w in joint_map if w not in bare)}" if maps else ""
+    raise MotionFileError(path, f"unknown skeleton: its joint names ({', '.join(bare)}) match none of "
+                                f"{', '.join(SKELETONS)}{lacks}; map them onto the SMPL-X joints it needs "
+                                f"({', '.join(JOINT_NAMES)}) in a YAML file of 'BVH name: SMPL-X joint' lines "
+                                "and pass bvh.joint_map=that.yaml (primal export and render: --joint-map)")
 
 
 BIND_JUMP_DEG = 30.0    # a leading frame is a bind pose when its step to frame 1 turns some joint this far
@@ -254,17 +297,18 @@ def leading_bind_frame(g_rot: np.ndarray) -> float | None:
     return first if first > BIND_JUMP_DEG and first > BIND_JUMP_RATIO * rest else None
 
 
-def read_bvh(path: str | Path, body: Any, scale: float | None = None) -> Motion:
+def read_bvh(path: str | Path, body: Any, scale: float | None = None, joint_map: Sequence[str] | None = None) -> Motion:
     """BVH file -> Y-up SMPL-X ``Motion`` at the file's rate (module docstring for the retargeting).
 
     ``body``: a ``BodyModel`` (its rest joints at zero betas give the bone directions and the leg
-    length); ``scale``: metres per BVH unit (None: from the leg length)."""
+    length); ``scale``: metres per BVH unit (None: from the leg length); ``joint_map``: the BVH joint
+    name per SMPL-X joint (:func:`read_joint_map`; None: the built-in ``SKELETONS``)."""
     import torch
 
     if not hasattr(body, "rest_joints"):
         raise TypeError("read_bvh needs a BodyModel (rest_joints) to retarget onto")
     clip = parse_bvh(path)
-    kind, idx = skeleton_map(clip, path)
+    kind, idx = skeleton_map(clip, path, joint_map)
     betas = np.zeros(NUM_BETAS)
     with torch.no_grad():
         rest = body.rest_joints(torch.zeros(1, getattr(body, "num_betas", 10)))[0].double().numpy()  # (22, 3)

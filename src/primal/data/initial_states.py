@@ -151,6 +151,9 @@ def initial_state_from_motion(motion: Motion, body: Any, start: int | Sequence[i
                    frames, motion.num_frames)
 
 
-def initial_state_from_file(path: str | Path, body: Any, start: int, frames: int) -> InitialStates:
-    """Frames ``start ..`` of any readable motion file, resampled to 30 fps (``MotionFileError`` if unusable)."""
-    return initial_state_from_motion(load_motion(path, body, fps=FPS), body, start, frames, str(path))
+def initial_state_from_file(path: str | Path, body: Any, start: int, frames: int,
+                            joint_map: Sequence[str] | None = None) -> InitialStates:
+    """Frames ``start ..`` of any readable motion file, resampled to 30 fps (``MotionFileError`` if
+    unusable); ``joint_map``: how a BVH skeleton maps onto SMPL-X (:func:`primal.data.bvh.read_joint_map`)."""
+    motion = load_motion(path, body, fps=FPS, joint_map=joint_map)
+    return initial_state_from_motion(motion, body, start, frames, str(path))

@@ -12,6 +12,7 @@ cannot be learnt, and silently dropping it would change the label indices.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from tqdm import tqdm
 
 from primal.body.models import BodyModel
 from primal.data.errors import MotionFileError
-from primal.data.loading import MOTION_SUFFIXES, iter_motion_files, load_motion
+from primal.data.loading import MIN_CLIP_FRAMES, MOTION_SUFFIXES, iter_motion_files, load_motion
 from primal.data.prepare import fk_joints, notes_and_rejections, torch_threads
 from primal.data.store import SequenceRecord, write_split
 from primal.io_utils import atomic_path
@@ -62,10 +63,11 @@ def _label_files(root: Path) -> tuple[dict[str, list[Path]], list[dict]]:
 
 
 @torch_threads(1)
-def read_labelled(root: str | Path, body: BodyModel, fps: float = FPS, min_frames: int = 16,
+def read_labelled(root: str | Path, body: BodyModel, fps: float = FPS,
                   test_fraction: float = 0.25, seed: int = 0, on_error: str = "skip",
-                  progress: bool = True) -> LabelledData:
-    """Load, validate and split the labelled clips under ``root`` (see the module docstring)."""
+                  progress: bool = True, joint_map: Sequence[str] | None = None) -> LabelledData:
+    """Load, validate and split the labelled clips under ``root`` (see the module docstring);
+    ``joint_map``: how BVH skeletons map onto SMPL-X (:func:`primal.data.bvh.read_joint_map`)."""
     if on_error not in ("skip", "raise"):
         raise ValueError(f"on_error must be 'skip' or 'raise', not {on_error!r}")
     if not 0.0 <= test_fraction < 1.0:
@@ -81,7 +83,7 @@ def read_labelled(root: str | Path, body: BodyModel, fps: float = FPS, min_frame
         for path in tqdm(files[label], desc=f"read {label}", unit="file", disable=not progress):
             rel = path.relative_to(root).as_posix()
             try:
-                m = load_motion(path, body, fps=fps, min_frames=min_frames)
+                m = load_motion(path, body, fps, MIN_CLIP_FRAMES, joint_map)
             except MotionFileError as e:
                 if on_error == "raise":
                     raise

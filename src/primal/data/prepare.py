@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -13,7 +13,7 @@ from tqdm import tqdm
 from primal.body.models import BodyModel
 from primal.body.skeleton import JOINT_NAMES
 from primal.data.errors import MotionFileError
-from primal.data.loading import iter_motion_files, load_motion
+from primal.data.loading import MIN_CLIP_FRAMES, iter_motion_files, load_motion
 from primal.data.store import SequenceRecord, write_split
 from primal.io_utils import atomic_path
 from primal.motion.layout import FPS
@@ -65,13 +65,14 @@ def torch_threads(n: int) -> Iterator[None]:
 
 @torch_threads(1)
 def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, train_subsets: Iterable[str],
-                  test_subsets: Iterable[str], fps: float = FPS, min_frames: int = 17,
-                  on_error: str = "skip", progress: bool = True) -> dict:
+                  test_subsets: Iterable[str], fps: float = FPS, on_error: str = "skip", progress: bool = True,
+                  joint_map: Sequence[str] | None = None) -> dict:
     """Read every motion file under ``root``, write ``store_dir/{train,test}``, return the report.
 
     Files of subsets in neither list are left out (and counted in the report). With
     ``on_error='skip'`` a bad file is recorded with its reason; with ``'raise'`` it stops the stage.
     Torch runs one intra-op thread meanwhile (see :func:`torch_threads`); the result does not change.
+    ``joint_map``: how BVH skeletons map onto SMPL-X (:func:`primal.data.bvh.read_joint_map`).
     """
     root = Path(root)
     if not root.is_dir():
@@ -89,7 +90,7 @@ def prepare_store(root: str | Path, store_dir: str | Path, body: BodyModel, trai
             excluded[subset] += 1
             continue
         try:
-            m = load_motion(path, body, fps=fps, min_frames=min_frames)
+            m = load_motion(path, body, fps, MIN_CLIP_FRAMES, joint_map)
         except MotionFileError as e:
             if on_error == "raise":
                 raise

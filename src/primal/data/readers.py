@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import zipfile
 from pathlib import Path
-from typing import Any, Callable, NoReturn
+from typing import Any, Callable, NoReturn, Sequence
 
 import numpy as np
 
@@ -231,14 +231,15 @@ def _read_smpl(ar: _Archive) -> Motion:
                   source=str(ar.path), source_fps=fps, notes=notes)
 
 
-def read_motion(path: str | Path, body: Any) -> Motion:
+def read_motion(path: str | Path, body: Any, joint_map: Sequence[str] | None = None) -> Motion:
     """Read and check any supported file -> Y-up ``Motion`` at its source rate.
 
     ``body``: a ``BodyModel`` or a callable betas (K,) -> P(beta) (3,), for the Z-up conversion
-    (a ``.bvh`` file needs the ``BodyModel``: it is retargeted onto it, :mod:`primal.data.bvh`).
+    (a ``.bvh`` file needs the ``BodyModel``: it is retargeted onto it, :mod:`primal.data.bvh`, through
+    ``joint_map`` when given: :func:`primal.data.bvh.read_joint_map`).
     """
     if Path(path).suffix.lower() == ".bvh":
-        return read_bvh(path, body)
+        return read_bvh(path, body, joint_map=joint_map)
     with _Archive(path) as ar:
         fmt = detect_format(ar.keys)
         if fmt == "smpl":

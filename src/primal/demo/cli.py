@@ -37,15 +37,18 @@ def init_states(cfg: Mapping, body, n: int, seed: int):
     later ones (Reset) a random sequence of the split or a random frame of the file (``reset: random``)."""
     import numpy as np
 
+    from primal.data.bvh import read_joint_map
     from primal.data.errors import MotionFileError
     from primal.data.loading import load_motion
     from primal.data.store import MotionStore
 
     init = dict(cfg.get("init") or {})
-    first = initial_state(init, body, n)  # validates init (clear errors before the server starts)
+    joint_map = (cfg.get("bvh") or {}).get("joint_map")
+    first = initial_state(init, body, n, joint_map)  # validates init (clear errors before the server starts)
     if init.get("file"):
         try:
-            count = load_motion(Path(init["file"]), body, fps=FPS).num_frames
+            names = read_joint_map(joint_map) if joint_map else None
+            count = load_motion(Path(init["file"]), body, fps=FPS, joint_map=names).num_frames
         except MotionFileError as e:
             raise CLIError(str(e)) from None
     else:
@@ -67,7 +70,7 @@ def init_states(cfg: Mapping, body, n: int, seed: int):
             pick = {**init, "frame": int(rng.integers(0, max(1, count - n + 1)))}
         else:
             pick = {**init, "split_index": int(rng.integers(0, count)), "frame": 0}
-        return tensors(initial_state(pick, body, n))
+        return tensors(initial_state(pick, body, n, joint_map))
 
     return init_fn, first
 

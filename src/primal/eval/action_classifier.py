@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from primal.body.skeleton import JOINT_NAMES, NUM_JOINTS, PELVIS
 from primal.eval.metrics import facing_directions
-from primal.io_utils import atomic_path
+from primal.io_utils import atomic_path, load_weights
 
 __all__ = ["FORMAT", "ClassifierFileError", "ActionClassifier", "canonical_joint_features", "windows_of",
            "mirror_features", "predict_probs", "r_precision", "train_classifier", "save_classifier",
@@ -254,11 +254,7 @@ def save_classifier(path: str | Path, clf: ActionClassifier, labels: Sequence[st
 def _read(path: Path) -> dict:
     if not path.is_file():
         raise ClassifierFileError(f"{path}: classifier file not found")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - any unreadable file gets the same one-line error
-        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        raise ClassifierFileError(f"{path}: not a readable classifier file ({type(err).__name__}: {first})") from None
+    payload = load_weights(path, ClassifierFileError, "classifier file")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
         raise ClassifierFileError(f"{path}: not an action classifier file (format {found!r}, expected {FORMAT!r})")

@@ -8,8 +8,6 @@ a file carrying pickled Python objects, which could run code when loaded, is ref
 """
 from __future__ import annotations
 
-import pickle
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ from torch import nn
 
 from primal.body.models import BodyModel, make_body
 from primal.diffusion.settings import SamplerSettings
+from primal.io_utils import load_weights
 from primal.models.registry import ModelKind, build_network, make_sampler, model_kind
 
 
@@ -50,14 +49,7 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: checkpoint not found")
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except pickle.UnpicklingError as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"{path}: refusing to load: it carries pickled Python objects, which could run code "
-                              f"(only tensors and plain values are loaded): {first}") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as e:
-        raise CheckpointError(f"{path}: not a readable checkpoint ({' '.join(str(e).split())[:200]})") from None
+    ck = load_weights(path, CheckpointError, "checkpoint", mmap=True)
     hp = ck.get("hyper_parameters") if isinstance(ck, dict) else None
     if not isinstance(hp, dict) or not all(isinstance(hp.get(k), dict) for k in ("model", "train", "body")):
         raise CheckpointError(f"{path}: no hyper_parameters with model, train and body settings "

@@ -44,7 +44,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("egl", "osmesa"), default=d.backend)
     p.add_argument("--mesh", choices=("convex", "wooden", "full"), default=d.mesh,
                    help="mannequin-x mesh: convex (fast) or wooden/full (skinned)")
-    p.add_argument("--smplx-model", default=None, help="SMPL-X .npz model file: render the SMPL-X mesh")
+    file_command.add_input_options(p)
     p.add_argument("--arrow", type=_arrow, action="append", default=None, metavar="JOINT:VX,VY,VZ",
                    help="impulse arrow at a joint on the first frame (world m/s); repeatable")
     p.add_argument("--goal", type=_xz, default=None, metavar="X,Z", help="goal direction arrow on the floor")
@@ -64,7 +64,7 @@ def main(argv: list[str]) -> int:
             raise ValueError(f"{args.out}: the output must be an .mp4 file")
         settings = RenderSettings(width=args.width, height=args.height, fps=args.fps, backend=args.backend,
                                   mesh=args.mesh, smplx_model=args.smplx_model).check()
-        motion, _ = file_command.input_motion(args.motion, args.smplx_model)
+        motion, _ = file_command.input_motion(args.motion, args.smplx_model, joint_map=args.joint_map)
         path = render_video(motion, args.out, settings, impulse_arrows=args.arrow, goal_direction=args.goal,
                             label=args.label, progress=not args.quiet)
         return f"wrote {path}"

@@ -21,8 +21,8 @@ import lightning as L  # before Hydra sets up logging: Lightning keeps its own c
 from omegaconf import DictConfig, OmegaConf
 
 from primal.io_utils import atomic_path, file_sha256, folder_sha256, write_json
-from primal.stages.common import save_config, tracked
-from primal.stages.data import prepare_labelled_data
+from primal.stages.common import beside_pipeline, save_config, tracked
+from primal.stages.data import LABELLED_SETTINGS, prepare_labelled_data
 from primal.stages.training import (fit, make_trainer, resume_point, settings_of, training_figures,
                                     without_max_steps)
 
@@ -42,7 +42,6 @@ class AdaptSettings:
     data_report_dir: str
     prepare_data: bool          # (re)prepare the labelled store first
     test_fraction: float
-    min_frames: int
     on_error: str               # skip | raise
     gamma: float                # CFG scale at inference, stored with the adaptor's config
     lr: float
@@ -114,6 +113,8 @@ def run(cfg: DictConfig, root: Path) -> float:
     from primal.train.adapt_module import AdaptModule
     from primal.train.data_module import WindowDataModule
 
+    inputs, labelled = LABELLED_SETTINGS  # the labelled store's settings first: it may be prepared here
+    beside_pipeline(cfg, (*inputs, "adapt.base_checkpoint"), (*labelled, "adapt.ckpt_dir", "adapt.out_dir", "adapt.report_dir"))
     a = AdaptSettings.from_cfg(cfg)
     a.check(root)
     base_ckpt = root / a.base_checkpoint

@@ -19,6 +19,14 @@ def body_from_cfg(cfg: DictConfig):
     return make_body(cfg.body.kind, cfg.body.model_path, cfg.body.num_betas)
 
 
+def joint_map_from_cfg(cfg: DictConfig) -> tuple[str, ...] | None:
+    """The BVH joint map ``bvh.joint_map`` names (:func:`primal.data.bvh.read_joint_map`), or None."""
+    from primal.data.bvh import read_joint_map
+
+    path = (cfg.get("bvh") or {}).get("joint_map")
+    return read_joint_map(path) if path else None
+
+
 def resolved(cfg: DictConfig) -> dict:
     """The resolved config as plain containers (hydra's own node dropped)."""
     return OmegaConf.to_container(cfg, resolve=True)
@@ -33,6 +41,29 @@ def relative(path: str | Path, root: Path) -> str:
     """``path`` relative to the repository root when it lies inside it (reports name files portably)."""
     p = Path(path)
     return str(p.relative_to(root)) if p.is_absolute() and p.is_relative_to(root) else str(path)
+
+
+def beside_pipeline(cfg: DictConfig, inputs: tuple[str, ...], outputs: tuple[str, ...]) -> None:
+    """A by-hand run (outside ``dvc repro``, which sets ``DVC_STAGE``) that changes any of a stage's data
+    or output settings (dotted keys) writes each output the user did not set under its Hydra run
+    directory, never over the stage's DVC outputs; ``cfg`` is changed in place. A by-hand run with the
+    stage's own settings writes what the stage writes (docs/pipeline.md#by-hand-runs)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if os.environ.get("DVC_STAGE") or not HydraConfig.initialized():
+        return
+    hc = HydraConfig.get()
+    given = {o.split("=", 1)[0].lstrip("+~") for o in hc.overrides.task}
+    changed = sorted(given & {*inputs, *outputs})
+    if not changed:
+        return
+    run_dir = Path(hc.runtime.output_dir).resolve()
+    moved = [k for k in outputs if k not in given]
+    for key in moved:
+        OmegaConf.update(cfg, key, str(run_dir / str(OmegaConf.select(cfg, key))))
+    if moved:
+        print(f"by hand with {', '.join(changed)} changed: {', '.join(moved)} written under {run_dir} "
+              "(the pipeline's outputs stay as they are)", flush=True)
 
 
 def parent_run_id() -> str | None:

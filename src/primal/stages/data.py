@@ -18,7 +18,11 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from primal.io_utils import write_json, write_text
-from primal.stages.common import body_from_cfg, save_config, tracked
+from primal.stages.common import beside_pipeline, body_from_cfg, joint_map_from_cfg, save_config, tracked
+
+
+# the data and output settings of the labelled store (primal.stages.common.beside_pipeline)
+LABELLED_SETTINGS = (("adapt.data_root", "adapt.synthetic_sizes", "bvh.joint_map"), ("adapt.synthetic_dir", "adapt.store_dir", "adapt.data_report_dir"))
 
 
 def synthesize(cfg: DictConfig, root: Path) -> dict:
@@ -38,12 +42,13 @@ def prepare(cfg: DictConfig, root: Path) -> dict:
     """Stage ``prepare``; returns the data report."""
     from primal.data.prepare import prepare_store, report_markdown
 
+    beside_pipeline(cfg, ("data.amass_root", "data.raw_dir", "bvh.joint_map"), ("data.store_dir", "data.report_dir"))
     d = cfg.data
     raw = Path(d.amass_root) if d.amass_root else root / d.raw_dir
     report_dir = root / d.report_dir
     with tracked(cfg, "prepare", source=str(raw)) as run:
         report = prepare_store(raw, root / d.store_dir, body_from_cfg(cfg), d.train_subsets, d.test_subsets,
-                               fps=d.fps, min_frames=d.min_frames, on_error=d.on_error)
+                               fps=d.fps, on_error=d.on_error, joint_map=joint_map_from_cfg(cfg))
         report["profile"] = cfg.profile_name
         report["data"] = "AMASS" if d.amass_root else "embedded synthetic (not AMASS)"
         report["root"] = str(d.amass_root or d.raw_dir)  # as configured: no machine-specific prefix
@@ -64,12 +69,14 @@ def prepare_labelled_data(cfg: DictConfig, root: Path) -> dict:
     from primal.data.labelled import labelled_report_markdown, read_labelled, write_labelled_store
     from primal.data.synthetic_actions import generate_action_dataset
 
+    beside_pipeline(cfg, *LABELLED_SETTINGS)
     a = cfg.adapt
     clips = Path(a.data_root) if a.data_root else root / a.synthetic_dir
     if not a.data_root:
         generate_action_dataset(clips, a.synthetic_sizes, seed=cfg.seed)
-    data = read_labelled(clips, body_from_cfg(cfg), fps=cfg.data.fps, min_frames=a.min_frames,
-                         test_fraction=a.test_fraction, seed=cfg.seed, on_error=a.on_error)
+    data = read_labelled(clips, body_from_cfg(cfg), fps=cfg.data.fps,
+                         test_fraction=a.test_fraction, seed=cfg.seed, on_error=a.on_error,
+                         joint_map=joint_map_from_cfg(cfg))
     write_labelled_store(data, root / a.store_dir)
     report = {**data.report, "synthetic": not a.data_root, "profile": cfg.profile_name,
               "root": str(a.data_root or a.synthetic_dir),

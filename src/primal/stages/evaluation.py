@@ -64,8 +64,8 @@ def run(cfg: DictConfig, root: Path) -> None:
         for protocol in protocols:
             gather(cfg, protocol, root)
         return
-    if e.part:  # a DVC stage evaluate@<protocol>-<model>: a run of its own (timed in reports/stage_times.md)
-        with tracked(cfg, f"evaluate/{'-'.join(protocols)}/{e.part}", part=str(e.part)):
+    if e.part:  # a DVC stage evaluate@<model> (its protocols): a run of its own (timed in reports/stage_times.md)
+        with tracked(cfg, f"evaluate/{e.part}", part=str(e.part), protocols=",".join(protocols)):
             evaluate_models(cfg, protocols, root)
     else:
         evaluate_models(cfg, protocols, root)

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from primal.io_utils import atomic_path, folder_sha256, write_json
 from primal.models.registry import model_kind, training_module
 from primal.motion.layout import FPS
-from primal.stages.common import save_config, tracked
+from primal.stages.common import beside_pipeline, save_config, tracked
 from primal.stages.training import (fit, make_trainer, resume_point, settings_of, training_figures,
                                     without_max_steps)
 
@@ -106,6 +106,8 @@ def run(cfg: DictConfig, root: Path) -> float:
     from primal.train.data_module import WindowDataModule
     from primal.train.validation import HeldOutLoss, ValidationSettings
 
+    beside_pipeline(cfg, ("data.store_dir", "data.report_dir", "data.amass_root"),
+                    ("train.ckpt_dir", "train.out_dir", "train.report_dir"))
     t = TrainSettings.from_cfg(cfg)
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     ckpt_dir, out_dir, report_dir = root / t.ckpt_dir, root / t.out_dir, root / t.report_dir

@@ -152,12 +152,14 @@ def stage_rows(runs: Sequence[Run], profile: str, stages: Sequence[str] | None) 
 
 
 def dvc_stages(root: Path) -> list[str] | None:
-    """The DAG's stage addresses (``pretrain@dip``, ``evaluate@cbg-dart``, ...), None without a DVC repo."""
+    """The default DAG's stage addresses (``pretrain@dip``, ``evaluate@cbg-dart``, ...: ./dvc.yaml's, what
+    ``dvc repro`` runs; diagnostics/dvc.yaml's runs count as outside it), None without a DVC repo."""
     try:
         from dvc.repo import Repo
 
         with Repo(str(root)) as repo:
-            return [s.name for s in repo.index.stages]
+            main = (root / "dvc.yaml").resolve()
+            return [s.name for s in repo.index.stages if Path(s.dvcfile.path).resolve() == main]
     except Exception:
         return None
 

@@ -10,7 +10,7 @@ Inputs
   ``(T_i, 22, 3)`` sequences of different lengths (each is scored on its own; the mean is the
   unweighted mean over sequences). Unbatched input gives ``values`` of shape ``(1,)``.
 - Body poses (ARD): the 21 body-joint rotations (SMPL-X joints 1..21, no root) per frame, as
-  quaternions ``(..., 21, 4)`` (roma's XYZW order by default), rotation matrices ``(..., 21, 3, 3)``,
+  quaternions ``(..., 21, 4)`` (XYZW order by default), rotation matrices ``(..., 21, 3, 3)``,
   6D ``(..., 21, 6)`` (the project's first-two-rows convention) or axis-angle ``(..., 21, 3)``.
   Leading dims ``(B, T)``, ``(T,)`` or none.
 - Planar (ground) vectors are given as ``(x, z)`` pairs in world metres (or m/s).

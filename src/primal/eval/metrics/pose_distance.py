@@ -8,10 +8,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-import roma
 import torch
 
-from primal.body.rotations import sixd_to_mat
+from primal.body.rotations import aa_to_mat, mat_to_aa, mat_to_quat, quat_to_mat, sixd_to_mat
 from primal.body.skeleton import NUM_BODY_JOINTS
 from primal.eval.metrics.config import MetricResult, _is_ragged, _result, _to_tensor
 
@@ -57,11 +56,11 @@ def poses_to_matrices(poses: Any, rep: str = "auto", quat_order: str = "xyzw",
     elif rep == "quat":
         q = p if quat_order == "xyzw" else p[..., [1, 2, 3, 0]]
         q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-        m = roma.unitquat_to_rotmat(q)
+        m = quat_to_mat(q)
     elif rep == "6d":
         m = sixd_to_mat(p)
     else:
-        m = roma.rotvec_to_rotmat(p)
+        m = aa_to_mat(p)
     return lead, m
 
 
@@ -266,8 +265,8 @@ class NrdfAdapter:
         if self.input_rep == "mat":
             return m
         if self.input_rep == "aa":
-            return roma.rotmat_to_rotvec(m).reshape(m.shape[0], -1)
-        q = roma.rotmat_to_unitquat(m)                                   # xyzw
+            return mat_to_aa(m).reshape(m.shape[0], -1)
+        q = mat_to_quat(m)                                               # xyzw
         return q if self.quat_order == "xyzw" else q[..., [3, 0, 1, 2]]
 
     @torch.no_grad()

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from primal.io_utils import atomic_path, file_sha256
+from primal.io_utils import atomic_path, file_sha256, load_weights
 from primal.models.adapt.base import Adaptor
 from primal.models.adapt.factory import build_adaptor
 from primal.models.checkpoint import load_trained, read_checkpoint
@@ -63,11 +63,7 @@ def read_adaptor_file(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise AdaptorCheckpointError(f"{path}: adaptor checkpoint not found")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - any unreadable file gets the same one-line error
-        raise AdaptorCheckpointError(f"{path}: not a readable adaptor checkpoint ({type(err).__name__}: "
-                                     f"{str(err).splitlines()[0] if str(err) else ''})") from None
+    payload = load_weights(path, AdaptorCheckpointError, "adaptor checkpoint")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise AdaptorCheckpointError(f"{path}: not an adaptor checkpoint (expected format {FORMAT!r})")
     return payload

@@ -1,0 +1,110 @@
+# Diagnostics outside the default `dvc repro` (which reads ./dvc.yaml only): the fidelity study's
+# training-recipe rows, three more pretrainings of the pipeline's InContext (about 12 minutes on two
+# cores at the cpu profile) and the study again with their rows. Run them with
+#   dvc repro diagnostics/dvc.yaml
+# Stages run from the repository root (wdir: ..) with its params.yaml, like ./dvc.yaml's.
+vars:
+  - ../params.yaml
+
+stages:
+  pretrain:  # the training recipes of the fidelity study: the pipeline's InContext, one recipe change each
+    foreach:
+      incontext_15f_release: {model: incontext, horizon: 15, extra: train.normalize=false}  # fidelity study: the release's recipe
+      incontext_15f_fk_unscaled: {model: incontext, horizon: 15, extra: train.loss.standardised_fk_scale=1.0}  # fidelity study: FK terms at 1
+      incontext_15f_cosine: {model: incontext, horizon: 15, extra: train.lr_schedule=cosine}  # fidelity study: lr decayed to 0
+    do:
+      wdir: ..
+      cmd: >-
+        python pipelines/pretrain.py profile=${profile} device=${device} model=${item.model}
+        data.horizon=${item.horizon} train.variant=${key} train.resume=true ${item.extra}
+      params: [profile, device]
+      deps:
+        - data/prepared
+        - pipelines/pretrain.py
+        - src/primal/__init__.py
+        - src/primal/body
+        - src/primal/data
+        - src/primal/diffusion
+        - src/primal/io_utils.py
+        - src/primal/models
+        - src/primal/motion
+        - src/primal/report
+        - src/primal/stages/__init__.py
+        - src/primal/stages/common.py
+        - src/primal/stages/pretraining.py
+        - src/primal/stages/sweep_callback.py
+        - src/primal/stages/training.py
+        - src/primal/tracking.py
+        - src/primal/train
+        - conf
+      outs:
+        - models/${key}
+      metrics:
+        - reports/pretrain/${key}/metrics.json:
+            cache: false
+      plots:
+        - reports/pretrain/${key}/loss.csv:
+            cache: false
+            x: step
+            y: loss
+        - reports/pretrain/${key}/validation.csv:
+            cache: false
+            x: step
+            y: val/loss
+        - reports/pretrain/${key}/loss.png:
+            cache: false
+
+  fidelity_recipes:  # the fidelity study with its training-recipe rows (diagnostics.fidelity.compare_models)
+    wdir: ..
+    cmd: >-
+      python pipelines/fidelity.py profile=${profile} device=${device}
+      'diagnostics.fidelity.compare_models=[incontext_15f_release,incontext_15f_fk_unscaled,incontext_15f_cosine]'
+      diagnostics.fidelity.out_dir=reports/diagnostics/fidelity_recipes
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/incontext_15f_release
+      - models/incontext_15f_fk_unscaled
+      - models/incontext_15f_cosine
+      - reports/data/data_report.json
+      - pipelines/fidelity.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/context.py
+      - src/primal/diagnostics/fidelity.py
+      - src/primal/diagnostics/fidelity_tables.py
+      - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/restarts.py
+      - src/primal/diagnostics/rollouts.py
+      - src/primal/diagnostics/rows.py
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/diagnostics/fidelity_recipes/fidelity.md: {cache: false}
+      - reports/diagnostics/fidelity_recipes/fidelity.csv: {cache: false}
+      - reports/diagnostics/fidelity_recipes/fidelity.tex: {cache: false}
+      - reports/diagnostics/fidelity_recipes/skating.md: {cache: false}
+      - reports/diagnostics/fidelity_recipes/skating.csv: {cache: false}
+      - reports/diagnostics/fidelity_recipes/skating.tex: {cache: false}
+      - reports/diagnostics/fidelity_recipes/transitions.md: {cache: false}
+      - reports/diagnostics/fidelity_recipes/transitions.csv: {cache: false}
+      - reports/diagnostics/fidelity_recipes/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity_recipes/speed.png: {cache: false}
+    metrics:
+      - reports/diagnostics/fidelity_recipes/fidelity.json: {cache: false}
+
