@@ -28,6 +28,11 @@ implementations are interleaved, so a change of machine load hits all of them al
   fast        the inference fast path (src/primal/models/fast_encoder.py: flat matmuls on
               cached transposed weights, SDPA; same outputs up to float rounding, checked here)
               and ``torch.inference_mode`` around the rollout, as ``primal generate`` runs it
+  onnx        the denoiser's graph on ONNX Runtime's CPU provider, float32 (``runtime=onnx``,
+              src/primal/models/onnx_runtime.py; same outputs up to float rounding, checked here),
+              one session per thread count
+  onnx-int8   the same graph with int8 weights (``runtime=onnx-int8``; approximate: its deviation
+              from the module is reported)
   bf16        (``--bf16``; approximate, NOT the default anywhere) the fast path with the denoiser
               in bfloat16 (AMX / AVX-512-BF16 matmuls where the CPU has them); states stay float32
               outside the network; the max deviation of x0_hat from float32 is reported
@@ -51,6 +56,7 @@ import os
 import platform
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -67,11 +73,14 @@ from primal.diffusion.sampler import DDPMSampler  # noqa: E402
 from primal.diffusion.schedule import NoiseSchedule  # noqa: E402
 from primal.io_utils import write_json  # noqa: E402
 from primal.models.factory import build_denoiser, num_parameters  # noqa: E402
+from primal.models.onnx_runtime import RUNTIMES, on_runtime  # noqa: E402
 from primal.motion import canonical as cn  # noqa: E402
 from primal.motion.layout import FPS  # noqa: E402
 from primal.rollout.generator import Rollout, RolloutConfig  # noqa: E402
 
 TARGETS_S = {("paper", 50): 14 / 30, ("paper", 10): 0.1}  # batch-1 segment, end to end
+# issue 24's targets for the best runtime (the ONNX ones): K = 50 at most 0.25 s, K = 10 at most 0.05 s
+RUNTIME_TARGETS_S = {("paper", 50): 0.25, ("paper", 10): 0.05}
 RATIO_TARGET = 30.0  # batch-256 throughput / batch-1 throughput
 
 
@@ -103,8 +112,8 @@ def build(size: str, sizes: dict, seed: int = 0) -> nn.Module:
     return build_denoiser(kind="incontext", **sizes[size]).eval()
 
 
-def equivalence(model: nn.Module, bf16: nn.Module | None) -> dict:
-    """Max |x0_hat| difference of the fast path (and bf16) from the reference module path."""
+def equivalence(model: nn.Module, bf16: nn.Module | None, runtimes: dict | None = None) -> dict:
+    """Max |x0_hat| difference of the fast path (bf16, the ONNX runtimes) from the reference module path."""
     g = torch.Generator().manual_seed(1)
     x = torch.randn(4, model.horizon, model.dim_state, generator=g)
     s = torch.randn(4, model.dim_state, generator=g)
@@ -117,6 +126,8 @@ def equivalence(model: nn.Module, bf16: nn.Module | None) -> dict:
         out = {"fast_max_abs_diff": float((fast - ref).abs().max()), "output_max_abs": float(ref.abs().max())}
         if bf16 is not None:
             out["bf16_max_abs_diff"] = float((bf16(x, t, s) - ref).abs().max())
+        for name, net in (runtimes or {}).items():
+            out[f"{name}_max_abs_diff"] = float((net(x, t, s) - ref).abs().max())
     return out
 
 
@@ -239,7 +250,8 @@ def main(argv=None) -> int:
     p.add_argument("--segments", type=int, default=5, help="measured batch-1 segments (after 1 warm-up)")
     p.add_argument("--throughput-segments", type=int, default=1,
                    help="measured segments per throughput run (the cpu size measures at least 2)")
-    p.add_argument("--impl", default="reference,fast", help="implementations: reference, fast")
+    p.add_argument("--impl", default="reference,fast,onnx,onnx-int8",
+                   help="implementations: reference, fast, onnx, onnx-int8 (the onnx ones need the onnx extra)")
     p.add_argument("--bf16", action="store_true", help="also measure the approximate bfloat16 variant")
     p.add_argument("--quick", action="store_true", help="cpu size, K = 10, 3 segments, batch 64")
     p.add_argument("--out", default=str(ROOT / "reports/benchmarks/rollout.json"))
@@ -252,9 +264,14 @@ def main(argv=None) -> int:
     lat_threads = [int(t) for t in a.threads.split(",") if t]
     thr_threads = [int(t) for t in a.throughput_threads.split(",") if t]
     impls = [i for i in a.impl.split(",") if i] + (["bf16"] if a.bf16 else [])
-    unknown = set(impls) - {"reference", "fast", "bf16"}
+    unknown = set(impls) - {"reference", "fast", "bf16", *RUNTIMES}
     if unknown:
         p.error(f"unknown implementations {sorted(unknown)}")
+    cache = Path(tempfile.mkdtemp(prefix="primal-onnx-"))  # the graphs of the random weights
+
+    def runtime_net(model: nn.Module, impl: str, threads: int):
+        """The net of an ONNX implementation with a session of ``threads`` threads."""
+        return on_runtime(model, impl, cache / impl, threads=threads)
 
     sizes = model_sizes()
     body = MannequinBody()
@@ -273,18 +290,26 @@ def main(argv=None) -> int:
     for size in sizes_req:
         model = build(size, sizes)
         bf16 = Bf16Denoiser(model) if "bf16" in impls else None
-        eq = equivalence(model, bf16)
+        onnx_impls = [i for i in impls if i in RUNTIMES and i != "torch"]
+        eq = equivalence(model, bf16, {i: runtime_net(model, i, torch.get_num_threads()) for i in onnx_impls})
         flops = {b: forward_flops(model, b) for b in [1, *batches]}
         report["models"][size] = {"parameters": num_parameters(model), **sizes[size], **eq,
                                   "forward_flops": {str(b): f for b, f in flops.items()}}
         print(f"\n## {size}: {num_parameters(model):,} parameters; fast path max |diff| {eq['fast_max_abs_diff']:.2e}"
               + (f", bf16 max |diff| {eq['bf16_max_abs_diff']:.2e}" if bf16 is not None else "")
+              + "".join(f", {i} max |diff| {eq[f'{i}_max_abs_diff']:.2e}" for i in onnx_impls)
               + f" (outputs up to {eq['output_max_abs']:.2f})", flush=True)
         nets = {"reference": model, "fast": model, "bf16": bf16}
+        for nt in sorted(set(lat_threads + thr_threads)):
+            nets.update({(i, nt): runtime_net(model, i, nt) for i in onnx_impls})
+
+        def net_of(impl: str, threads: int):
+            return nets[(impl, threads)] if impl in onnx_impls else nets[impl]
+
         for k in ks:
             for nt in lat_threads:
                 torch.set_num_threads(nt)
-                runners = [Runner(i, nets[i], body, k, 1, a.segments + 1) for i in impls]
+                runners = [Runner(i, net_of(i, nt), body, k, 1, a.segments + 1) for i in impls]
                 run_interleaved(runners, a.segments)
                 for r in runners:
                     s = timing_medians(r.records)
@@ -301,7 +326,7 @@ def main(argv=None) -> int:
                 for nt in thr_threads:
                     torch.set_num_threads(nt)
                     nseg = max(a.throughput_segments, 2 if size == "cpu" else 1)
-                    runners = [Runner(i, nets[i], body, k, b, nseg + 1) for i in impls]
+                    runners = [Runner(i, net_of(i, nt), body, k, b, nseg + 1) for i in impls]
                     for r in runners:  # warm-up: one forward at this batch size (not a whole segment)
                         with r.context():
                             net = r.model
@@ -346,6 +371,13 @@ def main(argv=None) -> int:
                 report["targets"].append({"what": f"{size} K={k} batch-1 segment < {limit:.3f} s", "impl": impl,
                                           "measured_s": b1["total_s"], "threads": b1["threads"],
                                           "met": b1["total_s"] < limit})
+    for (size, k), limit in RUNTIME_TARGETS_S.items():
+        for impl in (i for i in impls if i in RUNTIMES):
+            b1 = best_b1(size, k, impl)
+            if b1 is not None:
+                report["targets"].append({"what": f"{size} K={k} batch-1 segment <= {limit:.3f} s (runtime)",
+                                          "impl": impl, "measured_s": b1["total_s"], "threads": b1["threads"],
+                                          "met": b1["total_s"] <= limit})
     for q in report["ratios"]:
         if q["batch"] == 256 and q["vs_best_batch1"] is not None:
             report["targets"].append({"what": f"{q['size']} K={q['K']} batch-256 throughput >= {RATIO_TARGET:g}x batch 1",

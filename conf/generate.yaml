@@ -16,6 +16,7 @@ defaults:
 
 checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)
 ema: true                    # sample with the EMA weights (docs/diffusion.md)
+runtime: torch               # what runs the denoiser: torch | onnx | onnx-int8 (ONNX Runtime, CPU; docs/models.md#runtimes)
 device: cpu                  # cpu | cuda | cuda:N
 threads: auto                # torch threads: auto = 1 for one sample on the CPU (faster than 2), else torch's
                              # default; null = torch's default; or a number

@@ -234,6 +234,23 @@ def test_generate_from_a_bvh_of_each_skeleton(trained, body, tmp_path, capsys, s
 
 
 @pytest.mark.slow
+def test_generate_on_the_onnx_runtime_follows_torch(trained):
+    """`primal generate runtime=onnx`: the checkpoint's graph, cached beside it (and reused), gives the
+    torch rollout's joints within 1 mm; the runtime is in the report."""
+    pytest.importorskip("onnxruntime")
+    tmp, ckpt = trained
+    ref, _ = run_generate(tmp, ckpt, "rt_torch")
+    got, log = run_generate(tmp, ckpt, "rt_onnx", "runtime=onnx")
+    assert "runtime onnx" in log and float((got.joints - ref.joints).norm(dim=-1).max()) < 1e-3
+    cached = sorted((ckpt.parent / ".onnx" / ckpt.stem).glob("denoiser.onnx.*.onnx"))
+    assert len(cached) == 1
+    run_generate(tmp, ckpt, "rt_onnx2", "runtime=onnx")
+    assert sorted((ckpt.parent / ".onnx" / ckpt.stem).glob("*.onnx")) == cached
+    report = json.loads((tmp / "rt_onnx.json").read_text())
+    assert report["config"]["runtime"] == "onnx"
+
+
+@pytest.mark.slow
 def test_console_script_process_is_deterministic(trained, body):
     """`python -m primal.cli generate ...` in a fresh process writes what the in-process run makes."""
     tmp, ckpt = trained

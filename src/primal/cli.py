@@ -161,6 +161,9 @@ def adaptor_control(cfg: Mapping, checkpoint: Path, device: str, frames_per_segm
             if cfg.get(key) is not None:
                 raise CLIError(f"{key}= needs adaptor=<adaptor.pt> (an adaptor trained by pipelines/adapt.py)")
         return None
+    if (cfg.get("runtime") or "torch") != "torch":
+        raise CLIError(f"adaptor= runs on runtime=torch only (the base with its adaptor is not exported yet), "
+                       f"got runtime={cfg['runtime']}")
     from primal.models.adapt.checkpoint import load_adaptor
     from primal.models.adapt.conditioners import adaptor_conditioner
 
@@ -175,15 +178,16 @@ def adaptor_control(cfg: Mapping, checkpoint: Path, device: str, frames_per_segm
 def load_rollout(cfg: Mapping, checkpoint: Path, device, **sampler):
     """The rollout of ``checkpoint`` as ``cfg`` says: its sampler keys (the fields of
     :class:`primal.diffusion.settings.SamplerSettings` at its top level, then ``sampler`` overrides),
-    ``ema`` and its ``postprocess`` block (:class:`primal.rollout.generator.RolloutConfig` fields),
-    each passed whole. Bad values -> CLIError."""
+    ``ema``, ``runtime`` (torch | onnx | onnx-int8) and its ``postprocess`` block
+    (:class:`primal.rollout.generator.RolloutConfig` fields), each passed whole. Bad values -> CLIError."""
     from primal.diffusion.settings import SamplerSettings
     from primal.rollout.factory import load_generator
 
     try:
         return load_generator(str(checkpoint), str(device), SamplerSettings.pick(cfg, **sampler),
-                              ema=bool(cfg.get("ema", True)), **(cfg.get("postprocess") or {}))
-    except ValueError as e:  # bad spacing / temperature / num_steps > T / postprocess key
+                              ema=bool(cfg.get("ema", True)), runtime=str(cfg.get("runtime") or "torch"),
+                              **(cfg.get("postprocess") or {}))
+    except (ValueError, RuntimeError) as e:  # bad spacing / temperature / num_steps > T / postprocess key / runtime
         raise CLIError(f"{checkpoint}: {e}") from None
 
 
@@ -273,7 +277,7 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
     init_rot = init_rot.expand(b, n_init, 22, 3, 3).contiguous().to(device)
     nseg = rollout.num_segments(num_frames)
     say(f"{PROG}: {ckpt} | init {source} | {num_frames} frames, {nseg} segments of "
-        f"{rollout.frames_per_segment}, K={num_steps}, batch {b}, device {device}"
+        f"{rollout.frames_per_segment}, K={num_steps}, batch {b}, device {device}, runtime {rollout.runtime}"
         + (f" | impulse {impulse.name}" if impulse is not None else "") + (" | guidance on" if schedule else "")
         + (f" | adaptor {cfg['adaptor']}" if conditioner is not None else ""))
     bar = tqdm(total=num_frames, unit="frame", desc="generate", disable=not cfg.get("progress", True),
@@ -310,7 +314,7 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
         f"{timing['frames_per_s']:.1f} frames/s, {timing['x_real_time']:.2f}x real time per sequence")
 
     paths = _out_paths(cfg.get("out") or "outputs/generated.npz", b)
-    settings = {k: cfg.get(k) for k in ("checkpoint", "ema", "seed", "num_frames", "num_steps", "spacing",
+    settings = {k: cfg.get(k) for k in ("checkpoint", "ema", "runtime", "seed", "num_frames", "num_steps", "spacing",
                                          "temperature", "temperature_from_t", "init", "betas", "postprocess",
                                          "impulse", "goal", "device", "adaptor", "action", "target", "cfg_scale")}
     for i, path in enumerate(paths):

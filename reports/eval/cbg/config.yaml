@@ -4,7 +4,6 @@ data:
   store_dir: data/prepared
   report_dir: reports/data
   fps: 30.0
-  min_frames: 17
   on_error: skip
   train_subsets:
   - ACCAD
@@ -27,6 +26,8 @@ data:
   synthetic:
     sizes: cpu
     seconds: null
+bvh:
+  joint_map: null
 body:
   kind: mannequin
   model_path: null
@@ -58,6 +59,8 @@ train:
     fk: 1.0
     fkv: 1.0
     standardised_fk_scale: 30.0
+    foot_contact: 0.0
+    contact_speed: 0.005
   normalize: true
   self_seed:
     prob: 0.0
@@ -268,10 +271,7 @@ diagnostics:
     out_dir: reports/diagnostics/cbg_long
   fidelity:
     model: incontext_15f
-    compare_models:
-    - incontext_15f_release
-    - incontext_15f_fk_unscaled
-    - incontext_15f_cosine
+    compare_models: []
     steps_model: incontext_15f
     subsets: null
     num_frames: 240

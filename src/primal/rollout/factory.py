@@ -14,8 +14,11 @@ ROLLOUT_FIELDS = tuple(f.name for f in fields(RolloutConfig))
 
 
 def load_generator(checkpoint: str, device: str = "cpu", sampler: SamplerSettings | Mapping | None = None,
-                   ema: bool = True, **overrides) -> Rollout:
+                   ema: bool = True, runtime: str = "torch", **overrides) -> Rollout:
     """A :class:`Rollout` over a trained checkpoint (EMA weights by default) of any model kind.
+
+    ``runtime``: what runs the denoiser, ``torch`` (the module) or, on the CPU, ``onnx`` / ``onnx-int8``
+    (its exported graph on ONNX Runtime, :mod:`primal.models.onnx_runtime`); ``generator.runtime``.
 
     ``sampler``: how each segment is sampled (:class:`SamplerSettings`, a mapping of its fields, or
     None: the defaults), passed whole. ``overrides``: fields of :class:`SamplerSettings`
@@ -28,6 +31,10 @@ def load_generator(checkpoint: str, device: str = "cpu", sampler: SamplerSetting
     warning. The settings used (K capped) are ``generator.sampler_settings``.
     """
     from primal.models.checkpoint import load_trained
+    from primal.models.onnx_runtime import cache_dir_of, check_runtime, on_runtime
+
+    if check_runtime(runtime) != "torch" and torch_device(device).type != "cpu":
+        raise ValueError(f"runtime={runtime} runs on the CPU (onnxruntime's CPU provider); use device=cpu or runtime=torch")
 
     names = SamplerSettings.field_names()
     settings = sampler_settings(sampler, **{k: v for k, v in overrides.items() if k in names})
@@ -47,8 +54,10 @@ def load_generator(checkpoint: str, device: str = "cpu", sampler: SamplerSetting
         steps = T
     cfg = replace(RolloutConfig(num_steps=steps, vel_scale=train.get("vel_scale", 1.0)), **rollout_overrides)
     sampler_obj = trained.sampler(settings)
-    rollout = Rollout(trained.network, sampler_obj, trained.body, cfg)
+    network = on_runtime(trained.network, runtime, cache_dir_of(checkpoint))
+    rollout = Rollout(network, sampler_obj, trained.body, cfg)
     rollout.checkpoint = checkpoint
+    rollout.runtime = runtime
     rollout.kind = kind
     rollout.sampler_settings = replace(settings, num_steps=steps)
     return rollout

@@ -1,0 +1,122 @@
+"""The ONNX Runtime path (primal.models.onnx_runtime): every denoiser kind equals its PyTorch module
+(fp32, batch 1 and 64, several t), int8 stays close, a rollout on the runtime follows the torch one,
+and the graph cache is keyed, rebuilt when stale or corrupt, and never silently reused."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("onnx")
+
+from demo_fakes import standing_init  # noqa: E402
+from primal.body.models import MannequinBody  # noqa: E402
+from primal.diffusion.sampler import DDPMSampler  # noqa: E402
+from primal.diffusion.schedule import NoiseSchedule  # noqa: E402
+from primal.models.onnx_runtime import max_relative_error, on_runtime  # noqa: E402
+from primal.models.registry import build_network  # noqa: E402
+from primal.rollout.generator import Rollout, RolloutConfig  # noqa: E402
+
+SMALL = {"d_model": 32, "depth": 2, "heads": 2, "ff": 64, "dropout": 0.0}
+KINDS = {"incontext": {"horizon": 15, "num_timesteps": 50}, "adaln": {"horizon": 15, "num_timesteps": 50},
+         "dip": {"history": 3, "future": 6, "num_timesteps": 10},
+         "dart": {"history": 2, "future": 8, "latent_dim": 16, "num_timesteps": 10}}
+D = 267
+
+
+def network(kind: str, seed: int = 0):
+    torch.manual_seed(seed)
+    net = build_network({"kind": kind, **SMALL, **KINDS[kind]}, normalize=kind in ("incontext", "adaln")).eval()
+    if hasattr(net, "normalizer"):  # non-trivial statistics, as a trained model has
+        net.normalizer.mean.normal_(0, 0.1)
+        net.normalizer.std.uniform_(0.5, 2.0)
+    return net
+
+
+def inputs(net, b: int, t: int, g: torch.Generator):
+    """(x_t, t, condition) of a batch for ``net`` (DART: its latent denoiser's)."""
+    tt = torch.full((b,), t, dtype=torch.long)
+    if hasattr(net, "decode"):
+        return torch.randn(b, *net.latent_shape, generator=g), tt, torch.randn(b, net.history, D, generator=g)
+    cond = torch.randn(b, net.history, D, generator=g) if getattr(net, "history", 1) > 1 else torch.randn(b, D, generator=g)
+    return torch.randn(b, net.horizon, D, generator=g), tt, cond
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_fp32_graph_equals_the_module(kind, tmp_path):
+    net = network(kind)
+    run = on_runtime(net, "onnx", tmp_path)
+    g = torch.Generator().manual_seed(1)
+    for b in (1, 64):
+        for t in (0, 5, net.num_timesteps - 1):
+            x, tt, c = inputs(net, b, t, g)
+            with torch.no_grad():
+                if kind == "dart":
+                    ref, got = net.denoiser(x, tt, c), run.denoiser(x, tt, c)
+                    assert max_relative_error(run.decode(x, c), net.decode(x, c)) < 1e-4
+                else:
+                    ref, got = net(x, tt, c), run(x, tt, c)
+            assert got.shape == ref.shape and max_relative_error(got, ref) < 1e-4, (kind, b, t)
+    assert run.horizon == net.horizon and run.num_timesteps == net.num_timesteps  # the module's attributes
+
+
+def test_int8_graph_stays_close(tmp_path):
+    net = network("incontext")
+    run = on_runtime(net, "onnx-int8", tmp_path)
+    x, tt, c = inputs(net, 8, 10, torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        got, ref = run(x, tt, c), net(x, tt, c)
+    # quantized weights: not equal, but the same function (on this tiny random network the mean error is
+    # about 10 % of the mean output; what int8 does to the metrics of a trained model is a report's job)
+    assert 0 < max_relative_error(got, ref) < 0.5
+    assert float((got - ref).abs().mean() / ref.abs().mean()) < 0.2
+    assert float(torch.corrcoef(torch.stack([got.flatten(), ref.flatten()]))[0, 1]) > 0.98
+    assert "onnx-int8" in run.path.name
+
+
+def test_a_rollout_on_the_runtime_follows_the_torch_one(tmp_path):
+    """240 frames from the same initial state and seed: joints within 1 mm of the torch rollout."""
+    body = MannequinBody()
+    net = network("incontext")
+    sampler = DDPMSampler(NoiseSchedule(50))
+    transl, rot, betas = standing_init(body)
+    joints = {}
+    for runtime in ("torch", "onnx"):
+        rollout = Rollout(on_runtime(net, runtime, tmp_path), sampler, body, RolloutConfig(num_steps=10))
+        out = rollout.generate(transl, rot, betas, 240, generator=torch.Generator().manual_seed(0))
+        joints[runtime] = out.joints
+    assert joints["torch"].shape[1] == 240
+    assert float((joints["onnx"] - joints["torch"]).norm(dim=-1).max()) < 1e-3
+
+
+def test_the_cache_is_keyed_reused_and_rebuilt_when_stale_or_corrupt(tmp_path, capsys):
+    net = network("incontext")
+    first = on_runtime(net, "onnx", tmp_path).path
+    stamp = first.stat().st_mtime_ns
+    assert on_runtime(net, "onnx", tmp_path).path == first and first.stat().st_mtime_ns == stamp  # reused
+    other = on_runtime(network("incontext", seed=1), "onnx", tmp_path).path
+    assert other != first and not first.exists()  # other weights: another key; the stale graph goes
+    first = other
+    first.write_bytes(first.read_bytes()[:1000])  # truncated
+    again = on_runtime(network("incontext", seed=1), "onnx", tmp_path)
+    err = capsys.readouterr().err
+    assert str(first) in err and "rebuilding the graph: unreadable" in err and err.count("\n") == 1
+    x, tt, c = inputs(again, 2, 3, torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        assert max_relative_error(again(x, tt, c), network("incontext", seed=1)(x, tt, c)) < 1e-4
+    # a graph of other weights (or other input names) put in its place is not used
+    foreign = on_runtime(network("adaln", seed=2), "onnx", tmp_path / "foreign").path
+    first.write_bytes(foreign.read_bytes())
+    on_runtime(network("incontext", seed=1), "onnx", tmp_path)
+    assert "built for another checkpoint or settings" in capsys.readouterr().err
+
+
+def test_unknown_runtime_and_cuda(tmp_path):
+    from primal.rollout.factory import load_generator
+
+    with pytest.raises(ValueError, match="runtime must be one of torch, onnx, onnx-int8"):
+        on_runtime(network("incontext"), "tensorrt", tmp_path)
+    with pytest.raises(ValueError, match="runtime must be one of"):
+        load_generator(str(tmp_path / "x.ckpt"), runtime="onnx8")
+    np.testing.assert_equal(max_relative_error(np.ones(3), np.ones(3)), 0.0)
