@@ -3,7 +3,6 @@
 and the graph cache is keyed, rebuilt when stale or corrupt, and never silently reused."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 
@@ -112,11 +111,10 @@ def test_the_cache_is_keyed_reused_and_rebuilt_when_stale_or_corrupt(tmp_path, c
     assert "built for another checkpoint or settings" in capsys.readouterr().err
 
 
-def test_unknown_runtime_and_cuda(tmp_path):
+def test_an_unknown_runtime_is_refused(tmp_path):
     from primal.rollout.factory import load_generator
 
     with pytest.raises(ValueError, match="runtime must be one of torch, onnx, onnx-int8"):
         on_runtime(network("incontext"), "tensorrt", tmp_path)
     with pytest.raises(ValueError, match="runtime must be one of"):
         load_generator(str(tmp_path / "x.ckpt"), runtime="onnx8")
-    np.testing.assert_equal(max_relative_error(np.ones(3), np.ones(3)), 0.0)

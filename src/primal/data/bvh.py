@@ -40,20 +40,20 @@ from primal.data.errors import MotionFileError
 
 FPS_RANGE = (1.0, 1000.0)
 AXES = {"X": 0, "Y": 1, "Z": 2}
+MIXAMO = ("Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", "Spine1", "LeftFoot", "RightFoot",
+          "Spine2", "LeftToeBase", "RightToeBase", "Neck", "LeftShoulder", "RightShoulder", "Head", "LeftArm",
+          "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand")
 # SMPL-X joint (index) -> BVH joint name, per naming convention; checked in this order
 SKELETONS: dict[str, tuple[str, ...]] = {
     "cmu": ("Hips", "LeftUpLeg", "RightUpLeg", "LowerBack", "LeftLeg", "RightLeg", "Spine", "LeftFoot", "RightFoot",
             "Spine1", "LeftToeBase", "RightToeBase", "Neck1", "LeftShoulder", "RightShoulder", "Head", "LeftArm",
             "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand"),
-    "mixamo": ("Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", "Spine1", "LeftFoot", "RightFoot",
-               "Spine2", "LeftToeBase", "RightToeBase", "Neck", "LeftShoulder", "RightShoulder", "Head", "LeftArm",
-               "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand"),
+    "mixamo": MIXAMO,
     "100style": ("Hips", "LeftHip", "RightHip", "Chest", "LeftKnee", "RightKnee", "Chest2", "LeftAnkle", "RightAnkle",
                  "Chest4", "LeftToe", "RightToe", "Neck", "LeftCollar", "RightCollar", "Head", "LeftShoulder",
                  "RightShoulder", "LeftElbow", "RightElbow", "LeftWrist", "RightWrist"),
-    "lafan1": ("Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", "Spine1", "LeftFoot", "RightFoot",
-               "Spine2", "LeftToe", "RightToe", "Neck", "LeftShoulder", "RightShoulder", "Head", "LeftArm",
-               "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand"),
+    # LAFAN1: Mixamo names without a namespace, but LeftToe / RightToe for LeftToeBase / RightToeBase
+    "lafan1": tuple(n.replace("ToeBase", "Toe") for n in MIXAMO),
 }
 # the child whose rest bone aligns each SMPL-X joint (None: leaf or root, A = I)
 BONE_CHILD = (None, 4, 5, 6, 7, 8, 9, 10, 11, 12, None, None, 15, 16, 17, None, 18, 19, 20, 21, None, None)
