@@ -37,10 +37,16 @@ implementations are interleaved, so a change of machine load hits all of them al
               in bfloat16 (AMX / AVX-512-BF16 matmuls where the CPU has them); states stay float32
               outside the network; the max deviation of x0_hat from float32 is reported
 
+  memory      (``--memory-frames``, default 10,000) the resident memory of each implementation's
+              session (the process's RSS before and after building it) and its growth over a
+              rollout of that many frames at batch 1 (paper size, K = 2: the per-segment work that
+              could leak is the same at any K), measured after its first segment; target < 40 MB
+
 Also reported: the machine (CPU model, cores, load average before and after: other jobs on
-shared cores inflate wall-clock numbers), and the CPU seconds of this process per batch-1
-segment (1 thread), which are less sensitive to that load than wall clock.
-Writes ``reports/benchmarks/rollout.json`` and prints Markdown tables.
+shared cores inflate wall-clock numbers), the CPU seconds of this process per batch-1 segment,
+which are less sensitive to that load than wall clock, and for each runtime target the floor
+the roofline sets (K forwards at the measured matmul peak).
+Writes ``reports/benchmarks/rollout.{json,md}`` and prints the Markdown.
 
   python benchmarks/rollout.py                  # everything (~5-15 min on 2 shared cores)
   python benchmarks/rollout.py --quick          # cpu size, K = 10, fewer segments (~1 min)
@@ -71,7 +77,7 @@ from primal.body.models import MannequinBody  # noqa: E402
 from primal.body.rotations import aa_to_mat, yaw_matrix  # noqa: E402
 from primal.diffusion.sampler import DDPMSampler  # noqa: E402
 from primal.diffusion.schedule import NoiseSchedule  # noqa: E402
-from primal.io_utils import write_json  # noqa: E402
+from primal.io_utils import write_json, write_text  # noqa: E402
 from primal.models.factory import build_denoiser, num_parameters  # noqa: E402
 from primal.models.onnx_runtime import RUNTIMES, on_runtime  # noqa: E402
 from primal.motion import canonical as cn  # noqa: E402
@@ -82,6 +88,8 @@ TARGETS_S = {("paper", 50): 14 / 30, ("paper", 10): 0.1}  # batch-1 segment, end
 # issue 24's targets for the best runtime (the ONNX ones): K = 50 at most 0.25 s, K = 10 at most 0.05 s
 RUNTIME_TARGETS_S = {("paper", 50): 0.25, ("paper", 10): 0.05}
 RATIO_TARGET = 30.0  # batch-256 throughput / batch-1 throughput
+MEMORY_TARGET_MB = 40.0  # RSS growth over a --memory-frames rollout on a runtime
+INT8 = ("onnx-int8",)    # implementations with int8 matmuls: the float32 roofline does not bound them
 
 
 # --- models --------------------------------------------------------------------------------------
@@ -222,6 +230,50 @@ def run_interleaved(runners: list[Runner], segments: int, warmup: int = 1) -> No
             r.step()
 
 
+def rss_mb() -> float:
+    """This process's resident memory (Linux: /proc/self/statm; elsewhere the peak from getrusage)."""
+    try:
+        return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except (OSError, ValueError, IndexError):
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def impl_net(model: nn.Module, impl: str, threads: int, cache: Path):
+    """What runs ``model`` for an implementation: the module itself (reference, fast, bf16: see
+    :class:`Runner`) or its ONNX graph with a session of ``threads`` threads (graphs under ``cache``)."""
+    return on_runtime(model, impl, cache / impl, threads=threads) if impl in RUNTIMES and impl != "torch" else model
+
+
+def memory_row(model: nn.Module, impl: str, body, frames: int, cache: Path) -> dict:
+    """The RSS of ``impl``'s session and its growth over a ``frames``-frame batch-1 rollout (K = 2)."""
+    before = rss_mb()
+    net = impl_net(model, impl, torch.get_num_threads(), cache / "memory")
+    session = rss_mb() - before
+    runner = Runner(impl, net, body, 2, 1, frames // 14 + 1)
+    runner.step(record=False)
+    start = rss_mb()
+    t0 = time.perf_counter()
+    while True:
+        try:
+            runner.step(record=False)
+        except StopIteration:
+            break
+    grown = rss_mb() - start
+    return {"impl": impl, "frames": frames, "session_mb": session, "rss_start_mb": start, "growth_mb": grown,
+            "seconds": time.perf_counter() - t0, "met": grown < MEMORY_TARGET_MB}
+
+
+def last_level_cache_mb() -> float | None:
+    """The size of the CPU's L3 cache (Linux sysfs), or None where it cannot be read."""
+    try:
+        text = Path("/sys/devices/system/cpu/cpu0/cache/index3/size").read_text().strip()
+        return float(text[:-1]) / 1024 if text.endswith("K") else float(text.rstrip("M"))
+    except (OSError, ValueError):
+        return None
+
+
 def load() -> list[float]:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -253,11 +305,13 @@ def main(argv=None) -> int:
     p.add_argument("--impl", default="reference,fast,onnx,onnx-int8",
                    help="implementations: reference, fast, onnx, onnx-int8 (the onnx ones need the onnx extra)")
     p.add_argument("--bf16", action="store_true", help="also measure the approximate bfloat16 variant")
+    p.add_argument("--memory-frames", type=int, default=10_000,
+                   help="frames of the memory run of each implementation (paper size, K = 2); 0: none")
     p.add_argument("--quick", action="store_true", help="cpu size, K = 10, 3 segments, batch 64")
     p.add_argument("--out", default=str(ROOT / "reports/benchmarks/rollout.json"))
     a = p.parse_args(argv)
     if a.quick:
-        a.sizes, a.steps, a.batches, a.segments = "cpu", "10", "64", 3
+        a.sizes, a.steps, a.batches, a.segments, a.memory_frames = "cpu", "10", "64", 3, 0
     sizes_req = [s for s in a.sizes.split(",") if s]
     ks = [int(k) for k in a.steps.split(",") if k]
     batches = [int(b) for b in a.batches.split(",") if b]
@@ -269,13 +323,10 @@ def main(argv=None) -> int:
         p.error(f"unknown implementations {sorted(unknown)}")
     cache = Path(tempfile.mkdtemp(prefix="primal-onnx-"))  # the graphs of the random weights
 
-    def runtime_net(model: nn.Module, impl: str, threads: int):
-        """The net of an ONNX implementation with a session of ``threads`` threads."""
-        return on_runtime(model, impl, cache / impl, threads=threads)
-
     sizes = model_sizes()
     body = MannequinBody()
     report = {"machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "torch": torch.__version__,
+                          "last_level_cache_mb": last_level_cache_mb(),
                           "python": platform.python_version(), "load_before": load(),
                           "mkldnn_bf16": bool(getattr(torch.backends.mkldnn, "is_available", lambda: False)())},
               "settings": {"sizes": {s: sizes[s] for s in sizes_req}, "steps": ks, "batches": batches,
@@ -283,7 +334,7 @@ def main(argv=None) -> int:
                            "segments": a.segments, "throughput_segments": a.throughput_segments,
                            "implementations": impls, "postprocess": "reproject + snap + inertialize",
                            "clock": "wall (perf_counter); cpu_s = process CPU time"},
-              "models": {}, "latency": [], "throughput": [], "ratios": [], "targets": []}
+              "models": {}, "latency": [], "throughput": [], "ratios": [], "targets": [], "memory": []}
     print(f"# rollout benchmark: {report['machine']['cpu']}, {os.cpu_count()} cores, torch {torch.__version__}, "
           f"load {report['machine']['load_before']}", flush=True)
 
@@ -291,7 +342,7 @@ def main(argv=None) -> int:
         model = build(size, sizes)
         bf16 = Bf16Denoiser(model) if "bf16" in impls else None
         onnx_impls = [i for i in impls if i in RUNTIMES and i != "torch"]
-        eq = equivalence(model, bf16, {i: runtime_net(model, i, torch.get_num_threads()) for i in onnx_impls})
+        eq = equivalence(model, bf16, {i: impl_net(model, i, torch.get_num_threads(), cache) for i in onnx_impls})
         flops = {b: forward_flops(model, b) for b in [1, *batches]}
         report["models"][size] = {"parameters": num_parameters(model), **sizes[size], **eq,
                                   "forward_flops": {str(b): f for b, f in flops.items()}}
@@ -301,7 +352,7 @@ def main(argv=None) -> int:
               + f" (outputs up to {eq['output_max_abs']:.2f})", flush=True)
         nets = {"reference": model, "fast": model, "bf16": bf16}
         for nt in sorted(set(lat_threads + thr_threads)):
-            nets.update({(i, nt): runtime_net(model, i, nt) for i in onnx_impls})
+            nets.update({(i, nt): impl_net(model, i, nt, cache) for i in onnx_impls})
 
         def net_of(impl: str, threads: int):
             return nets[(impl, threads)] if impl in onnx_impls else nets[impl]
@@ -343,6 +394,18 @@ def main(argv=None) -> int:
                         print(f"through  {size:5s} K={k:2d} threads={nt} {r.name:9s} B={b:3d}: segment "
                               f"{s['total_s']:7.2f} s = {row['frames_per_s']:8.1f} frames/s "
                               f"(cpu {s['cpu_s']:.2f} s)", flush=True)
+    if a.memory_frames:
+        torch.set_num_threads(max(lat_threads))
+        model = build("paper", sizes)
+        for impl in (i for i in impls if i != "bf16"):
+            row = memory_row(model, impl, body, a.memory_frames, cache)
+            report["memory"].append(row)
+            print(f"memory   paper K=2 {impl:9s}: session {row['session_mb']:.1f} MB, {a.memory_frames} frames grew "
+                  f"{row['growth_mb']:+.1f} MB ({row['seconds']:.0f} s)", flush=True)
+            if impl in RUNTIMES:
+                report["targets"].append({"what": f"{a.memory_frames}-frame rollout grows < {MEMORY_TARGET_MB:g} MB",
+                                          "impl": impl, "measured_mb": row["growth_mb"], "threads": max(lat_threads),
+                                          "met": row["met"]})
     peak = {nt: matmul_peak_gflops(nt) for nt in sorted(set(lat_threads + thr_threads))}
     report["machine"]["matmul_peak_gflops"] = {str(nt): g for nt, g in peak.items()}
     torch.set_num_threads(max(lat_threads + thr_threads))
@@ -375,9 +438,12 @@ def main(argv=None) -> int:
         for impl in (i for i in impls if i in RUNTIMES):
             b1 = best_b1(size, k, impl)
             if b1 is not None:
-                report["targets"].append({"what": f"{size} K={k} batch-1 segment <= {limit:.3f} s (runtime)",
-                                          "impl": impl, "measured_s": b1["total_s"], "threads": b1["threads"],
-                                          "met": b1["total_s"] <= limit})
+                target = {"what": f"{size} K={k} batch-1 segment <= {limit:.3f} s (runtime)", "impl": impl,
+                          "measured_s": b1["total_s"], "threads": b1["threads"], "met": b1["total_s"] <= limit}
+                if impl not in INT8:  # the float32 peak does not bound int8 arithmetic
+                    floor = k * int(report["models"][size]["forward_flops"]["1"]) / (peak[b1["threads"]] * 1e9)
+                    target.update(roofline_floor_s=floor, attainable_here=floor <= limit)
+                report["targets"].append(target)
     for q in report["ratios"]:
         if q["batch"] == 256 and q["vs_best_batch1"] is not None:
             report["targets"].append({"what": f"{q['size']} K={q['K']} batch-256 throughput >= {RATIO_TARGET:g}x batch 1",
@@ -386,41 +452,72 @@ def main(argv=None) -> int:
                                       "ratio_bound": q["ratio_bound"],
                                       "attainable_here": q["ratio_bound"] >= RATIO_TARGET})
     write_json(a.out, report)
-    print_tables(report)
-    print(f"\nwrote {a.out}")
+    text = markdown(report)
+    write_text(Path(a.out).with_suffix(".md"), text)
+    print("\n" + text + f"\nwrote {a.out} and {Path(a.out).with_suffix('.md')}")
     return 0
 
 
-def print_tables(rep: dict) -> None:
-    print("\n### Batch-1 latency per segment (14 frames), median, wall clock")
-    print("| size | K | threads | impl | canonicalize ms | denoise ms | post-process ms | total ms | CPU ms | x real time | GFLOP/s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+def markdown(rep: dict) -> str:
+    """The report's tables (latency, throughput, memory, targets) as Markdown."""
+    m = rep["machine"]
+    out = ["# Rollout benchmark (`benchmarks/rollout.py`)", "",
+           f"Machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']}; load average before {m['load_before']}, "
+           f"after {m.get('load_after')}. Random weights (the cost does not depend on them); implementations "
+           "interleaved segment by segment.", "",
+           "## Batch-1 latency per segment (14 frames), median, wall clock", "",
+           "| size | K | threads | impl | canonicalize ms | denoise ms | post-process ms | total ms | CPU ms | x real time | GFLOP/s |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rep["latency"]:
-        print(f"| {r['size']} | {r['K']} | {r['threads']} | {r['impl']} | {r['canonicalize_s'] * 1e3:.1f} | "
-              f"{r['denoise_s'] * 1e3:.1f} | {r['postprocess_s'] * 1e3:.1f} | {r['total_s'] * 1e3:.1f} | "
-              f"{r['cpu_s'] * 1e3:.1f} | {r['x_real_time']:.2f} | {r['gflops']:.1f} |")
+        out.append(f"| {r['size']} | {r['K']} | {r['threads']} | {r['impl']} | {r['canonicalize_s'] * 1e3:.1f} | "
+                   f"{r['denoise_s'] * 1e3:.1f} | {r['postprocess_s'] * 1e3:.1f} | {r['total_s'] * 1e3:.1f} | "
+                   f"{r['cpu_s'] * 1e3:.1f} | {r['x_real_time']:.2f} | {r['gflops']:.1f} |")
     if rep["throughput"]:
-        print("\n### Throughput")
-        print("| size | K | batch | threads | impl | segment s | frames/s | x batch-1 (best) | x batch-1 (same threads) "
-              "| GFLOP/s | of peak | bound x |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        out += ["", "## Throughput", "",
+                "| size | K | batch | threads | impl | segment s | frames/s | x batch-1 (best) | x batch-1 (same threads) "
+                "| GFLOP/s | of peak | bound x |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r, q in zip(rep["throughput"], rep["ratios"]):
             same = f"{q['vs_batch1_same_threads']:.1f}" if q["vs_batch1_same_threads"] else "-"
             best = f"{q['vs_best_batch1']:.1f}" if q["vs_best_batch1"] else "-"
             bound = f"{q['ratio_bound']:.1f}" if q["ratio_bound"] else "-"
-            print(f"| {r['size']} | {r['K']} | {r['batch']} | {r['threads']} | {r['impl']} | {r['total_s']:.2f} | "
-                  f"{r['frames_per_s']:.1f} | {best} | {same} | {r['gflops']:.1f} | {q['fraction_of_peak']:.0%} | {bound} |")
+            out.append(f"| {r['size']} | {r['K']} | {r['batch']} | {r['threads']} | {r['impl']} | {r['total_s']:.2f} | "
+                       f"{r['frames_per_s']:.1f} | {best} | {same} | {r['gflops']:.1f} | {q['fraction_of_peak']:.0%} | {bound} |")
+    if rep.get("memory"):
+        out += ["", "## Memory (paper size, batch 1, K = 2)", "", "| impl | session MB (export and load) | RSS at start MB | frames | growth MB |",
+                "|---|---|---|---|---|"]
+        out += [f"| {r['impl']} | {r['session_mb']:.1f} | {r['rss_start_mb']:.0f} | {r['frames']} | {r['growth_mb']:+.1f} |"
+                for r in rep["memory"]]
     if rep["targets"]:
-        print("\n### Targets")
+        out += ["", "## Targets", ""]
         for t in rep["targets"]:
-            val = f"{t['measured_s']:.3f} s" if "measured_s" in t else f"{t['measured_ratio']:.1f}x"
-            bound = "" if "ratio_bound" not in t else \
-                f" (this CPU allows at most {t['ratio_bound']:.1f}x: {'attainable' if t['attainable_here'] else 'not attainable'} here)"
-            print(f"- {t['what']} [{t['impl']}, {t['threads']} thread(s)]: {val} -> {'MET' if t['met'] else 'missed'}{bound}")
-    m = rep["machine"]
+            val = (f"{t['measured_s']:.3f} s" if "measured_s" in t else f"{t['measured_mb']:+.1f} MB" if "measured_mb" in t
+                   else f"{t['measured_ratio']:.1f}x")
+            bound = (f" (this CPU allows at most {t['ratio_bound']:.1f}x: "
+                     f"{'attainable' if t['attainable_here'] else 'not attainable'} here)" if "ratio_bound" in t else
+                     f" (roofline floor {t['roofline_floor_s']:.3f} s = K forwards at the float32 matmul peak: "
+                     f"{'attainable' if t['attainable_here'] else 'not attainable'} here)"
+                     if "roofline_floor_s" in t and t["impl"] not in INT8 else
+                     " (int8 matmuls: the float32 roofline floor does not bound them)" if t["impl"] in INT8 else "")
+            out.append(f"- {t['what']} [{t['impl']}, {t['threads']} thread(s)]: {val} -> "
+                       f"{'MET' if t['met'] else 'missed'}{bound}")
     peaks = ", ".join(f"{g:.0f} GFLOP/s with {nt} thread(s)" for nt, g in m["matmul_peak_gflops"].items())
-    print(f"\nmatmul peak: {peaks}; load average before {m['load_before']}, after {m.get('load_after')} "
-          f"on {m['cores']} cores")
+    out += ["", "## What bounds it", "",
+            f"Compute: the matmul peak (float32, 1024^3) is {peaks}; a float32 segment cannot be faster than K "
+            "forwards at that peak (the roofline floor of each target above). int8 weights are not bound by it: "
+            "their matmuls take 8-bit operands (up to twice the float32 multiply-adds per instruction on AVX2) "
+            "and their weights are a quarter of the bytes.", "",
+            "| size | parameters | GFLOP per batch-1 forward | weights float32 / int8 (MB) | weight bytes read per "
+            "K = 50 segment, float32 / int8 (GB) |", "|---|---:|---:|---:|---:|"]
+    for size, info in rep["models"].items():
+        n, gf = info["parameters"], int(info["forward_flops"]["1"]) / 1e9
+        out.append(f"| {size} | {n / 1e6:.2f} M | {gf:.3f} | {4 * n / 2 ** 20:.1f} / {n / 2 ** 20:.1f} | "
+                   f"{50 * 4 * n / 1e9:.2f} / {50 * n / 1e9:.2f} |")
+    llc = m.get("last_level_cache_mb")
+    out += ["", "Memory traffic: every forward reads all weights once. " + (
+        f"This CPU's last-level cache holds {llc:.0f} MB: weights that fit in it are read from the cache on every "
+        "forward, larger ones stream from memory on every forward." if llc else
+        "The last-level cache size could not be read here."), ""]
+    return "\n".join(out)
 
 
 if __name__ == "__main__":

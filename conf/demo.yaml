@@ -11,6 +11,8 @@ defaults:
 
 checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)
 ema: true
+runtime: torch               # what runs the denoiser: torch | onnx | onnx-int8 (ONNX Runtime, CPU; docs/models.md#runtimes);
+                             # auto_k measures the runtime it runs; a recording names it
 device: cpu
 threads: auto                # auto = 1 torch thread on the CPU (batch 1 is faster so; leaves a core to the page)
 seed: 0

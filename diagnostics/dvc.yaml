@@ -1,6 +1,8 @@
-# Diagnostics outside the default `dvc repro` (which reads ./dvc.yaml only): the fidelity study's
-# training-recipe rows, three more pretrainings of the pipeline's InContext (about 12 minutes on two
-# cores at the cpu profile) and the study again with their rows. Run them with
+# Diagnostics outside the default `dvc repro` (which reads ./dvc.yaml only), on top of its outputs: the
+# fidelity study's training-recipe rows (three more pretrainings of the pipeline's InContext and the study
+# again with their rows), the protocols on each runtime, the CBG weight and long-horizon studies and the
+# CFG-scale sweep: about 35 minutes on two cores at the cpu profile, kept out of the default DAG's budget
+# (reports/stage_times.md). Run them with
 #   dvc repro diagnostics/dvc.yaml
 # Stages run from the repository root (wdir: ..) with its params.yaml, like ./dvc.yaml's.
 vars:
@@ -108,3 +110,154 @@ stages:
     metrics:
       - reports/diagnostics/fidelity_recipes/fidelity.json: {cache: false}
 
+
+  runtimes:  # the realism and impulse protocols on torch and on ONNX Runtime int8, side by side (docs/models.md#runtimes)
+    wdir: ..
+    cmd: python pipelines/runtimes.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/adaln_15f
+      - reports/data/data_report.json
+      - pipelines/runtimes.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/context.py
+      - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/runtimes.py
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/evaluation.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/diagnostics/runtimes/runtimes.md: {cache: false}
+      - reports/diagnostics/runtimes/runtimes.csv: {cache: false}
+      - reports/diagnostics/runtimes/runtimes.tex: {cache: false}
+    metrics:
+      - reports/diagnostics/runtimes/runtimes.json: {cache: false}
+
+  cbg_weights:  # CBG control errors vs guidance weight and K (same goals and states as evaluate@cbg; primal.diagnostics.cbg_weights)
+    wdir: ..
+    cmd: python pipelines/cbg_weights.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/adaln_15f
+      - reports/data/data_report.json
+      - pipelines/cbg_weights.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/cbg_weights.py
+      - src/primal/diagnostics/context.py
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/evaluation.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/diagnostics/cbg_weights/cbg_weights.md: {cache: false}
+      - reports/diagnostics/cbg_weights/cbg_weights.csv: {cache: false}
+      - reports/diagnostics/cbg_weights/cbg_weights.tex: {cache: false}
+    metrics:
+      - reports/diagnostics/cbg_weights/cbg_weights.json: {cache: false}
+
+  cbg_long:  # CBG over 8 s with both guidance modes, errors at the end (primal.diagnostics.cbg_long)
+    wdir: ..
+    cmd: python pipelines/cbg_long.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - models/adaln_15f
+      - reports/data/data_report.json
+      - pipelines/cbg_long.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/cbg_long.py
+      - src/primal/diagnostics/context.py
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/evaluation.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/diagnostics/cbg_long/cbg_long.md: {cache: false}
+      - reports/diagnostics/cbg_long/cbg_long.csv: {cache: false}
+      - reports/diagnostics/cbg_long/cbg_long.tex: {cache: false}
+    metrics:
+      - reports/diagnostics/cbg_long/cbg_long.json: {cache: false}
+
+  gamma_sweep:  # R-precision and realism vs the CFG scale: a Hydra multirun of pipelines/evaluate_adapt.py under one MLflow parent (primal.diagnostics.gamma_sweep)
+    wdir: ..
+    cmd: python pipelines/gamma_sweep.py profile=${profile} device=${device}
+    params: [profile, device]
+    deps:
+      - models/adapt/controlnet_action
+      - models/classifier
+      - models/incontext_15f
+      - data/prepared
+      - data/prepared_actions
+      - reports/adapt/data/data_report.json
+      - pipelines/gamma_sweep.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/gamma_sweep.py
+      - src/primal/io_utils.py
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/diagnostics/gamma_sweep/gamma_sweep.md: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.csv: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.tex: {cache: false}
+      - reports/diagnostics/gamma_sweep/gamma_sweep.png: {cache: false}
+    metrics:
+      - reports/diagnostics/gamma_sweep/gamma_sweep.json: {cache: false}

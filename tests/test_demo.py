@@ -299,7 +299,8 @@ def test_stats_panel_says_when_behind():
     s = Stats()
     for _ in range(3):
         s.segment(0.2, 14, 7)
-    assert "keeping up" in stats_markdown(s, c, 5, 7, now=100.0) and "K=7" in stats_markdown(s, c, 5, 7, 100.0)
+    assert "keeping up" in stats_markdown(s, c, 5, 7, now=100.0) and "K=7, torch)" in stats_markdown(s, c, 5, 7, 100.0)
+    assert "(K=7, onnx-int8)" in stats_markdown(s, c, 5, 7, 100.0, runtime="onnx-int8")
     s.segment(1.0, 14, 7)
     s.segment(1.0, 14, 7)
     assert "behind real time" in stats_markdown(s, c, 0, 40, now=100.0)

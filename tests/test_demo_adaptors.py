@@ -118,3 +118,23 @@ def test_primal_demo_builds_with_an_adaptor_file(setup, tmp_path):
         assert session.meta["init_source"] == f"{clip} frames 0-{rollout.required_frames - 1}"
     finally:
         session.stop()
+
+
+def test_the_demo_adaptor_runs_on_the_demos_runtime(setup, tmp_path):
+    """`primal demo runtime=onnx adaptor=<adaptor.pt>`: the adaptor's graphs run with the base's."""
+    pytest.importorskip("onnxruntime")
+    from primal.models.onnx_runtime import OnnxAdaptor
+
+    _, files, tmp = setup
+    rollout = load_generator(str(tmp / "base.ckpt"), num_steps=2, runtime="onnx")
+    controls = TargetControls(rollout, {"checkpoint": str(files["target"]), "target": [2.0, 3.0]})
+    assert isinstance(controls.adaptor, OnnxAdaptor)
+    model = controls.conditioner(rollout.model, frame(), 0)
+    assert isinstance(model, GuidedAdaptor) and model.adaptor is controls.adaptor
+    n = rollout.required_frames
+    transl = torch.zeros(1, n, 3)
+    transl[..., 1] = 0.9
+    rot = torch.eye(3).expand(1, n, 22, 3, 3).clone()
+    (seg,) = rollout.segments(transl, rot, torch.zeros(1, 16), rollout.frames_per_segment,
+                              generator=torch.Generator().manual_seed(0), conditioner=controls.conditioner)
+    assert torch.isfinite(seg.joints).all()

@@ -68,9 +68,10 @@ def test_entry_points_compose_and_call_one_library_function(name):
 
 def test_the_diagnostics_config_group():
     cfg = diagnostics_config()
-    assert set(cfg.diagnostics) == {"cbg_weights", "cbg_long", "fidelity", "real_seeds", "corpus_coverage"}
+    names = {"cbg_weights", "cbg_long", "fidelity", "real_seeds", "corpus_coverage", "runtimes"}
+    assert set(cfg.diagnostics) == names
     assert not {"cbg_weights", "cbg_long", "fidelity"} & set(cfg.eval)
-    for name in ("cbg_weights", "cbg_long", "fidelity", "real_seeds", "corpus_coverage"):
+    for name in names:
         assert cfg.diagnostics[name].out_dir == f"reports/diagnostics/{name}"
     assert cfg.eval.action.sweep_dir == "reports/diagnostics/gamma_sweep"
     r = cfg.diagnostics.real_seeds

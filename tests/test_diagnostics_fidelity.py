@@ -104,8 +104,8 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     touch(ws / "models" / "incontext_15f_release" / "model.ckpt")
     used = []
     monkeypatch.setattr(fidelity, "generator",
-                        lambda spec, device: used.append((spec["setting"], device)) or FakeRollout(0.8))
-    fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40", RECIPES), ws)
+                        lambda spec, device, runtime: used.append((spec["setting"], device, runtime)) or FakeRollout(0.8))
+    fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40", "eval.runtime=onnx", RECIPES), ws)
     out = ws / "reports" / "diagnostics" / "fidelity"
     assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions")
                                               for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png"}
@@ -113,7 +113,9 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     assert "real_seeds" not in report and report["profile"] == "smoke" and report["states"] == 2
     missing = {r["setting"]: r["missing"] for r in report["rows"] if "missing" in r}
     assert missing == {n: f"models/{n}/model.ckpt not found" for n in ("incontext_15f_fk_unscaled", "incontext_15f_cosine")}
-    assert len(used) == len(report["rows"]) - 2 and {d for _, d in used} == {"cpu"}  # eval.device
+    assert len(used) == len(report["rows"]) - 2 and {d for _, d, _ in used} == {"cpu"}  # eval.device
+    assert {r for _, _, r in used} == {"onnx"} and report["runtime"] == "onnx"  # eval.runtime, recorded
+    assert "Profile: smoke; runtime: onnx;" in (out / "fidelity.md").read_text()
     assert "restarts" in report["rows"][0]
     assert report["rows"][0]["checkpoint"] == "models/incontext_15f/model.ckpt"
     text = (out / "fidelity.md").read_text()

@@ -32,7 +32,7 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     ckpt.parent.mkdir(parents=True)
     ckpt.write_bytes(b"a checkpoint the faked generator never reads")
     gens = []
-    monkeypatch.setattr(real_seeds, "generator", lambda spec, device: gens.append(FakeRollout(1.0)) or gens[-1])
+    monkeypatch.setattr(real_seeds, "generator", lambda spec, device, runtime: gens.append(FakeRollout(1.0)) or gens[-1])
     cfg = diagnostics_config(f"diagnostics.real_seeds.clips_dir={tmp_path / 'clips'}",
                              "diagnostics.real_seeds.clips=[walk.npz,missing.bvh]", "diagnostics.real_seeds.num_frames=240")
     real_seeds.run(cfg, ws)

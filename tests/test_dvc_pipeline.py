@@ -38,7 +38,7 @@ def repo(tmp_path_factory) -> Path:
         if (ROOT / f).is_file():
             (dst / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / f, dst / f)
-    for stale in ("dvc.lock",):
+    for stale in ("dvc.lock", "diagnostics/dvc.lock"):
         (dst / stale).unlink(missing_ok=True)
     params = yaml.safe_load((dst / "params.yaml").read_text())
     params["profile"] = "smoke"
@@ -71,12 +71,6 @@ def test_dvc_repro_smoke_then_noop(repo):
     runs = mlflow_runs(repo / "mlflow.db")  # every stage is a finished MLflow run
     for stage in ("synthesize", "prepare", "pretrain/incontext_15f", "evaluate/realism", "generate", "tables"):
         assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)
-    study = json.loads((repo / "reports/diagnostics/cbg_weights/cbg_weights.json").read_text())
-    assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
-                                                                 for w in (0.0, 50.0)}
-    long = json.loads((repo / "reports/diagnostics/cbg_long/cbg_long.json").read_text())
-    assert set(long) == {"gradient", "projection"}
-    assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
     fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
     assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler",
                                                  "post-processing", "seed velocity", "exposure"}  # recipes: diagnostics/
@@ -108,16 +102,32 @@ def test_dvc_repro_smoke_then_noop(repo):
 
 def check_recipes(repo: Path) -> None:
     """The diagnostics outside the default repro: three recipe pretrainings and their fidelity rows,
-    on top of the main DAG's outputs (nothing of it re-runs)."""
+    the protocols on each runtime, the CBG studies and the CFG sweep, on top of the main DAG's
+    outputs (nothing of it re-runs)."""
     out = sh(["dvc", "repro", "diagnostics/dvc.yaml"], repo, timeout=1800)
     ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
     assert ran == {f"diagnostics/dvc.yaml:{s}" for s in ("pretrain@incontext_15f_release",
-                   "pretrain@incontext_15f_fk_unscaled", "pretrain@incontext_15f_cosine", "fidelity_recipes")}, ran
+                   "pretrain@incontext_15f_fk_unscaled", "pretrain@incontext_15f_cosine", "fidelity_recipes",
+                   "runtimes", "cbg_weights", "cbg_long", "gamma_sweep")}, ran
+    study = json.loads((repo / "reports/diagnostics/cbg_weights/cbg_weights.json").read_text())
+    assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
+                                                                 for w in (0.0, 50.0)}
+    long = json.loads((repo / "reports/diagnostics/cbg_long/cbg_long.json").read_text())
+    assert set(long) == {"gradient", "projection"}
+    assert all(set(m["models"]) == {"incontext_15f", "adaln_15f"} for m in long.values())
+    sweep = json.loads((repo / "reports/diagnostics/gamma_sweep/gamma_sweep.json").read_text())
+    assert [(r["gamma"], r["method"]) for r in sweep["rows"]] == [(0.0, "controlnet"), (1.0, "controlnet")]
+    runs = mlflow_runs(repo / "mlflow.db")
+    for stage in ("sweep/evaluate_adapt", "gamma_sweep/gamma_0", "gamma_sweep/gamma_1", "gamma_sweep/report"):
+        assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)
     fid = json.loads((repo / "reports/diagnostics/fidelity_recipes/fidelity.json").read_text())
     recipes = [r for r in fid["rows"] if r["group"] == "training recipe"]
     assert [r["setting"] for r in recipes] == ["incontext_15f_release", "incontext_15f_fk_unscaled",
                                                "incontext_15f_cosine"]
     assert all("restarts" in r and r["num_sequences"] > 0 for r in recipes)
+    rt = json.loads((repo / "reports/diagnostics/runtimes/runtimes.json").read_text())
+    assert {(r["model"], r["protocol"], r["runtime"]) for r in rt["rows"]} == {
+        (m, p, r) for m in ("incontext_15f", "adaln_15f") for p in ("realism", "impulses") for r in ("torch", "onnx-int8")}
 
 
 def check_adaptation(repo: Path, runs: dict[str, str]) -> None:
@@ -138,12 +148,9 @@ def check_adaptation(repo: Path, runs: dict[str, str]) -> None:
         m = json.loads((repo / f"reports/eval/{protocol}/metrics.json").read_text())
         assert m["order"] == ["controlnet", "omnicontrolnet", "finetune", "base"], m["order"]
         assert all(m["models"][k][key] is not None for k in m["order"])
-    sweep = json.loads((repo / "reports/diagnostics/gamma_sweep/gamma_sweep.json").read_text())
-    assert [(r["gamma"], r["method"]) for r in sweep["rows"]] == [(0.0, "controlnet"), (1.0, "controlnet")]
     for table in ("table3_action", "target_reaching"):
         text = (repo / f"reports/tables/{table}.md").read_text()
         assert "ControlNet (ours)" in text and "Base model (no adaptor)" in text and "Profile: smoke" in text
     for stage in ("prepare_actions", "classifier", "adapt/controlnet_action", "adapt/finetune_target",
-                  "evaluate/action", "evaluate/target", "sweep/evaluate_adapt", "gamma_sweep/gamma_0",
-                  "gamma_sweep/gamma_1", "gamma_sweep/report"):
+                  "evaluate/action", "evaluate/target"):
         assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)

@@ -71,3 +71,16 @@ def test_adaptor_errors_are_one_line(files, tmp_path, capsys):
     assert cli.main(["generate", *args[1:], f"checkpoint={other}", f"adaptor={files['action']}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "sha256" in err[0] and not list(tmp_path.glob("x*"))
+
+
+def test_an_adapted_model_on_the_onnx_runtime_follows_torch(files):
+    """`primal generate adaptor=... runtime=onnx`: the base and its adaptor as graphs, cached beside the
+    adaptor, under classifier-free guidance, within 1 mm of the torch rollout."""
+    pytest.importorskip("onnxruntime")
+    args = (f"adaptor={files['target']}", "target=[2.0, 3.0]", "cfg_scale=1.5")
+    ref = generate(files, "target_torch", *args)
+    got = generate(files, "target_onnx", *args, "runtime=onnx")
+    assert float((got.joints - ref.joints).norm(dim=-1).max()) < 1e-3
+    graphs = sorted(p.name.split(".")[0] for p in (files["tmp"] / ".onnx" / "target").glob("*.onnx"))
+    assert graphs == ["base", "controlled"]
+    assert json.loads(got.report.read_text())["config"]["runtime"] == "onnx"

@@ -118,3 +118,91 @@ def test_an_unknown_runtime_is_refused(tmp_path):
         on_runtime(network("incontext"), "tensorrt", tmp_path)
     with pytest.raises(ValueError, match="runtime must be one of"):
         load_generator(str(tmp_path / "x.ckpt"), runtime="onnx8")
+
+
+def test_eval_runtime_runs_every_model_of_the_protocols_and_diagnostics_on_it(tmp_path):
+    """``eval.runtime`` reaches every model the protocols, studies and diagnostics load."""
+    from fakes import diagnostics_config, diagnostics_workspace
+    from primal.diagnostics.context import make_context
+    from primal.models.onnx_runtime import OnnxModule
+
+    ws = diagnostics_workspace(tmp_path, models=("incontext_15f",))
+    ctx = make_context(diagnostics_config("eval.runtime=onnx-int8"), ws, models=["incontext_15f"], num_steps=2)
+    gen = ctx.models[0].generator
+    assert ctx.runtime == gen.runtime == "onnx-int8" and isinstance(gen.model, OnnxModule)
+    assert gen.model.path.parent.parent == ws / "models" / "incontext_15f" / ".onnx"  # cached beside the checkpoint
+    assert ctx.setting == "smoke; runtime: onnx-int8"
+    assert make_context(diagnostics_config(), ws, models=["incontext_15f"], num_steps=2).models[0].generator.runtime == "torch"
+
+
+def adaptor(method: str, control: str, base_kind: str = "incontext"):
+    """An adaptor over a small base whose control branch changes the output (no zero init left)."""
+    from primal.models.adapt.factory import build_adaptor
+
+    net = build_adaptor(network(base_kind), method, control, num_actions=5).eval()
+    torch.manual_seed(3)
+    for name, p in net.named_parameters():
+        if name.startswith(("zero.", "control.")):
+            p.data.normal_(0, 0.3)
+    return net
+
+
+@pytest.mark.parametrize("method,control,base_kind", [
+    ("controlnet", "action", "incontext"), ("controlnet", "target", "incontext"), ("omnicontrolnet", "action", "incontext"),
+    ("finetune", "target", "incontext"), ("controlnet", "target", "adaln")])
+def test_an_adaptor_on_the_runtime_equals_the_module(method, control, base_kind, tmp_path):
+    """The base with its adaptor and control inputs: without control, controlled per row (w 0 or 1), and
+    under classifier-free guidance, at batch 1 and 64."""
+    from primal.models.adapt.guided import GuidedAdaptor
+
+    net = adaptor(method, control, base_kind)
+    run = on_runtime(net, "onnx", tmp_path)
+    g = torch.Generator().manual_seed(4)
+    for b in (1, 64):
+        x, tt, c = inputs(net.base, b, 7, g)
+        y = torch.randint(0, 5, (b,), generator=g) if control == "action" else 3 * torch.randn(b, 2, generator=g)
+        w = (torch.arange(b) % 2).float() if b > 1 else torch.ones(1)
+        with torch.no_grad():
+            controlled, plain = net(x, tt, c, y, w), net(x, tt, c)
+            assert max_relative_error(run(x, tt, c, y, w), controlled) < 1e-4, (method, control, b)
+            assert max_relative_error(run(x, tt, c), plain) < 1e-4 and max_relative_error(controlled, plain) > 1e-3
+            guided, guided_run = GuidedAdaptor(net, y, 2.0), GuidedAdaptor(run, y, 2.0)
+            assert max_relative_error(guided_run(x, tt, c), guided(x, tt, c)) < 1e-4
+    assert {p.name.split(".")[0] for p in tmp_path.glob("*.onnx")} == {"base", "controlled"}
+    if control == "action":
+        with pytest.raises(ValueError, match=r"action labels must be in \[0, 5\)"):
+            run(x, tt, c, torch.full((b,), 9), w)
+
+
+def test_the_adaptation_protocols_run_on_the_runtime(tmp_path):
+    """eval.runtime reaches the base and every adaptor of the adaptation protocols."""
+    from adapt_fakes import write_base_checkpoint
+    from primal.eval.protocols import load_adapted_models
+    from primal.models.adapt.checkpoint import load_base, save_adaptor
+    from primal.models.adapt.factory import build_adaptor
+    from primal.models.onnx_runtime import OnnxAdaptor
+
+    base = write_base_checkpoint(tmp_path / "base.ckpt")
+    path = tmp_path / "adapt" / "controlnet_target" / "adaptor.pt"
+    path.parent.mkdir(parents=True)
+    save_adaptor(path, build_adaptor(load_base(base)[0], "controlnet", "target"), base)
+    models, _, _ = load_adapted_models(["controlnet"], "target", tmp_path / "adapt", base, num_steps=2,
+                                       runtime="onnx")
+    assert [m.generator.runtime for m in models] == ["onnx", "onnx"]  # the adaptor's row and the base row
+    bound = models[0].control(torch.zeros(1, 2))  # the per-sequence conditioner of the adaptor
+    assert isinstance(bound.adaptor, OnnxAdaptor)
+    assert bound.adaptor.base_graph.path.parent == path.parent / ".onnx" / "adaptor"  # cached beside the adaptor
+
+
+def test_the_demo_runs_on_the_runtime_it_is_given_and_records_it(tmp_path):
+    from fakes import diagnostics_workspace
+    from primal.demo.cli import build, compose
+
+    ws = diagnostics_workspace(tmp_path, models=("incontext_15f",))
+    cfg = compose([f"checkpoint={ws}/models/incontext_15f/model.ckpt", "runtime=onnx", f"init.split={ws}/store/test",
+                   "num_steps=2", "port=18730"])
+    session = build(cfg)
+    try:
+        assert session.producer.rollout.runtime == "onnx" and session.meta["runtime"] == "onnx"
+    finally:
+        session.server.stop()

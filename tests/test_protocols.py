@@ -269,6 +269,7 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
             assert (d / f).stat().st_size > 0, f
         m = json.loads((d / "metrics.json").read_text())
         assert m["protocol"] == protocol and m["profile"] == "smoke" and m["data"].startswith("embedded")
+        assert m["runtime"] == "torch"  # eval.runtime, recorded
         assert m["order"] == ["incontext_15f", "adaln_15f"] and set(m["models"]) == set(m["order"])
         assert set(m["skipped"]) == {"dip"}
         assert m["metric_config"] == MetricConfig().to_dict()
@@ -308,7 +309,7 @@ def test_smoke_protocols_write_metric_files_and_tables(tmp_path):
     for name in ("table1_realism", "table2_impulses", "cbg_control"):
         for ext in ("md", "csv", "tex"):
             text = (tmp_path / "tables" / f"{name}.{ext}").read_text()
-            assert "smoke" in text and "NOT a reproduction" in text, (name, ext)
+            assert "smoke" in text and "NOT a reproduction" in text and "runtime: torch" in text, (name, ext)
         assert (tmp_path / "tables" / "figures" / f"{name}_bars.png").stat().st_size > 0
 
 
@@ -338,3 +339,5 @@ def test_merge_metrics_unites_models_and_rejects_parts_of_different_runs():
     assert m["unguided"] == {"b": {"asr": 2}} and m["diverged"] == {} and m["ground_truth"] == gt
     with pytest.raises(ValueError, match="differs from part 0 in settings"):
         merge_metrics([a, {**c, "settings": {"seed": 1}}], ["b", "c"])
+    with pytest.raises(ValueError, match="differs from part 0 in runtime"):  # parts on another runtime
+        merge_metrics([{**a, "runtime": "torch"}, {**c, "runtime": "onnx-int8"}], ["b", "c"])

@@ -77,7 +77,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     assert rep["stages"][0]["start_utc"] == "2023-11-14T22:13:20Z"
     assert rep["stages"][-1]["start_utc"] == "2023-11-14T22:15:00Z"
     assert rep["total"] == {"first_start_utc": "2023-11-14T22:13:20Z", "last_end_utc": "2023-11-14T22:15:30Z",
-                            "span_s": 130.0, "sum_s": 129.0, "num_stages": 7}
+                            "span_s": 130.0, "sum_s": 129.0, "num_stages": 7, "largest_gap_s": 1.0}
     assert rep["not_tracked"] == ["generate@goal", "study_score", "tables"]  # this stage itself left out
     assert rep["outside_dag"] == ["real_seeds"]
     assert rep["profile"] == "cpu" and rep["cpu_count"] >= 1 and rep["torch_threads"] >= 1
@@ -87,6 +87,21 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     assert "| pretrain@dip | pretrain/dip | 2023-11-14T22:13:50Z | 60.0 | FINISHED |" in md
     assert "130.0 s (2.2 min)" in md and "129.0 s (2.1 min)" in md
     assert "Not tracked" in md and "`study_score`" in md and "`real_seeds`" in md
+    assert "more than one `dvc repro`" not in md
+
+
+def test_runs_of_separate_repros_are_said_to_be():
+    """A stage re-run a day later: the span is not one repro's time, and the report says so."""
+    ms = lambda s: T0 + int(s * 1000)  # noqa: E731
+    rows = [{"_start": ms(0), "_end": ms(10)}, {"_start": ms(5), "_end": ms(40)}, {"_start": ms(41), "_end": ms(50)}]
+    assert stage_times.largest_gap(rows) == 1000  # overlaps count as no gap
+    rows.append({"_start": ms(86_450), "_end": ms(86_460)})
+    assert stage_times.largest_gap(rows) == 86_400_000
+    rep = {"profile": "cpu", "note": None, "cpu_count": 2, "torch_threads": 2, "tracking_uri": "u", "experiment": "e",
+           "stages": [], "not_tracked": [], "outside_dag": [], "dvc_stages_known": True,
+           "total": {"first_start_utc": "a", "last_end_utc": "b", "span_s": 86460.0, "sum_s": 70.0, "num_stages": 4,
+                     "largest_gap_s": 86400.0}}
+    assert "more than one `dvc repro` (up to 86400.0 s (1440.0 min)" in stage_times.markdown(rep)
 
 
 def test_a_gamma_sweep_without_its_parent_run_starts_at_its_first_job():

@@ -36,6 +36,12 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
   still_seeds: 192           # restarts: one segment from this many still moments of the test data (pipeline and recipe rows)
   out_dir: reports/diagnostics/fidelity
 
+runtimes:                    # diagnostics/dvc.yaml stage runtimes: the protocols on each runtime (pipelines/runtimes.py)
+  models: [incontext_15f, adaln_15f]
+  protocols: [realism, impulses]
+  runtimes: [torch, onnx-int8]   # the first is the reference the others are compared with
+  out_dir: reports/diagnostics/runtimes
+
 real_seeds:                  # pipelines/real_seeds.py (NOT a DVC stage: the clips lie outside the repository): the
                              # fidelity rows that seed from real data (pipeline, recipes, temperatures) continue real clips
   clips_dir: ../shared/data/mocap   # real clips to seed from (relative to the repository root); absent: nothing is written

@@ -18,6 +18,8 @@ num_steps: ${sampler.num_steps}   # denoising steps per segment for our models (
 model_num_steps: {dip: null, dart: null}  # per-model override; null = the model's own full schedule
 spacing: ${sampler.spacing}
 ema: true                    # evaluate the EMA weights
+runtime: torch               # what runs every denoiser of the protocols, studies and diagnostics: torch | onnx |
+                             # onnx-int8 (ONNX Runtime, CPU; docs/models.md#runtimes); recorded in every report
 rollout_overrides: {}        # RolloutConfig fields, e.g. {snap: false}; {} = all post-processing on
 betas_std: 1.0               # betas ~ N(0, betas_std^2 I), one draw per initial state, shared by models
 num_betas: ${body.num_betas}

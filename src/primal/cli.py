@@ -161,14 +161,12 @@ def adaptor_control(cfg: Mapping, checkpoint: Path, device: str, frames_per_segm
             if cfg.get(key) is not None:
                 raise CLIError(f"{key}= needs adaptor=<adaptor.pt> (an adaptor trained by pipelines/adapt.py)")
         return None
-    if (cfg.get("runtime") or "torch") != "torch":
-        raise CLIError(f"adaptor= runs on runtime=torch only (the base with its adaptor is not exported yet), "
-                       f"got runtime={cfg['runtime']}")
     from primal.models.adapt.checkpoint import load_adaptor
     from primal.models.adapt.conditioners import adaptor_conditioner
 
     try:
-        adaptor, payload = load_adaptor(cfg["adaptor"], base_checkpoint=checkpoint, map_location=device)
+        adaptor, payload = load_adaptor(cfg["adaptor"], base_checkpoint=checkpoint, map_location=device,
+                                        runtime=str(cfg.get("runtime") or "torch"))
         return adaptor_conditioner(adaptor, payload, cfg.get("action"), cfg.get("target"), cfg.get("cfg_scale"),
                                    frames_per_segment)
     except ValueError as e:  # AdaptorCheckpointError included

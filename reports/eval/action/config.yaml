@@ -118,6 +118,7 @@ eval:
     dart: null
   spacing: trailing
   ema: true
+  runtime: torch
   rollout_overrides: {}
   betas_std: 1.0
   num_betas: 16
@@ -290,6 +291,17 @@ diagnostics:
     num_betas: 16
     still_seeds: 192
     out_dir: reports/diagnostics/fidelity
+  runtimes:
+    models:
+    - incontext_15f
+    - adaln_15f
+    protocols:
+    - realism
+    - impulses
+    runtimes:
+    - torch
+    - onnx-int8
+    out_dir: reports/diagnostics/runtimes
   real_seeds:
     clips_dir: ../shared/data/mocap
     clips:

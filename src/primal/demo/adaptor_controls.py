@@ -39,7 +39,7 @@ class AdaptorControls:
             raise ValueError("the adaptor controls need adaptor_cfg.checkpoint (or adaptor=<adaptor.pt>)")
         device = next(rollout.model.parameters()).device
         self.adaptor, payload = load_adaptor(path, base_checkpoint=getattr(rollout, "checkpoint", None),
-                                             map_location=str(device))
+                                             map_location=str(device), runtime=rollout.runtime)
         if payload["control"] != self.control:
             raise ValueError(f"{path}: a {payload['control']} adaptor, not a {self.control} one")
         self.labels = list(payload["labels"])

@@ -35,12 +35,13 @@ def mannequin_pose(frame: Frame, rest: dict) -> dict:
             "global_translation": frame.transl}
 
 
-def stats_markdown(stats: Stats, controls: Controls, buffered: int, ahead: int, now: float) -> str:
-    """The stats panel: segment compute time, real-time factor, control latency, warnings."""
+def stats_markdown(stats: Stats, controls: Controls, buffered: int, ahead: int, now: float,
+                   runtime: str = "torch") -> str:
+    """The stats panel: segment compute time (K, runtime), real-time factor, control latency, warnings."""
     c = list(stats.compute)[-5:]
     lat = sorted(controls.latencies()[-50:])
     k = stats.k[-1] if stats.k else controls.settings.num_steps
-    lines = [f"**segment** {1e3 * statistics.median(c):.0f} ms (K={k})" if c else "**segment** -",
+    lines = [f"**segment** {1e3 * statistics.median(c):.0f} ms (K={k}, {runtime})" if c else "**segment** -",
              f"**real time** x{stats.real_time_factor():.2f}" if c else "**real time** -",
              (f"**control latency** p50 {statistics.median(lat):.2f} s, "
               f"p95 {lat[min(len(lat) - 1, int(0.95 * len(lat)))]:.2f} s") if lat else "**control latency** -",
@@ -191,7 +192,8 @@ class DemoPage:
     def _status_loop(self) -> None:
         while not self._stop.wait(0.5):
             self.panel.content = stats_markdown(self.player.stats, self.controls, len(self.producer.buffer),
-                                                self.producer.ahead_frames(), time.perf_counter())
+                                                self.producer.ahead_frames(), time.perf_counter(),
+                                                self.producer.rollout.runtime)
 
     def close(self) -> None:
         self._stop.set()

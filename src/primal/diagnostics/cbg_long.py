@@ -66,7 +66,7 @@ def run(cfg: DictConfig, root: Path) -> None:
         cols = (["Model", "Guidance"] + [f"Vel. err. @{s} m/s ↓" for s in speeds]
                 + [f"Facing err. @{x}° (deg) ↓" for x in directions] + ["ASR ↓", "ANCR ↑", "ARD ×1e-3 ↓ (ours)", "N"])
         fmts = ["", ""] + [".2f"] * len(speeds) + [".1f"] * len(directions) + [".3f", ".3f", ".1f", "d"]
-        caption = (f"Profile: {ctx.profile}; data: {ctx.data}; checkpoints: "
+        caption = (f"Profile: {ctx.setting}; data: {ctx.data}; checkpoints: "
                    + ", ".join(f"{label(m.name)}: {ctx.relative(m.checkpoint)}" for m in models)
                    + f" (EMA: {bool(e.ema)}, K={e.num_steps}); {len(ctx.states)} initial states x directions "
                    f"{list(base.directions_deg)} deg (relative to each state's initial facing; 90 = its left) x "

@@ -70,7 +70,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                     run_.log_metrics({f"{m.name}.K{k}.w{w:g}.velocity_error": row["velocity_error"],
                                       f"{m.name}.K{k}.w{w:g}.facing_error_deg": row["facing_error_deg"]})
         speeds = [f"{s:g}" for s in base.speeds]
-        caption = (f"Profile: {ctx.profile}; data: {ctx.data}; checkpoints: "
+        caption = (f"Profile: {ctx.setting}; data: {ctx.data}; checkpoints: "
                    + ", ".join(f"{label(n)}: {p}" for n, p in ckpts.items())
                    + f" (EMA: {bool(e.ema)}); {len(ctx.states)} initial states x directions {list(base.directions_deg)} deg "
                    f"x speeds {list(base.speeds)} m/s, {base.num_frames} frames, errors from frame "
@@ -79,7 +79,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                    f"posterior mean scaled by sigma_t (docs/control.md), velocities in m/frame.")
         table = weights_table(rows, speeds, caption, ctx.notes)
         out_dir = ctx.root / d.out_dir
-        report = finite_or_none({"profile": ctx.profile, "data": ctx.data, "checkpoints": ckpts,
+        report = finite_or_none({"profile": ctx.profile, "runtime": ctx.runtime, "data": ctx.data, "checkpoints": ckpts,
                                  "settings": base.to_dict(), "facing_ratio": float(d.facing_ratio), "rows": rows})
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()

@@ -57,16 +57,26 @@ class Context:
             self._stores[split] = MotionStore(self.root / self.cfg.eval.store_dir / split)
         return self._stores[split]
 
+    @property
+    def runtime(self) -> str:
+        """What runs the denoisers (``eval.runtime``: torch | onnx | onnx-int8)."""
+        return str(self.cfg.eval.runtime)
+
+    @property
+    def setting(self) -> str:
+        """The profile and the runtime, as a caption's ``Profile: ...`` part names them."""
+        return f"{self.profile}; runtime: {self.runtime}"
+
     def relative(self, path: str | Path) -> str:
         """``path`` relative to the repository root when inside it (reports name files portably)."""
         return relative(path, self.root)
 
     def load_models(self, names: Sequence[str], num_steps) -> list[EvalModel]:
-        """The generators of ``names`` (``eval.model_dir``, ``eval.spacing``, ``eval.ema``) at K = ``num_steps``;
+        """The generators of ``names`` (``eval.model_dir``, ``eval.spacing``, ``eval.ema``, ``eval.runtime``) at K = ``num_steps``;
         a missing checkpoint is an error."""
         e = self.cfg.eval
         models, _ = load_models(list(names), self.root / e.model_dir, self.device, num_steps,
-                                spacing=e.spacing, ema=e.ema, skip_missing=False)
+                                spacing=e.spacing, ema=e.ema, skip_missing=False, runtime=self.runtime)
         return models
 
 

@@ -43,11 +43,8 @@ from primal.diagnostics.rows import generator, public, seeds_real, settings
 from primal.eval.protocols import finite_or_none, traces
 from primal.io_utils import atomic_path
 from primal.report.figures import plot_traces
+from primal.report.tables import fmt
 from primal.stages.common import tracked
-
-
-def fmt(v, spec: str) -> str:
-    return "—" if v is None else format(v, spec)
 
 
 def run(cfg: DictConfig, root: Path) -> None:
@@ -71,7 +68,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                 rows.append({**public(spec, ctx.root), "missing": f"{ctx.relative(spec['checkpoint'])} not found"})
                 print(f"{spec['setting']}: {rows[-1]['missing']}", flush=True)
                 continue
-            gen = generator(spec, ctx.device)
+            gen = generator(spec, ctx.device, ctx.runtime)
             joints, breaks, spread, per = rollout(gen, spec, states, betas, frames, seed, int(e.batch_size), ctx.device)
             s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
             ok = meets_targets(s, ref)
@@ -86,14 +83,14 @@ def run(cfg: DictConfig, root: Path) -> None:
                   f"(x{fmt(s['speed_ratio'], '.2f')}), jitter feet x{fmt(s['jitter_ratio_feet'], '.2f')}, "
                   f"ASR {fmt(s['asr'], '.3f')}", flush=True)
         data = ctx.data
-        report = finite_or_none({"profile": ctx.profile, "data": data, "reference": ref, "rows": rows,
+        report = finite_or_none({"profile": ctx.profile, "runtime": ctx.runtime, "data": data, "reference": ref, "rows": rows,
                                  "skating": skating, "transitions_data": data_transitions,
                                  "still_seeds": still["summary"], "states": len(states), "num_frames": frames,
                                  "seed": seed})
-        tables = [fidelity_table(rows, ref, ctx.profile, data, len(states), frames, seed),
-                  transitions_table(rows, data_transitions, still["summary"], ctx.profile, data)]
+        tables = [fidelity_table(rows, ref, ctx.setting, data, len(states), frames, seed),
+                  transitions_table(rows, data_transitions, still["summary"], ctx.setting, data)]
         if "model" in skating:
-            tables.append(skating_table(skating, f.model, ctx.profile, data, len(states)))
+            tables.append(skating_table(skating, f.model, ctx.setting, data, len(states)))
         out_dir = ctx.root / f.out_dir
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()

@@ -197,14 +197,14 @@ def run(cfg: DictConfig, root: Path) -> None:
             if not Path(spec["checkpoint"]).is_file():
                 print(f"{spec['setting']}: {ctx.relative(spec['checkpoint'])} not found", flush=True)
                 continue
-            gen = generator(spec, ctx.device)
+            gen = generator(spec, ctx.device, ctx.runtime)
             used.append(spec)
             seeds += real_seed_rows(r, clips, body, gen, spec["setting"], ctx.metric_cfg, ctx.seed, training_max,
                                     ctx.device)
             print(f"{spec['setting']}: {len(r.clips)} clips", flush=True)
-        table = seeds_table(seeds, ctx.profile, f, r, training_max)
+        table = seeds_table(seeds, ctx.setting, f, r, training_max)
         targets = sweep_targets(seeds)
-        report = finite_or_none({"profile": ctx.profile, "data": ctx.data, "clips_dir": str(r.clips_dir),
+        report = finite_or_none({"profile": ctx.profile, "runtime": ctx.runtime, "data": ctx.data, "clips_dir": str(r.clips_dir),
                                  "settings": [public(s, ctx.root) for s in used], "rows": seeds, "seed": ctx.seed,
                                  "targets": targets,
                                  "seed_frame": int(r.seed_frame), "seed_sweep": int(r.seed_sweep),
@@ -214,7 +214,7 @@ def run(cfg: DictConfig, root: Path) -> None:
         with atomic_path(out_dir) as tmp:
             tmp.mkdir()
             table.write(tmp)
-            targets_table(targets, ctx.profile, r).write(tmp)
+            targets_table(targets, ctx.setting, r).write(tmp)
             (tmp / "real_seeds.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
             (tmp / "manifest.json").write_text(json.dumps(manifest(ctx, r, clips, [Path(s["checkpoint"]) for s in used]),
                                                           indent=2, sort_keys=True) + "\n")

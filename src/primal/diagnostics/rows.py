@@ -61,10 +61,11 @@ def seeds_real(spec: dict) -> bool:
     return spec["group"] in ("pipeline", "training recipe") or bool(spec["sampler"])
 
 
-def generator(spec: dict, device: str):
-    """The rollout of one row on ``device``: its checkpoint, K, spacing, weights, temperature and overrides."""
+def generator(spec: dict, device: str, runtime: str = "torch"):
+    """The rollout of one row on ``device`` and ``runtime``: its checkpoint, K, spacing, weights, temperature
+    and overrides."""
     return load_generator(str(spec["checkpoint"]), device, num_steps=spec["num_steps"], ema=spec["ema"],
-                          spacing=spec["spacing"], **spec["sampler"], **spec["overrides"])
+                          spacing=spec["spacing"], runtime=runtime, **spec["sampler"], **spec["overrides"])
 
 
 def public(spec: dict, root: Path) -> dict:

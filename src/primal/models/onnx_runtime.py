@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -91,6 +92,40 @@ class OnnxDART:
         return getattr(self.__dict__["model"], name)
 
 
+class _Controlled(nn.Module):
+    """An adaptor's controlled forward, given the control embedding e (B, d), as a module to export."""
+
+    def __init__(self, adaptor: nn.Module):
+        super().__init__()
+        self.adaptor = adaptor
+
+    def forward(self, x_t, t, condition, e, w):
+        return self.adaptor.controlled(x_t, t, condition, e, w)
+
+
+class OnnxAdaptor:
+    """An adaptor whose two forwards run as graphs: without control (y = None, or w = 0 for every
+    row: its base) and controlled (``y`` per row at strength ``w``), called exactly like
+    :class:`primal.models.adapt.base.Adaptor`; any other attribute is the adaptor's. The control
+    embedding e_y (one small layer, with the label checks) stays the module's."""
+
+    def __init__(self, adaptor: nn.Module, base: OnnxModule, controlled: OnnxModule):
+        self.__dict__.update(adaptor=adaptor, base_graph=base, controlled_graph=controlled)
+
+    def __call__(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor, y=None, w=1.0) -> torch.Tensor:
+        b = x_t.shape[0]
+        w = torch.as_tensor(w, dtype=x_t.dtype, device=x_t.device).expand(b)
+        t = t.expand(b) if t.dim() == 0 else t
+        if y is None or not bool(w.any()):
+            return self.base_graph(x_t, t, seed)
+        with torch.no_grad():
+            e = self.adaptor.control(y)
+        return self.controlled_graph(x_t, t, seed, e, w.contiguous())
+
+    def __getattr__(self, name: str):
+        return getattr(self.__dict__["adaptor"], name)
+
+
 def weights_sha256(module: nn.Module) -> str:
     """sha256 of a module's state (names, dtypes, shapes and values, in order)."""
     h = hashlib.sha256()
@@ -137,7 +172,8 @@ def _usable(path: Path, key: str, names: Sequence[str], threads: int):
 
 def _export(module: nn.Module, example: Sequence[torch.Tensor], names: Sequence[str], out: Path) -> None:
     """Trace the module path: neither the fast path of fast_encoder.py (it branches on the batch in
-    Python) nor PyTorch's fused encoder kernel (no ONNX form)."""
+    Python) nor PyTorch's fused encoder kernel (no ONNX form). The tracer's warnings are silenced:
+    they flag the modules' shape checks, constants of the graph by design (only the batch varies)."""
     axes = {n: {0: "batch"} for n in (*names, "out")}
     fast = [(m, m.fast_inference) for m in module.modules() if hasattr(m, "fast_inference")]
     mha = torch.backends.mha.get_fastpath_enabled()
@@ -145,7 +181,8 @@ def _export(module: nn.Module, example: Sequence[torch.Tensor], names: Sequence[
         torch.backends.mha.set_fastpath_enabled(False)
         for m, _ in fast:
             m.fast_inference = False
-        with torch.no_grad():
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
             torch.onnx.export(module, tuple(example), str(out), input_names=list(names), output_names=["out"],
                               dynamic_axes=axes, opset_version=OPSET, dynamo=False, do_constant_folding=True)
     finally:
@@ -213,14 +250,24 @@ def cache_dir_of(checkpoint: str | Path) -> Path:
 
 def on_runtime(network: nn.Module, runtime: str, cache_dir: str | Path, threads: int | None = None):
     """The trained ``network`` (eval mode, CPU) to run on ``runtime``: itself for ``torch``, else its
-    graph(s) on ONNX Runtime (one per part: DART's latent denoiser and decoder), cached in ``cache_dir``
-    (:func:`cache_dir_of` a checkpoint)."""
+    graph(s) on ONNX Runtime (one per part: DART's latent denoiser and decoder; an adaptor's base and
+    controlled forward), cached in ``cache_dir`` (:func:`cache_dir_of` a checkpoint)."""
+    from primal.models.adapt.base import Adaptor
+
     check_runtime(runtime)
     if runtime == "torch":
         return network
     cache_dir = Path(cache_dir)
     network = network.eval()
     d = network.dim_state
+    if isinstance(network, Adaptor):  # its base (no control) and its controlled forward, two graphs
+        x, t, cond = torch.zeros(2, network.horizon, d), torch.zeros(2, dtype=torch.long), torch.zeros(2, d)
+        names = ("x_t", "t", "condition")
+        base = onnx_module(network.base, (x, t, cond), names, cache_dir, "base", runtime, threads)
+        controlled = onnx_module(_Controlled(network).eval(), (x, t, cond, torch.zeros(2, network.d_model),
+                                                              torch.ones(2)), (*names, "e", "w"),
+                                 cache_dir, "controlled", runtime, threads)
+        return OnnxAdaptor(network, base, controlled)
     if hasattr(network, "decode") and hasattr(network, "denoiser"):  # DART: latent chain, then decoding
         hist = torch.zeros(2, network.history, d)
         z = torch.zeros(2, *network.latent_shape)

@@ -88,6 +88,11 @@ def data_label(path: str | Path) -> str:
         return f"unknown (no data report at {path})"
 
 
+def fmt(value, spec: str) -> str:
+    """A number for a log line: ``format(value, spec)``, or a dash for a missing one."""
+    return "—" if value is None else format(value, spec)
+
+
 def label(name: str) -> str:
     return MODEL_LABELS.get(name, name)
 
@@ -255,7 +260,8 @@ def caption(protocol: str, m: Mapping[str, Any], data: str | None = None, profil
     steps = ", ".join(f"{label(k)} {v.get('num_steps')}" for k, v in models.items())
     ckpts = ", ".join(f"{label(k)}: {v.get('checkpoint')}" for k, v in models.items())
     ard = (m.get("ard_model") or {}).get("unit_note", "not computed")
-    parts = [f"Profile: {profile or m.get('profile', '?')}", f"data: {data or m.get('data', '?')}",
+    parts = [f"Profile: {profile or m.get('profile', '?')}", f"runtime: {m.get('runtime', 'torch')}",
+             f"data: {data or m.get('data', '?')}",
              f"sampler: DDPM, denoising steps per segment {steps or 'n/a'} ({m.get('spacing', '?')} spacing, "
              f"EMA weights: {m.get('ema', '?')})", f"checkpoints: {ckpts or 'none'}", counts_text(m),
              f"{m.get('num_frames', '?')} generated frames per sequence at 30 fps, betas ~ N(0, I), seed {m.get('seed', '?')}"]

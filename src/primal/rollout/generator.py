@@ -165,6 +165,8 @@ class Rollout:
     sampler: ``sampler.sample(model, condition, num_steps, generator=None, guidance=None) -> (B, N, D)``.
     """
 
+    runtime = "torch"  # what executes ``model`` (:func:`primal.rollout.factory.load_generator` sets it)
+
     def __init__(self, model, sampler, body: BodyModel, cfg: RolloutConfig | None = None,
                  layout: StateLayout = LAYOUT) -> None:
         self.model, self.sampler, self.body = model, sampler, body

@@ -76,7 +76,8 @@ def run(cfg: DictConfig, root: Path) -> None:
         raise SystemExit(f"{base}: base checkpoint not found (run `dvc repro pretrain@{p.base}`)")
     methods = list(p.sweep_methods if sweep else p.methods)
     models, skipped, labels = load_adapted_models(methods, protocol, root / p.adaptor_dir, base, str(e.device),
-                                                  e.num_steps, e.spacing, float(p.gamma), base_row=not sweep)
+                                                  e.num_steps, e.spacing, float(p.gamma), base_row=not sweep,
+                                                  runtime=str(e.runtime))
     if protocol == "action":
         if not labels:
             raise SystemExit(f"no action adaptor found under {root / p.adaptor_dir} ({'; '.join(skipped.values())})")
@@ -94,7 +95,8 @@ def run(cfg: DictConfig, root: Path) -> None:
         data = data_label(root / e.data_report)
     m = result.metrics
     m.update({"profile": cfg.profile_name, "data": data, "num_steps": e.num_steps, "spacing": e.spacing, "ema": True,
-              "device": str(e.device), "base_checkpoint": relative(base, root), "methods": methods})
+              "device": str(e.device), "runtime": str(e.runtime), "base_checkpoint": relative(base, root),
+              "methods": methods})
     for s in m["models"].values():
         s["checkpoint"] = relative(s["checkpoint"], root)
     m["skipped"] = {k: v.replace(str(root) + "/", "") for k, v in m["skipped"].items()}

@@ -85,7 +85,8 @@ def evaluate_models(cfg: DictConfig, protocols: list[str], root: Path) -> None:
     names = [str(e.part)] if e.part else list(e.models)
     models, skipped = load_models(names, root / e.model_dir, str(e.device), e.num_steps,
                                   OmegaConf.to_container(e.model_num_steps), e.spacing, e.ema,
-                                  OmegaConf.to_container(e.rollout_overrides), e.skip_missing or bool(e.part))
+                                  OmegaConf.to_container(e.rollout_overrides), e.skip_missing or bool(e.part),
+                                  runtime=str(e.runtime))
     if not models and not e.part:
         raise FileNotFoundError(f"no checkpoint found for any of {names} under {root / e.model_dir} "
                                 f"({'; '.join(skipped.values())})")
@@ -104,6 +105,7 @@ def evaluate(cfg: DictConfig, protocol: str, test: MotionStore, models, skipped,
     m = result.metrics
     m.update({"profile": cfg.profile_name, "data": data_label(root / e.data_report),
               "num_steps": e.num_steps, "spacing": e.spacing, "ema": bool(e.ema), "device": str(e.device),
+              "runtime": str(e.runtime),
               "store": str(e.store_dir)})
     for s in [*m["models"].values(), *m.get("unguided", {}).values()]:
         s["checkpoint"] = relative(s["checkpoint"], root)

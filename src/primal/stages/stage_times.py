@@ -49,6 +49,9 @@ class Run:
     params: dict = field(default_factory=dict)
 
 
+SESSION_GAP_S = 600  # an idle stretch this long between stages: they ran in separate `dvc repro` invocations
+
+
 def utc(ms: int | None) -> str | None:
     return None if ms is None else datetime.fromtimestamp(ms / 1000, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
@@ -197,9 +200,20 @@ def report(cfg: DictConfig, root: Path, stages: Sequence[str] | None) -> dict:
         first, last = min(r["_start"] for r in rows), max(r["_end"] for r in rows)
         out["total"] = {"first_start_utc": utc(first), "last_end_utc": utc(last),
                         "span_s": round((last - first) / 1000, 1),
-                        "sum_s": round(sum(r["wall_s"] for r in rows), 1), "num_stages": len(rows)}
+                        "sum_s": round(sum(r["wall_s"] for r in rows), 1), "num_stages": len(rows),
+                        "largest_gap_s": round(largest_gap(rows) / 1000, 1)}
     out["stages"] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
     return out
+
+
+def largest_gap(rows: Sequence[dict]) -> int:
+    """The longest idle stretch (ms) between one stage's end and the next start, in start order."""
+    spans = sorted((r["_start"], r["_end"]) for r in rows)
+    gaps, reach = [0], spans[0][1]
+    for start, end in spans[1:]:
+        gaps.append(start - reach)
+        reach = max(reach, end)
+    return max(gaps)
 
 
 def minutes(s: float) -> str:
@@ -221,6 +235,11 @@ def markdown(rep: dict) -> str:
     if t:
         lines.append(f"Total wall span, first start ({t['first_start_utc']}) to last end ({t['last_end_utc']}): "
                      f"{minutes(t['span_s'])}; sum of the {t['num_stages']} stage times: {minutes(t['sum_s'])}.")
+        if t.get("largest_gap_s", 0) > SESSION_GAP_S:
+            lines.append("")
+            lines.append(f"The runs come from more than one `dvc repro` (up to {minutes(t['largest_gap_s'])} between "
+                         "one stage's end and the next start): the span is not the time of one repro; the sum is "
+                         "closer to it, with each stage timed on the machine and load of its own run (see the starts).")
     else:
         lines.append("No FINISHED stage run of this profile.")
     if not rep.get("dvc_stages_known"):

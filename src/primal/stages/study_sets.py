@@ -64,13 +64,14 @@ def run(cfg: DictConfig, root: Path) -> None:
                                    settings.seed, settings.selection)
     models, _ = load_models([str(s.ours), *baselines], root / e.model_dir, str(e.device), e.num_steps,
                             OmegaConf.to_container(e.model_num_steps), e.spacing, e.ema,
-                            OmegaConf.to_container(e.rollout_overrides), skip_missing=False)
+                            OmegaConf.to_container(e.rollout_overrides), skip_missing=False, runtime=str(e.runtime))
     impulses = load_impulses(root / e.impulses.file) if protocol == "impulses" else None
     num_frames = int(size[protocol].num_frames or settings.num_frames)
     count = int(size[protocol].pairs_per_baseline if protocol == "realism" else size[protocol].pairs_per_impulse)
     render, render_settings = renderer(cfg)
 
-    info = {"profile": cfg.profile_name, "data": data_label(root / e.data_report), "num_frames": num_frames,
+    info = {"profile": cfg.profile_name, "data": data_label(root / e.data_report), "runtime": str(e.runtime),
+            "num_frames": num_frames,
             "initial_states": {"subsets": dict(settings.subsets), "chunk_frames": settings.chunk,
                                "selection": settings.selection},
             **({"impulses": list(settings.impulse_names)} if protocol == "impulses" else {})}

@@ -43,25 +43,26 @@ def adaptor_path(adaptor_dir: str | Path, method: str, control: str) -> Path:
 def load_adapted_models(methods: Sequence[str], control: str, adaptor_dir: str | Path, base_checkpoint: str | Path,
                         device: str = "cpu", num_steps: int | None = None, spacing: str | None = None,
                         gamma: float = ActionSettings.gamma, base_row: bool = True,
-                        sampler: SamplerSettings | Mapping | None = None,
+                        sampler: SamplerSettings | Mapping | None = None, runtime: str = "torch",
                         ) -> tuple[list[EvalModel], dict[str, str], list[str]]:
     """(models, skipped {name: why}, labels): one row per adaptor found (its sha256-checked base's
     rollout, sampled as ``sampler`` with ``num_steps`` / ``spacing`` when given, the adaptor bound
     per sequence with CFG scale ``gamma``), then the base model itself when ``base_row``.
-    ``labels``: the action adaptors' labels (they must agree)."""
+    ``labels``: the action adaptors' labels (they must agree). ``runtime``: what runs the base and
+    the adaptors (torch | onnx | onnx-int8)."""
     from primal.models.adapt.checkpoint import load_adaptor
     from primal.models.adapt.conditioners import row_conditioner
     from primal.rollout.factory import load_generator
 
     settings = sampler_settings(sampler, num_steps=num_steps, spacing=spacing)
-    rollout = load_generator(str(base_checkpoint), device, settings, ema=True)
+    rollout = load_generator(str(base_checkpoint), device, settings, ema=True, runtime=runtime)
     models, skipped, labels = [], {}, None
     for method in methods:
         path = adaptor_path(adaptor_dir, method, control)
         if not path.is_file():
             skipped[method] = f"{path} not found (train it with `dvc repro adapt@{method}_{control}`)"
             continue
-        adaptor, payload = load_adaptor(path, base_checkpoint=base_checkpoint, map_location=device)
+        adaptor, payload = load_adaptor(path, base_checkpoint=base_checkpoint, map_location=device, runtime=runtime)
         if payload["control"] != control:
             raise ValueError(f"{path}: a {payload['control']} adaptor, not a {control} one")
         if control == "action":

@@ -85,7 +85,7 @@ def traces_table(curves: Mapping[str, Mapping[str, np.ndarray]]):
 # the per-model parts of a protocol's metrics, merged by :func:`merge_metrics`
 PER_MODEL_KEYS = ("models", "unguided", "diverged", "unsupported", "skipped")
 # what every part of one protocol must share (the same states, settings and ground truth)
-SHARED_KEYS = ("protocol", "num_frames", "seed", "initial_states", "settings", "metric_config", "ground_truth")
+SHARED_KEYS = ("protocol", "num_frames", "seed", "initial_states", "settings", "metric_config", "ground_truth", "runtime")
 
 
 def _rounded(x: Any, digits: int = 9) -> Any:

@@ -113,24 +113,31 @@ def state_info(states: InitialStates, index: Sequence[int] | None = None) -> dic
             "start": [states.starts[i] for i in idx]}
 
 
+Scores = Callable[[torch.Tensor], dict[str, np.ndarray]]  # generated joints (B, T, J, 3) -> per-sequence values
+
+
 def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: RealismSettings,
-                cfg: MetricConfig, pose_distance=None, skipped: Mapping[str, str] | None = None) -> ProtocolResult:
-    """Tab. 1: every initial state, random betas, ``num_frames`` frames; groups by subset."""
+                cfg: MetricConfig, pose_distance=None, skipped: Mapping[str, str] | None = None,
+                scores: Scores | None = None) -> ProtocolResult:
+    """Tab. 1: every initial state, random betas, ``num_frames`` frames; groups by subset.
+    ``scores``: further per-sequence values of the generated motion (diagnostics)."""
     check_models(models, states, settings)
     n = len(states)
     groups = {"subset": states.subsets}
     spec = ProtocolRun(conditions=[Condition(np.arange(n))], info=state_info(states), groups=groups,
                        gt_info=state_info(states),
-                       gt_summary=lambda vals, frames: {**finite_means_by_group(vals, groups), "num_frames": frames})
+                       gt_summary=lambda vals, frames: {**finite_means_by_group(vals, groups), "num_frames": frames},
+                       **({"scores": scores} if scores else {}))
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
 
 
 def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: ImpulsesSettings,
                  cfg: MetricConfig, impulses: Mapping[str, Any], pose_distance=None,
-                 skipped: Mapping[str, str] | None = None) -> ProtocolResult:
+                 skipped: Mapping[str, str] | None = None, scores: Scores | None = None) -> ProtocolResult:
     """Tab. 2: every (impulse, initial state) pair, ``num_frames`` frames; groups by impulse.
-    One batch per impulse (the same impulse for every sequence of a ``generate`` call)."""
+    One batch per impulse (the same impulse for every sequence of a ``generate`` call);
+    ``scores`` as :func:`run_realism`'s."""
     check_models(models, states, settings)
     names = list(settings.impulse_names) or list(impulses)
     missing = [k for k in names if k not in impulses]
@@ -143,7 +150,7 @@ def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: I
                        info={"impulse": labels, **{k: v * len(names) for k, v in base.items()}},
                        groups={"impulse": labels}, gt_info={"impulse": ["none"] * n, **base},
                        gt_summary=lambda vals, frames: {**finite_means_by_group(vals), "num_frames": frames},
-                       header={"impulses": names})
+                       header={"impulses": names}, **({"scores": scores} if scores else {}))
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
 
@@ -230,12 +237,12 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: CbgSet
 
 def run_protocol(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings,
                  cfg: MetricConfig, pose_distance=None, impulses: Mapping[str, Any] | None = None,
-                 skipped: Mapping[str, str] | None = None) -> ProtocolResult:
-    """Dispatch on ``settings.protocol``."""
+                 skipped: Mapping[str, str] | None = None, scores: Scores | None = None) -> ProtocolResult:
+    """Dispatch on ``settings.protocol`` (``scores``: realism and impulses, :func:`run_realism`)."""
     if settings.protocol == "realism":
-        return run_realism(models, states, settings, cfg, pose_distance, skipped)
+        return run_realism(models, states, settings, cfg, pose_distance, skipped, scores)
     if settings.protocol == "impulses":
         if impulses is None:
             raise ValueError("the impulses protocol needs the impulse definitions (load_impulses)")
-        return run_impulses(models, states, settings, cfg, impulses, pose_distance, skipped)
+        return run_impulses(models, states, settings, cfg, impulses, pose_distance, skipped, scores)
     return run_cbg(models, states, settings, cfg, pose_distance, skipped)

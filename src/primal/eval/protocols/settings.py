@@ -185,13 +185,14 @@ def load_models(names: Sequence[str], model_dir: str | Path, device: str = "cpu"
                 model_num_steps: Mapping[str, int | None] | None = None, spacing: str | None = None,
                 ema: bool = True, rollout_overrides: Mapping[str, Any] | None = None,
                 skip_missing: bool = True, sampler: SamplerSettings | Mapping | None = None,
-                ) -> tuple[list[EvalModel], dict[str, str]]:
+                runtime: str = "torch") -> tuple[list[EvalModel], dict[str, str]]:
     """Load the generators of ``names`` (those whose checkpoint exists) -> (models, skipped {name: why}).
 
     ``sampler`` (:class:`SamplerSettings`; None: the defaults) with ``num_steps`` / ``spacing``
     when given samples every model, except that ``model_num_steps`` sets the K of the models it
     names (``None`` there: the model's own full schedule, e.g. the 10-step baselines);
-    ``rollout_overrides``: :class:`primal.rollout.generator.RolloutConfig` fields."""
+    ``rollout_overrides``: :class:`primal.rollout.generator.RolloutConfig` fields; ``runtime``: what
+    runs every denoiser (torch | onnx | onnx-int8, :func:`primal.rollout.factory.load_generator`)."""
     from primal.rollout.factory import load_generator
 
     base = sampler_settings(sampler, num_steps=num_steps, spacing=spacing)
@@ -206,7 +207,7 @@ def load_models(names: Sequence[str], model_dir: str | Path, device: str = "cpu"
             skipped[name] = f"{ckpt} not found"
             continue
         own = replace(base, num_steps=per_model[name]) if name in per_model else base
-        gen = load_generator(str(ckpt), device, own, ema=ema, **dict(rollout_overrides or {}))
+        gen = load_generator(str(ckpt), device, own, ema=ema, runtime=runtime, **dict(rollout_overrides or {}))
         models.append(EvalModel(name, gen, str(ckpt)))
     return models, skipped
 

@@ -70,11 +70,12 @@ def read_adaptor_file(path: str | Path) -> dict:
 
 
 def load_adaptor(path: str | Path, base_checkpoint: str | Path | None = None,
-                 map_location: str = "cpu") -> tuple[Adaptor, dict]:
+                 map_location: str = "cpu", runtime: str = "torch") -> tuple[Adaptor, dict]:
     """(adaptor in eval mode, checkpoint dict) from ``path`` over its base checkpoint.
 
     ``base_checkpoint`` overrides the stored base path (a moved file); its sha256 must still be
-    the stored one.
+    the stored one. ``runtime``: what runs it (torch | onnx | onnx-int8; the graphs cached beside
+    ``path``, :func:`primal.models.onnx_runtime.on_runtime`).
     """
     payload = read_adaptor_file(path)
     base_info = payload["base"]
@@ -100,4 +101,9 @@ def load_adaptor(path: str | Path, base_checkpoint: str | Path | None = None,
     except RuntimeError as err:  # shapes from another base size
         raise AdaptorCheckpointError(f"{path}: weights do not fit this base ({str(err).splitlines()[-1].strip()})") \
             from None
-    return adaptor.to(map_location).eval(), payload
+    adaptor = adaptor.to(map_location).eval()
+    if runtime != "torch":
+        from primal.models.onnx_runtime import cache_dir_of, on_runtime
+
+        return on_runtime(adaptor, runtime, cache_dir_of(path)), payload
+    return adaptor, payload
