@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ast
+import json
 from pathlib import Path
 
 import pytest
@@ -9,8 +10,9 @@ import torch
 
 from fakes import diagnostics_config, diagnostics_workspace
 from primal.diagnostics.context import make_context, not_paper
+from primal.diagnostics.outputs import write_outputs
 from primal.eval.protocols import random_betas
-from primal.report.tables import NOT_PAPER
+from primal.report.tables import NOT_PAPER, Table
 
 ROOT = Path(__file__).resolve().parents[1]
 ENTRY_POINTS = ("fidelity", "real_seeds", "cbg_weights", "cbg_long", "gamma_sweep")
@@ -77,3 +79,29 @@ def test_the_diagnostics_config_group():
     r = cfg.diagnostics.real_seeds
     assert r.num_frames == cfg.diagnostics.fidelity.num_frames == 45  # the smoke profile's, through the interpolation
     assert list(r.clips) == ["bvh/deep-motion-editing_example.bvh", "missing.bvh"]
+
+
+class _Run:
+    def __init__(self):
+        self.logged = []
+
+    def log_artifact(self, path, artifact_dir):
+        self.logged.append((Path(path).name, artifact_dir))
+
+
+def test_outputs_replace_the_folder_at_once_and_log_what_is_named(tmp_path):
+    out = tmp_path / "diag"
+    run = _Run()
+    table = Table("t", "A table", ["a", "b"], [[1, 2.5]], ["d", ".1f"], "caption")
+    write_outputs(out, run, "diagnostics", tables=[table], documents={"t.json": {"b": 1, "a": [1.5]}},
+                  extra=lambda d: (d / "fig.png").write_bytes(b"png"), log=["t.md", "t.json"])
+    assert sorted(p.name for p in out.iterdir()) == ["fig.png", "t.csv", "t.json", "t.md", "t.tex"]
+    assert (out / "t.json").read_text() == '{\n  "a": [\n    1.5\n  ],\n  "b": 1\n}\n'
+    assert run.logged == [("t.md", "diagnostics"), ("t.json", "diagnostics")]
+
+    def broken(d):
+        raise RuntimeError("figure failed")
+    with pytest.raises(RuntimeError, match="figure failed"):
+        write_outputs(out, run, "diagnostics", tables=[table], documents={"t.json": {"new": True}}, extra=broken)
+    assert json.loads((out / "t.json").read_text()) == {"a": [1.5], "b": 1}   # the old outputs, untouched
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["diag"] and len(run.logged) == 2

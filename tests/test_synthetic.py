@@ -72,10 +72,10 @@ def skating_fraction(joints: np.ndarray, fps: float) -> float:
 # ---------------------------------------------------------------------------------------------
 # determinism
 
-def test_same_seed_same_arrays(tmp_path):
+def test_same_seed_same_arrays_with_any_number_of_workers(tmp_path):
     sizes = {"CMU": 2, "HumanEva": 1}                                       # walk, run, turn
     a = generate_dataset(tmp_path / "a", sizes, seconds=4.5, seed=11)
-    b = generate_dataset(tmp_path / "b", sizes, seconds=4.5, seed=11)
+    b = generate_dataset(tmp_path / "b", sizes, seconds=4.5, seed=11, workers=2)   # two processes
     c = generate_dataset(tmp_path / "c", sizes, seconds=4.5, seed=12)
     assert [f["path"] for f in a["files"]] == [f["path"] for f in b["files"]]
     differs = False

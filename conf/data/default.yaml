@@ -13,3 +13,4 @@ vel_unit: m/frame              # m/frame (released models) | m/s
 synthetic:                     # the embedded dataset (primal.data.synthetic)
   sizes: cpu                   # a size preset (smoke | cpu) or sequences per subset (int)
   seconds: null                # null: the preset's clip lengths
+  workers: null                # processes writing the clips (the same files for any count); null: one per CPU core

@@ -4,6 +4,7 @@
 
 - :mod:`~primal.diagnostics.context`: the one context of a run (initial states, betas, metric
   config, pose distance, models, device), made once;
+- :mod:`~primal.diagnostics.outputs`: how each publishes (its folder at once, then MLflow);
 - :mod:`~primal.diagnostics.measures`: the rollout fidelity measures (speed windows, jitter, turning,
   skating, transitions, restarts, pace) and their thresholds;
 - :mod:`~primal.diagnostics.fidelity` (stage ``fidelity``): one cause per row, with

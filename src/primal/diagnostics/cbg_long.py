@@ -11,15 +11,14 @@ Writes ``reports/diagnostics/cbg_long/cbg_long.{md,csv,tex,json}`` at once.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
 from omegaconf import DictConfig
 
 from primal.diagnostics.context import make_context
+from primal.diagnostics.outputs import write_outputs
 from primal.eval.protocols import finite_or_none, run_cbg
-from primal.io_utils import atomic_path
 from primal.report.tables import Table, label
 from primal.stages.common import tracked
 from primal.stages.evaluation import settings_from_cfg
@@ -78,11 +77,6 @@ def run(cfg: DictConfig, root: Path) -> None:
         table = Table("cbg_long", "Classifier-based guidance over 8 s: turning and speed at the end",
                       cols, body, fmts, caption, ctx.notes)
         out_dir = ctx.root / d.out_dir
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            table.write(tmp)
-            (tmp / "cbg_long.json").write_text(json.dumps(finite_or_none(results), indent=2, sort_keys=True,
-                                                          default=str) + "\n")
-        for ext in ("md", "csv", "json"):
-            run_.log_artifact(out_dir / f"cbg_long.{ext}", "diagnostics")
+        write_outputs(out_dir, run_, "diagnostics", tables=[table], documents={"cbg_long.json": finite_or_none(results)},
+                      log=[f"cbg_long.{ext}" for ext in ("md", "csv", "json")])
     print(f"wrote {out_dir}/cbg_long.md")

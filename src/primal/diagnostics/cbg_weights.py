@@ -14,15 +14,14 @@ helps one checkpoint can blow up another, so rerun this diagnostic for every che
 """
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
 from omegaconf import DictConfig
 
 from primal.diagnostics.context import make_context
+from primal.diagnostics.outputs import write_outputs
 from primal.eval.protocols import finite_or_none, run_cbg
-from primal.io_utils import atomic_path
 from primal.report.tables import Table, label
 from primal.stages.common import tracked
 from primal.stages.evaluation import settings_from_cfg
@@ -81,10 +80,6 @@ def run(cfg: DictConfig, root: Path) -> None:
         out_dir = ctx.root / d.out_dir
         report = finite_or_none({"profile": ctx.profile, "runtime": ctx.runtime, "data": ctx.data, "checkpoints": ckpts,
                                  "settings": base.to_dict(), "facing_ratio": float(d.facing_ratio), "rows": rows})
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            table.write(tmp)
-            (tmp / "cbg_weights.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-        for ext in ("md", "csv", "json"):
-            run_.log_artifact(out_dir / f"cbg_weights.{ext}", "diagnostics")
+        write_outputs(out_dir, run_, "diagnostics", tables=[table], documents={"cbg_weights.json": report},
+                      log=[f"cbg_weights.{ext}" for ext in ("md", "csv", "json")])
     print(f"wrote {out_dir}/cbg_weights.md")

@@ -22,7 +22,6 @@ says so in one line and writes nothing.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +33,9 @@ from primal.data.loading import iter_motion_files, load_motion
 from primal.data.prepare import RANGE_ANGLE_PERCENTILE, RANGE_DEFINITION, inside_range, joint_ranges, joint_rotations
 from primal.diagnostics.context import Context, make_context
 from primal.diagnostics.normaliser_reach import STRIDE, clip_states, fitted_normalizer, z_reach
+from primal.diagnostics.outputs import write_outputs
 from primal.eval.protocols import build_pose_distance, finite_or_none
-from primal.io_utils import atomic_path, file_sha256, folder_sha256
+from primal.io_utils import file_sha256, folder_sha256
 from primal.motion.layout import FPS
 from primal.report.tables import Table
 from primal.stages.common import body_from_cfg, tracked
@@ -243,17 +243,14 @@ def run(cfg: DictConfig, root: Path) -> None:
         coverage, dist = coverage_tables(report, ctx.notes)
         reach = reach_table(report)
         out_dir = ctx.root / c.out_dir
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            (tmp / "coverage.md").write_text(coverage.to_markdown() + "\n" + dist.to_markdown() + "\n"
-                                             + reach.to_markdown())
-            (tmp / "coverage.csv").write_text(coverage.to_csv())
-            (tmp / "coverage.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-            (tmp / "manifest.json").write_text(json.dumps(manifest(ctx, str(c.clips_dir), clips, names),
-                                                          indent=2, sort_keys=True) + "\n")
         run_.log_metrics({"joints_passing": sum(r["passes"] for r in joints),
                           "min_real_inside": min(r["real_inside"] for r in joints),
                           "real_max_abs_z": report["normaliser"]["max_abs_z"]})
-        for name in ("coverage.md", "coverage.json", "manifest.json"):
-            run_.log_artifact(out_dir / name, "diagnostics/corpus_coverage")
+
+        def tables(tmp: Path) -> None:  # one Markdown file of the three tables, the coverage CSV
+            (tmp / "coverage.md").write_text("\n".join(t.to_markdown() for t in (coverage, dist, reach)))
+            (tmp / "coverage.csv").write_text(coverage.to_csv())
+        write_outputs(out_dir, run_, "diagnostics/corpus_coverage", extra=tables,
+                      documents={"coverage.json": report, "manifest.json": manifest(ctx, str(c.clips_dir), clips, names)},
+                      log=["coverage.md", "coverage.json", "manifest.json"])
     print(f"wrote {out_dir}/coverage.md ({sum(r['passes'] for r in joints)} of {len(joints)} joints meet the target)")

@@ -26,7 +26,6 @@ clips are a separate diagnostic (:mod:`primal.diagnostics.real_seeds`). Writes
 """
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -37,11 +36,11 @@ from primal.diagnostics.context import make_context
 from primal.diagnostics.fidelity_tables import fidelity_table, skating_table, transitions_table
 from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, segment_transitions,
                                          skating_breakdown, summarize_fidelity, window_key)
+from primal.diagnostics.outputs import write_outputs
 from primal.diagnostics.restarts import restarts, still_seeds
 from primal.diagnostics.rollouts import rollout
 from primal.diagnostics.rows import generator, public, seeds_real, settings
 from primal.eval.protocols import finite_or_none, traces
-from primal.io_utils import atomic_path
 from primal.report.figures import plot_traces
 from primal.report.tables import fmt
 from primal.stages.common import tracked
@@ -92,17 +91,13 @@ def run(cfg: DictConfig, root: Path) -> None:
         if "model" in skating:
             tables.append(skating_table(skating, f.model, ctx.setting, data, len(states)))
         out_dir = ctx.root / f.out_dir
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            for t in tables:
-                t.write(tmp)
-            (tmp / "fidelity.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-            plot_traces(curves, "speed", tmp / "speed.png", f"rollout fidelity ({ctx.profile} profile, {data})",
-                        metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)")
+        write_outputs(out_dir, run_, "diagnostics/fidelity", tables=tables, documents={"fidelity.json": report},
+                      extra=lambda tmp: plot_traces(curves, "speed", tmp / "speed.png",
+                                                    f"rollout fidelity ({ctx.profile} profile, {data})",
+                                                    metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)"),
+                      log=["fidelity.md", "fidelity.json", "transitions.md", "speed.png"])
         for r in rows:
             if r.get("speed_ratio") is not None:
                 name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset
                 run_.log_metrics({name.replace(" ", "_")[:240]: r["speed_ratio"]})
-        for name in ("fidelity.md", "fidelity.json", "transitions.md", "speed.png"):
-            run_.log_artifact(out_dir / name, "diagnostics/fidelity")
     print(f"wrote {out_dir}/fidelity.md")

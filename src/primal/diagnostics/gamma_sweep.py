@@ -19,7 +19,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from primal.io_utils import atomic_path, write_json
+from primal.diagnostics.outputs import write_outputs
 from primal.report.figures import plot_gamma_sweep
 from primal.report.tables import Table, label, notes
 from primal.stages.common import tracked
@@ -77,14 +77,11 @@ def run(cfg: DictConfig, root: Path, overrides: Sequence[str] = ()) -> None:
     rows, last = sweep_rows(parts), parts[gammas[-1]]
     table = sweep_table(rows, last, float(cfg.eval.ard.report_scale))
     with tracked(cfg, "gamma_sweep/report", gammas=",".join(f"{g:g}" for g in gammas)) as run_:
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            table.write(tmp)
-            write_json(tmp / "gamma_sweep.json", {"profile": cfg.profile_name, "data": last.get("data"),
-                                                  "gammas": gammas, "rows": rows})
-            plot_gamma_sweep(rows, tmp / "gamma_sweep.png", table.title + f" ({cfg.profile_name} profile, "
-                             f"{last.get('data')})")
-        for f in ("gamma_sweep.md", "gamma_sweep.csv", "gamma_sweep.json", "gamma_sweep.png"):
-            run_.log_artifact(out_dir / f, "gamma_sweep")
+        title = table.title + f" ({cfg.profile_name} profile, {last.get('data')})"
+        write_outputs(out_dir, run_, "gamma_sweep", tables=[table],
+                      documents={"gamma_sweep.json": {"profile": cfg.profile_name, "data": last.get("data"),
+                                                      "gammas": gammas, "rows": rows}},
+                      extra=lambda tmp: plot_gamma_sweep(rows, tmp / "gamma_sweep.png", title),
+                      log=[f"gamma_sweep.{ext}" for ext in ("md", "csv", "json", "png")])
     print(f"gamma_sweep: {out_dir}")
     print((out_dir / "gamma_sweep.md").read_text())

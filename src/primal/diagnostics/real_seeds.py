@@ -16,7 +16,6 @@ and writes nothing.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +31,11 @@ from primal.diagnostics.fidelity_tables import span
 from primal.diagnostics.measures import (PACE, RUNAWAY, STOPPED_SPEED, UNSEEN_SHARE, WINDOWS_S, fidelity_stats,
                                          joint_angles_deg, pace_outcomes, summarize_fidelity, unseen_joints,
                                          window_key)
+from primal.diagnostics.outputs import write_outputs
 from primal.diagnostics.rows import generator, public, seeds_real, settings
 from primal.eval.metrics import MetricConfig
 from primal.eval.protocols import finite_or_none, traces
-from primal.io_utils import atomic_path, file_sha256
+from primal.io_utils import file_sha256
 from primal.motion.layout import FPS
 from primal.report.tables import Table
 from primal.stages.common import body_from_cfg, tracked
@@ -211,13 +211,8 @@ def run(cfg: DictConfig, root: Path) -> None:
                                  "num_frames": int(r.num_frames),
                                  "training_max_deg": dict(zip(JOINT_NAMES[1:], map(float, training_max)))})
         out_dir = ctx.root / r.out_dir
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            table.write(tmp)
-            targets_table(targets, ctx.setting, r).write(tmp)
-            (tmp / "real_seeds.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-            (tmp / "manifest.json").write_text(json.dumps(manifest(ctx, r, clips, [Path(s["checkpoint"]) for s in used]),
-                                                          indent=2, sort_keys=True) + "\n")
-        for name in ("real_seeds.md", "real_seed_targets.md", "real_seeds.json", "manifest.json"):
-            run_.log_artifact(out_dir / name, "diagnostics/real_seeds")
+        write_outputs(out_dir, run_, "diagnostics/real_seeds", tables=[table, targets_table(targets, ctx.setting, r)],
+                      documents={"real_seeds.json": report,
+                                 "manifest.json": manifest(ctx, r, clips, [Path(s["checkpoint"]) for s in used])},
+                      log=["real_seeds.md", "real_seed_targets.md", "real_seeds.json", "manifest.json"])
     print(f"wrote {out_dir}/real_seeds.md")

@@ -12,7 +12,6 @@ speed against the tolerances below, which decide whether it may be a default any
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -20,8 +19,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from primal.diagnostics.context import make_context
 from primal.diagnostics.measures import WINDOWS_S, fidelity_stats, window_key
+from primal.diagnostics.outputs import write_outputs
 from primal.eval.protocols import finite_or_none, load_models, run_protocol, select_initial_states
-from primal.io_utils import atomic_path
 from primal.report.tables import Table, fmt, label
 from primal.rollout.impulses import load_impulses
 from primal.stages.common import tracked
@@ -95,12 +94,8 @@ def run(cfg: DictConfig, root: Path) -> None:
                                  "tolerances": {"asr": ASR_TOLERANCE, "speed_6_8s": SPEED_TOLERANCE},
                                  "num_steps": e.num_steps, "seed": ctx.seed, "rows": rows})
         out_dir = ctx.root / d.out_dir
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            table.write(tmp)
-            (tmp / "runtimes.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-        for ext in ("md", "csv", "json"):
-            run_.log_artifact(out_dir / f"runtimes.{ext}", "diagnostics")
+        write_outputs(out_dir, run_, "diagnostics", tables=[table], documents={"runtimes.json": report},
+                      log=[f"runtimes.{ext}" for ext in ("md", "csv", "json")])
     print(f"wrote {out_dir}/runtimes.md")
 
 

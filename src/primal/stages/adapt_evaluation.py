@@ -31,7 +31,7 @@ from primal.io_utils import atomic_path
 from primal.report.tables import data_label
 from primal.rollout.factory import torch_device
 from primal.stages.common import relative, tracked
-from primal.stages.evaluation import print_summary, settings_from_cfg, write_report
+from primal.stages.evaluation import print_summary, publish_report, settings_from_cfg
 
 
 def action_states(cfg: DictConfig, labels: list[str], settings_of, root: Path):
@@ -57,14 +57,29 @@ def classifier_for(cfg: DictConfig, labels: list[str], root: Path):
 
 
 def run(cfg: DictConfig, root: Path) -> None:
-    """Stage ``evaluate_adapt@<protocol>``, or one gamma-sweep part with ``eval.sweep_out``."""
+    """Stage ``evaluate_adapt@<protocol>``, or one gamma-sweep part with ``eval.sweep_out``; its MLflow run
+    spans the whole evaluation (the stage's time in reports/stage_times.md)."""
     e = cfg.eval
     protocol = str(e.protocol)
     if protocol not in ADAPT_PROTOCOLS:
         raise SystemExit(f"eval.protocol must be one of {list(ADAPT_PROTOCOLS)} here, got {protocol!r}")
-    p, sweep = e[protocol], e.sweep_out is not None
-    if sweep and protocol != "action":
-        raise SystemExit("eval.sweep_out: the gamma sweep is over the action protocol")
+    if e.sweep_out is not None:
+        if protocol != "action":
+            raise SystemExit("eval.sweep_out: the gamma sweep is over the action protocol")
+        gamma = float(e.action.gamma)
+        with tracked(cfg, f"gamma_sweep/gamma_{gamma:g}", gamma=str(gamma)) as run_:
+            m, _ = evaluate_adaptors(cfg, protocol, True, root)
+            write_sweep_part(run_, cfg, m)
+        return
+    with tracked(cfg, f"evaluate/{protocol}", protocol=protocol) as run_:
+        m, result = evaluate_adaptors(cfg, protocol, False, root)
+        publish_report(run_, cfg, protocol, m, pd.DataFrame(result.per_sequence), result.traces, root)
+
+
+def evaluate_adaptors(cfg: DictConfig, protocol: str, sweep: bool, root: Path):
+    """The protocol on every method's adaptor (and the base row, unless ``sweep``): its metrics and result."""
+    e = cfg.eval
+    p = e[protocol]
     torch_device(str(e.device))
     torch.manual_seed(int(e.seed))
     metric_cfg = MetricConfig(**OmegaConf.to_container(e.metrics, resolve=True))
@@ -100,20 +115,15 @@ def run(cfg: DictConfig, root: Path) -> None:
     for s in m["models"].values():
         s["checkpoint"] = relative(s["checkpoint"], root)
     m["skipped"] = {k: v.replace(str(root) + "/", "") for k, v in m["skipped"].items()}
-    m = finite_or_none(m)
-    if sweep:
-        write_sweep_part(cfg, m)
-    else:
-        write_report(cfg, protocol, m, pd.DataFrame(result.per_sequence), result.traces, root)
+    return finite_or_none(m), result
 
 
-def write_sweep_part(cfg: DictConfig, m: dict) -> None:
-    """``<sweep_out>/gamma_<gamma>/metrics.json``, and this job's MLflow run (under the sweep's parent)."""
+def write_sweep_part(run, cfg: DictConfig, m: dict) -> None:
+    """``<sweep_out>/gamma_<gamma>/metrics.json``, logged to this job's MLflow ``run`` (under the sweep's parent)."""
     gamma = float(cfg.eval.action.gamma)
-    with tracked(cfg, f"gamma_sweep/gamma_{gamma:g}", gamma=str(gamma)) as run:
-        with atomic_path(Path(cfg.eval.sweep_out) / f"gamma_{gamma:g}") as tmp:
-            tmp.mkdir()
-            (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, default=str) + "\n")
-        for name, s in m["models"].items():
-            run.log_metrics({f"{name}.{k}": v for k, v in s.items() if isinstance(v, (int, float))})
+    with atomic_path(Path(cfg.eval.sweep_out) / f"gamma_{gamma:g}") as tmp:
+        tmp.mkdir()
+        (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, default=str) + "\n")
+    for name, s in m["models"].items():
+        run.log_metrics({f"{name}.{k}": v for k, v in s.items() if isinstance(v, (int, float))})
     print_summary(m)

@@ -13,6 +13,7 @@
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -31,7 +32,8 @@ def synthesize(cfg: DictConfig, root: Path) -> dict:
 
     s = cfg.data.synthetic
     with tracked(cfg, "synthesize") as run:
-        manifest = generate_dataset(root / cfg.data.raw_dir, s.sizes, seconds=s.seconds, seed=cfg.seed)
+        manifest = generate_dataset(root / cfg.data.raw_dir, s.sizes, seconds=s.seconds, seed=cfg.seed,
+                                    workers=int(s.workers or os.cpu_count() or 1))
         run.log_metrics({"files": manifest["num_files"], "seconds": manifest["generation_seconds"]})
     print(f"wrote {manifest['num_files']} synthetic files to {cfg.data.raw_dir} "
           f"in {manifest['generation_seconds']:.1f} s")

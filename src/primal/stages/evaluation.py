@@ -153,28 +153,34 @@ def write_tables(out: Path, m: dict, per_sequence: pd.DataFrame, traces: pd.Data
 
 def write_report(cfg: DictConfig, protocol: str, m: dict, per_sequence: pd.DataFrame, curves: dict,
                  root: Path) -> None:
-    """``reports/eval/<protocol>/``: the metric files, the figures and the config, at once; MLflow."""
+    """``reports/eval/<protocol>/`` in an MLflow run of its own (:func:`publish_report`)."""
+    with tracked(cfg, f"evaluate/{protocol}", protocol=protocol) as run:
+        publish_report(run, cfg, protocol, m, per_sequence, curves, root)
+
+
+def publish_report(run, cfg: DictConfig, protocol: str, m: dict, per_sequence: pd.DataFrame, curves: dict,
+                   root: Path) -> None:
+    """``reports/eval/<protocol>/``: the metric files, the figures and the config, at once; logged to ``run``."""
     e = cfg.eval
     metric_cfg = MetricConfig(**OmegaConf.to_container(e.metrics, resolve=True))
     out_dir = root / e.out_dir / protocol
-    with tracked(cfg, f"evaluate/{protocol}", protocol=protocol) as run:
-        with atomic_path(out_dir) as tmp:
-            tmp.mkdir()
-            write_tables(tmp, m, per_sequence, traces_table(curves))
-            title = f"{protocol} ({cfg.profile_name} profile, {m['data']})"
-            plot_traces(curves, "foot_height", tmp / "foot_height.png", title, metric_cfg.fps,
-                        ylabel="lower foot height (m)", reference=metric_cfg.contact_height)
-            plot_traces(curves, "speed", tmp / "speed.png", title, metric_cfg.fps,
-                        ylabel="pelvis horizontal speed (m/s)",
-                        goals=m.get("conditions", {}).get("speeds") if protocol == "cbg" else None)
-            plot_metric_bars(m, tmp / "metrics.png", title)
-            save_config(cfg, tmp / "config.yaml")
-        for name, s in {**m["models"], "ground_truth": m["ground_truth"],
-                        **{f"{k}_unguided": v for k, v in m.get("unguided", {}).items()}}.items():
-            run.log_metrics({f"{name}.{k}": v for k, v in s.items() if isinstance(v, (int, float, dict))})
-        run.set_tags({"skipped_models": ",".join(m["skipped"]) or "none", "data": m["data"]})
-        for f in ("metrics.json", "per_sequence.csv", "traces.csv", "foot_height.png", "speed.png", "metrics.png"):
-            run.log_artifact(out_dir / f, f"eval/{protocol}")
+    with atomic_path(out_dir) as tmp:
+        tmp.mkdir()
+        write_tables(tmp, m, per_sequence, traces_table(curves))
+        title = f"{protocol} ({cfg.profile_name} profile, {m['data']})"
+        plot_traces(curves, "foot_height", tmp / "foot_height.png", title, metric_cfg.fps,
+                    ylabel="lower foot height (m)", reference=metric_cfg.contact_height)
+        plot_traces(curves, "speed", tmp / "speed.png", title, metric_cfg.fps,
+                    ylabel="pelvis horizontal speed (m/s)",
+                    goals=m.get("conditions", {}).get("speeds") if protocol == "cbg" else None)
+        plot_metric_bars(m, tmp / "metrics.png", title)
+        save_config(cfg, tmp / "config.yaml")
+    for name, s in {**m["models"], "ground_truth": m["ground_truth"],
+                    **{f"{k}_unguided": v for k, v in m.get("unguided", {}).items()}}.items():
+        run.log_metrics({f"{name}.{k}": v for k, v in s.items() if isinstance(v, (int, float, dict))})
+    run.set_tags({"skipped_models": ",".join(m["skipped"]) or "none", "data": m["data"]})
+    for f in ("metrics.json", "per_sequence.csv", "traces.csv", "foot_height.png", "speed.png", "metrics.png"):
+        run.log_artifact(out_dir / f, f"eval/{protocol}")
     print_summary(m)
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Sequence
 
@@ -51,11 +53,41 @@ def _resolve_sizes(num_sequences_per_subset: dict[str, int] | int | str | Synthe
     return {k: int(v) for k, v in sizes.items()}, secs, max(1, int(subjects))
 
 
+_WORKER: dict = {}   # a worker process's body model and calibration cache (:func:`_start_worker`)
+
+
+def _start_worker(body: BodyModel) -> None:
+    torch.set_num_threads(1)  # one process per core
+    _WORKER.update(body=body, cache={})
+
+
+def _worker_job(job: tuple) -> dict:
+    return _write_sequence(*job, body=_WORKER["body"], cache=_WORKER["cache"])
+
+
+def _write_sequence(tmp: Path, subset: str, key: list[int], kind: str, rate: float, subj: int, betas: np.ndarray,
+                    secs: tuple[float, float], compress: bool, *, body: BodyModel, cache: dict) -> dict:
+    """Generate clip ``key`` = (seed, subset index, i) of ``subset``, write its npz under ``tmp``; its manifest entry."""
+    rng = np.random.default_rng(np.random.SeedSequence(key))
+    length = float(rng.uniform(*secs)) if secs[1] > secs[0] else secs[0]
+    seq = generate_sequence(kind, length, rate, betas, rng, body=body, _cache=cache)
+    subject = f"subject_{subj + 1:02d}"
+    rel = Path(subset) / subject / f"{kind}_{key[2]:02d}_stageii.npz"
+    (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+    (np.savez_compressed if compress else np.savez)(tmp / rel, **amass_arrays(seq, body))
+    return {"path": rel.as_posix(), "subset": subset, "subject": subject, "kind": kind,
+            "fps": rate, "frames": seq.num_frames, "seconds": seq.num_frames / rate,
+            "betas": [round(float(b), 6) for b in seq.betas],
+            "split": "test" if subset in TEST_SUBSETS else "train",
+            "segments": [asdict(sg) for sg in seq.segments]}
+
+
 def generate_dataset(out_dir: str | Path,
                      num_sequences_per_subset: dict[str, int] | int | str | SyntheticProfile = "cpu",
                      seconds: float | tuple[float, float] | None = None, seed: int = 0,
                      fps: float | Sequence[float] = FRAME_RATES, kinds: Sequence[str] | None = None,
-                     body: BodyModel | None = None, subjects: int | None = None, compress: bool = True) -> dict:
+                     body: BodyModel | None = None, subjects: int | None = None, compress: bool = True,
+                     workers: int = 1) -> dict:
     """Write the synthetic AMASS-layout dataset under ``out_dir`` (replaced atomically); return the manifest.
 
     ``num_sequences_per_subset``: a profile name (``smoke``, ``cpu``), a ``SyntheticProfile``, a
@@ -63,7 +95,8 @@ def generate_dataset(out_dir: str | Path,
     (default: the profile's). ``fps``: one rate, or rates dealt to the files in turn (default 30,
     60, 100, 120). ``kinds``: the sequence kinds dealt in turn (default all of ``KINDS``).
     ``subjects``: subjects per subset (default: the profile's). ``compress``: zip-deflate the npz
-    members (about 5x smaller, since hands/jaw/eyes are zeros; ``np.load`` reads both).
+    members (about 5x smaller, since hands/jaw/eyes are zeros; ``np.load`` reads both). ``workers``:
+    processes that generate and write the clips (each clip has its own seed: any count writes the same files).
     Sequence i of the whole dataset has kind ``kinds[i % len(kinds)]``; the same seed gives the same
     arrays.
     """
@@ -76,33 +109,26 @@ def generate_dataset(out_dir: str | Path,
             raise ValueError(f"unknown synthetic sequence kind {k!r}; known: {', '.join(KINDS)}")
     body = body if body is not None else MannequinBody()
     t_start = time.perf_counter()
-    files, cache, i_global = [], {}, 0
     out_dir = Path(out_dir)
     with atomic_path(out_dir) as tmp:
         tmp.mkdir()
+        jobs, i_global = [], 0
         for s_idx, subset in enumerate(sizes):
             count = sizes[subset]
             subj_betas = [sample_betas(np.random.default_rng(np.random.SeedSequence([seed, s_idx, 1_000_000 + k])))
                           for k in range(min(n_subjects, max(count, 1)))]
             for i in range(count):
-                kind = kinds[i_global % len(kinds)]
-                rate = rates[i_global % len(rates)]
                 subj = i % len(subj_betas)
-                rng = np.random.default_rng(np.random.SeedSequence([seed, s_idx, i]))
-                length = float(rng.uniform(*secs)) if secs[1] > secs[0] else secs[0]
-                seq = generate_sequence(kind, length, rate, subj_betas[subj], rng, body=body, _cache=cache)
-                subject = f"subject_{subj + 1:02d}"
-                rel = Path(subset) / subject / f"{kind}_{i:02d}_stageii.npz"
-                (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-                (np.savez_compressed if compress else np.savez)(tmp / rel, **amass_arrays(seq, body))
-                files.append({
-                    "path": rel.as_posix(), "subset": subset, "subject": subject, "kind": kind,
-                    "fps": rate, "frames": seq.num_frames, "seconds": seq.num_frames / rate,
-                    "betas": [round(float(b), 6) for b in seq.betas],
-                    "split": "test" if subset in TEST_SUBSETS else "train",
-                    "segments": [asdict(sg) for sg in seq.segments],
-                })
+                jobs.append((tmp, subset, [seed, s_idx, i], kinds[i_global % len(kinds)], rates[i_global % len(rates)],
+                             subj, subj_betas[subj], secs, compress))
                 i_global += 1
+        if workers > 1 and len(jobs) > 1:
+            with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn"),
+                                     initializer=_start_worker, initargs=(body,)) as pool:
+                files = list(pool.map(_worker_job, jobs, chunksize=4))
+        else:
+            cache = {}
+            files = [_write_sequence(*job, body=body, cache=cache) for job in jobs]
         manifest = {
             "generator": "primal.data.synthetic", "synthetic": True,
             "note": "procedural motions so the pipeline runs anywhere; real results need AMASS",
