@@ -172,9 +172,13 @@ stages:
         - reports/eval/${item}/metrics.png: {cache: false}
 
   fidelity:  # why rollouts lose speed or jitter: one measured cause per row (primal.diagnostics.fidelity).
-    # The training-recipe rows (three more pretrainings) are in diagnostics/dvc.yaml, outside the default repro.
+    # Here the pipeline's model, its training budget and the sampler temperatures; the other causes (K, spacing,
+    # post-processing, seed velocity, exposure) and the training-recipe rows (three more pretrainings) are
+    # diagnostics/dvc.yaml's, outside the default repro (its time budget, reports/stage_times.md).
     # The real-clip continuations read clips outside the repository: pipelines/real_seeds.py, not a stage.
-    cmd: python pipelines/fidelity.py profile=${profile} device=${device}
+    cmd: >-
+      python pipelines/fidelity.py profile=${profile} device=${device}
+      'diagnostics.fidelity.rows=[training_budget,temperature]'
     params: [profile, device]
     deps:
       - data/prepared
@@ -189,6 +193,7 @@ stages:
       - src/primal/diagnostics/fidelity.py
       - src/primal/diagnostics/fidelity_tables.py
       - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/outputs.py
       - src/primal/diagnostics/restarts.py
       - src/primal/diagnostics/rollouts.py
       - src/primal/diagnostics/rows.py

@@ -1,6 +1,6 @@
 # Diagnostics outside the default `dvc repro` (which reads ./dvc.yaml only), on top of its outputs: the
-# fidelity study's training-recipe rows (three more pretrainings of the pipeline's InContext and the study
-# again with their rows), the protocols on each runtime, the CBG weight and long-horizon studies and the
+# fidelity study's other causes (K, spacing, post-processing, seed velocity, teacher forcing) and its
+# training-recipe rows (three more pretrainings of the pipeline's InContext), the protocols on each runtime, the CBG weight and long-horizon studies and the
 # CFG-scale sweep: about 35 minutes on two cores at the cpu profile, kept out of the default DAG's budget
 # (reports/stage_times.md). Run them with
 #   dvc repro diagnostics/dvc.yaml
@@ -61,7 +61,7 @@ stages:
     cmd: >-
       python pipelines/fidelity.py profile=${profile} device=${device}
       'diagnostics.fidelity.compare_models=[incontext_15f_release,incontext_15f_fk_unscaled,incontext_15f_cosine]'
-      diagnostics.fidelity.out_dir=reports/diagnostics/fidelity_recipes
+      'diagnostics.fidelity.rows=[]' diagnostics.fidelity.out_dir=reports/diagnostics/fidelity_recipes
     params: [profile, device]
     deps:
       - data/prepared
@@ -79,6 +79,7 @@ stages:
       - src/primal/diagnostics/fidelity.py
       - src/primal/diagnostics/fidelity_tables.py
       - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/outputs.py
       - src/primal/diagnostics/restarts.py
       - src/primal/diagnostics/rollouts.py
       - src/primal/diagnostics/rows.py
@@ -111,6 +112,60 @@ stages:
       - reports/diagnostics/fidelity_recipes/fidelity.json: {cache: false}
 
 
+  fidelity_causes:  # the fidelity study's other causes, beside the pipeline's model: K, spacing, post-processing,
+    # seed velocity, teacher forcing (the default DAG's stage fidelity has its training budget and temperatures)
+    wdir: ..
+    cmd: >-
+      python pipelines/fidelity.py profile=${profile} device=${device}
+      'diagnostics.fidelity.rows=[sampler_steps,spacing,post_processing,seed_velocity,exposure]'
+      diagnostics.fidelity.out_dir=reports/diagnostics/fidelity_causes
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - models/incontext_15f
+      - reports/data/data_report.json
+      - pipelines/fidelity.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diagnostics/__init__.py
+      - src/primal/diagnostics/context.py
+      - src/primal/diagnostics/fidelity.py
+      - src/primal/diagnostics/fidelity_tables.py
+      - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/outputs.py
+      - src/primal/diagnostics/restarts.py
+      - src/primal/diagnostics/rollouts.py
+      - src/primal/diagnostics/rows.py
+      - src/primal/diffusion
+      - src/primal/eval
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/render
+      - src/primal/report
+      - src/primal/rollout
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/study
+      - src/primal/tracking.py
+      - conf
+    outs:
+      - reports/diagnostics/fidelity_causes/fidelity.md: {cache: false}
+      - reports/diagnostics/fidelity_causes/fidelity.csv: {cache: false}
+      - reports/diagnostics/fidelity_causes/fidelity.tex: {cache: false}
+      - reports/diagnostics/fidelity_causes/skating.md: {cache: false}
+      - reports/diagnostics/fidelity_causes/skating.csv: {cache: false}
+      - reports/diagnostics/fidelity_causes/skating.tex: {cache: false}
+      - reports/diagnostics/fidelity_causes/transitions.md: {cache: false}
+      - reports/diagnostics/fidelity_causes/transitions.csv: {cache: false}
+      - reports/diagnostics/fidelity_causes/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity_causes/speed.png: {cache: false}
+    metrics:
+      - reports/diagnostics/fidelity_causes/fidelity.json: {cache: false}
+
+
   runtimes:  # the realism and impulse protocols on torch and on ONNX Runtime int8, side by side (docs/models.md#runtimes)
     wdir: ..
     cmd: python pipelines/runtimes.py profile=${profile} device=${device}
@@ -127,6 +182,7 @@ stages:
       - src/primal/diagnostics/__init__.py
       - src/primal/diagnostics/context.py
       - src/primal/diagnostics/measures.py
+      - src/primal/diagnostics/outputs.py
       - src/primal/diagnostics/runtimes.py
       - src/primal/diffusion
       - src/primal/eval
@@ -165,6 +221,7 @@ stages:
       - src/primal/data
       - src/primal/diagnostics/__init__.py
       - src/primal/diagnostics/cbg_weights.py
+      - src/primal/diagnostics/outputs.py
       - src/primal/diagnostics/context.py
       - src/primal/diffusion
       - src/primal/eval
@@ -203,6 +260,7 @@ stages:
       - src/primal/data
       - src/primal/diagnostics/__init__.py
       - src/primal/diagnostics/cbg_long.py
+      - src/primal/diagnostics/outputs.py
       - src/primal/diagnostics/context.py
       - src/primal/diffusion
       - src/primal/eval
@@ -243,6 +301,7 @@ stages:
       - src/primal/data
       - src/primal/diagnostics/__init__.py
       - src/primal/diagnostics/gamma_sweep.py
+      - src/primal/diagnostics/outputs.py
       - src/primal/io_utils.py
       - src/primal/motion
       - src/primal/render

@@ -48,6 +48,24 @@ def test_rows_one_cause_each_in_table_order(tmp_path):
     assert public(rows[1], tmp_path)["checkpoint"] == "models/incontext_15f_release/model.ckpt"
 
 
+def test_rows_chooses_the_causes_after_the_pipeline_row(tmp_path):
+    for step in (2, 4):   # the last is the evaluated model itself
+        touch(tmp_path / "models" / "incontext_15f" / "steps" / f"step={step}.ckpt")
+    dag = settings(diagnostics_config("diagnostics.fidelity.rows=[training_budget,temperature]").diagnostics.fidelity,
+                   tmp_path / "models")   # the default DAG's stage fidelity
+    assert [(r["group"], r["setting"]) for r in dag] == [
+        ("pipeline", "incontext_15f as evaluated (K=5)"), ("training budget", "incontext_15f after 2 steps"),
+        ("training budget", "raw weights (no EMA)"), ("sampler", "noise x2 on steps t >= 25 (temperature)")]
+    causes = settings(diagnostics_config("diagnostics.fidelity.rows=[sampler_steps,spacing,post_processing,"
+                                         "seed_velocity,exposure]").diagnostics.fidelity, tmp_path / "models")
+    every = settings(diagnostics_config().diagnostics.fidelity, tmp_path / "models")
+    assert [r["setting"] for r in dag] + [r["setting"] for r in causes[1:]] == [
+        r["setting"] for r in sorted(every, key=lambda r: r["group"] not in ("pipeline", "training budget")
+                                     and not r["sampler"])]    # the two stages split the rows, none twice
+    with pytest.raises(ValueError, match=r"unknown \['post-processing'\]"):
+        settings(diagnostics_config("diagnostics.fidelity.rows=[post-processing]").diagnostics.fidelity, tmp_path)
+
+
 def test_rollouts_free_running_teacher_forced_and_spread(tmp_path):
     ws = diagnostics_workspace(tmp_path)
     ctx = make_context(diagnostics_config(), ws, {"SFU": 3}, 45)

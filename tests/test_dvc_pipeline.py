@@ -72,8 +72,9 @@ def test_dvc_repro_smoke_then_noop(repo):
     for stage in ("synthesize", "prepare", "pretrain/incontext_15f", "evaluate/realism", "generate", "tables"):
         assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)
     fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler",
-                                                 "post-processing", "seed velocity", "exposure"}  # recipes: diagnostics/
+    # the pipeline's model, its training budget and the temperatures; the other causes and the recipes: diagnostics/
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler"}
+    assert all(r["sampler"] for r in fid["rows"] if r["group"] == "sampler")  # the temperature rows only
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
     # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights

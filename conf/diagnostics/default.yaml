@@ -23,6 +23,9 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
                              # three pretrainings are diagnostics/dvc.yaml's, `dvc repro diagnostics/dvc.yaml`: the
                              # same network trained on raw states, as released; with the FK terms unscaled on
                              # standardised states; and with the lr decayed to 0 by a cosine)
+  rows: [training_budget, sampler_steps, spacing, temperature, post_processing, seed_velocity, exposure]
+                             # the rows after the pipeline's (primal.diagnostics.rows.ROW_KINDS); the default DAG's stage
+                             # runs the first and the temperature rows, diagnostics/dvc.yaml's fidelity_causes the others
   steps_model: incontext_15f # whose steps/ checkpoints (train.keep_steps) give the training-budget rows
   subsets: null              # initial states per test subset; null: the realism protocol's (eval.realism.subsets)
   num_frames: 240            # 8 s

@@ -17,7 +17,7 @@ train:                 # lr and EMA sized for a short run: the paper's lr 1e-4 a
   max_steps: 1500      # (DESIGN.md, "Short-run training on the cpu profile"; docs/diffusion.md)
   lr: 1.0e-3
   ema_decay: 0.99
-  ckpt_every: 250
+  ckpt_every: 500      # the fidelity study's training-budget rows: steps 500 and 1000 (train.keep_steps)
   log_every_n_steps: 25
   validation: {every: 100, windows: 256}   # the held-out loss curve every 100 steps
   normalize: true      # diffuse standardised states: on raw ones these short-trained models ignore their

@@ -25,10 +25,19 @@ def row(group: str, setting: str, checkpoint: Path, num_steps: int, *, spacing: 
             "overrides": overrides}
 
 
+ROW_KINDS = ("training_budget", "sampler_steps", "spacing", "temperature", "post_processing", "seed_velocity",
+             "exposure")  # ``diagnostics.fidelity.rows``: which rows follow the pipeline's and the recipes'
+
+
 def settings(f: DictConfig, model_dir: Path) -> list[dict]:
-    """The rows of ``diagnostics.fidelity`` (``f``), checkpoints under ``model_dir``, in table order."""
+    """The rows of ``diagnostics.fidelity`` (``f``), checkpoints under ``model_dir``, in table order: the
+    pipeline's model, each training recipe, then the kinds of ``f.rows`` (:data:`ROW_KINDS`)."""
     main = model_dir / f.model / "model.ckpt"
     k = int(f.num_steps)
+    kinds = list(f.rows)
+    unknown = sorted(set(kinds) - set(ROW_KINDS))
+    if unknown:
+        raise ValueError(f"diagnostics.fidelity.rows: unknown {unknown}; known: {list(ROW_KINDS)}")
 
     def of(group: str, name: str, **kw) -> dict:
         return row(group, name, kw.pop("checkpoint", main), kw.pop("num_steps", k), **kw)
@@ -36,22 +45,28 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     rows = [of("pipeline", f"{f.model} as evaluated (K={k})")]
     for name in f.compare_models:
         rows.append(of("training recipe", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
-    steps = sorted((model_dir / f.steps_model / "steps").glob("step=*.ckpt"), key=lambda p: int(p.stem.split("=")[1]))
-    if f.steps_model == f.model:
-        steps = steps[:-1]  # the last one is the evaluated model itself: the pipeline row
-    rows += [of("training budget", f"{f.steps_model} after {p.stem.split('=')[1]} steps", checkpoint=p) for p in steps]
-    rows.append(of("training budget", "raw weights (no EMA)", ema=False))
-    rows += [of("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
-    rows.append(of("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
-                   spacing="linspace"))
-    for hot in f.temperatures:
+    if "training_budget" in kinds:
+        steps = sorted((model_dir / f.steps_model / "steps").glob("step=*.ckpt"), key=lambda p: int(p.stem.split("=")[1]))
+        if f.steps_model == f.model:
+            steps = steps[:-1]  # the last one is the evaluated model itself: the pipeline row
+        rows += [of("training budget", f"{f.steps_model} after {p.stem.split('=')[1]} steps", checkpoint=p) for p in steps]
+        rows.append(of("training budget", "raw weights (no EMA)", ema=False))
+    if "sampler_steps" in kinds:
+        rows += [of("sampler", f"K={s}", num_steps=int(s)) for s in f.sweep_steps if int(s) != k]
+    if "spacing" in kinds:
+        rows.append(of("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
+                       spacing="linspace"))
+    for hot in f.temperatures if "temperature" in kinds else ():
         hot = {key: hot[key] for key in ("temperature", "temperature_from_t")}
         rows.append(of("sampler", f"noise x{hot['temperature']:g} on steps t >= {hot['temperature_from_t']} (temperature)",
                        sampler=hot))
-    rows += [of("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
-    rows.append(of("post-processing", "inertialization with its velocity term", inertial_velocity=True))
-    rows.append(of("seed velocity", "next seed's velocity from FK differences", seed_velocity="fk"))
-    rows.append(of("exposure", "teacher forcing: every segment seeded from the data", teacher=True))
+    if "post_processing" in kinds:
+        rows += [of("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
+        rows.append(of("post-processing", "inertialization with its velocity term", inertial_velocity=True))
+    if "seed_velocity" in kinds:
+        rows.append(of("seed velocity", "next seed's velocity from FK differences", seed_velocity="fk"))
+    if "exposure" in kinds:
+        rows.append(of("exposure", "teacher forcing: every segment seeded from the data", teacher=True))
     return rows
 
 
