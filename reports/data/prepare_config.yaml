@@ -26,6 +26,7 @@ data:
   synthetic:
     sizes: cpu
     seconds: null
+    workers: null
 bvh:
   joint_map: ''
 body:
@@ -52,7 +53,7 @@ train:
   weight_decay: 0.01
   batch_size: 64
   max_steps: 1500
-  ckpt_every: 250
+  ckpt_every: 500
   ema_decay: 0.99
   ema_start_frac: 0.05
   loss:
@@ -273,6 +274,14 @@ diagnostics:
   fidelity:
     model: incontext_15f
     compare_models: []
+    rows:
+    - training_budget
+    - sampler_steps
+    - spacing
+    - temperature
+    - post_processing
+    - seed_velocity
+    - exposure
     steps_model: incontext_15f
     subsets: null
     num_frames: 240
