@@ -103,13 +103,13 @@ def test_dvc_repro_smoke_then_noop(repo):
 
 def check_recipes(repo: Path) -> None:
     """The diagnostics outside the default repro: three recipe pretrainings and their fidelity rows,
-    the protocols on each runtime, the CBG studies and the CFG sweep, on top of the main DAG's
+    the fidelity study's other causes, the protocols on each runtime, the CBG studies and the CFG sweep, on top of the main DAG's
     outputs (nothing of it re-runs)."""
     out = sh(["dvc", "repro", "diagnostics/dvc.yaml"], repo, timeout=1800)
     ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
     assert ran == {f"diagnostics/dvc.yaml:{s}" for s in ("pretrain@incontext_15f_release",
                    "pretrain@incontext_15f_fk_unscaled", "pretrain@incontext_15f_cosine", "fidelity_recipes",
-                   "runtimes", "cbg_weights", "cbg_long", "gamma_sweep")}, ran
+                   "fidelity_causes", "runtimes", "cbg_weights", "cbg_long", "gamma_sweep")}, ran
     study = json.loads((repo / "reports/diagnostics/cbg_weights/cbg_weights.json").read_text())
     assert {(r["model"], r["w_move"]) for r in study["rows"]} == {(m, w) for m in ("incontext_15f", "adaln_15f")
                                                                  for w in (0.0, 50.0)}
@@ -126,6 +126,10 @@ def check_recipes(repo: Path) -> None:
     assert [r["setting"] for r in recipes] == ["incontext_15f_release", "incontext_15f_fk_unscaled",
                                                "incontext_15f_cosine"]
     assert all("restarts" in r and r["num_sequences"] > 0 for r in recipes)
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe"}
+    causes = json.loads((repo / "reports/diagnostics/fidelity_causes/fidelity.json").read_text())["rows"]
+    assert {r["group"] for r in causes} == {"pipeline", "sampler", "post-processing", "seed velocity", "exposure"}
+    assert not any(r["sampler"] for r in causes) and all(r["num_sequences"] > 0 for r in causes)  # no temperature
     rt = json.loads((repo / "reports/diagnostics/runtimes/runtimes.json").read_text())
     assert {(r["model"], r["protocol"], r["runtime"]) for r in rt["rows"]} == {
         (m, p, r) for m in ("incontext_15f", "adaln_15f") for p in ("realism", "impulses") for r in ("torch", "onnx-int8")}
