@@ -41,7 +41,7 @@ def test_a_verdict_needs_both_changes_within_their_tolerance():
     assert runtimes.verdict({"asr_change": 0.11, "speed_change": 0.0}) == "outside"
     assert runtimes.verdict({"asr_change": 0.0, "speed_change": 0.06}) == "outside"
     assert runtimes.verdict({"asr_change": None, "speed_change": None}) == "—"
-    assert runtimes.relative(1.1, 1.0) == pytest.approx(0.1) and runtimes.relative(1.0, 0.0) is None
+    assert runtimes.relative_change(1.1, 1.0) == pytest.approx(0.1) and runtimes.relative_change(1.0, 0.0) is None
 
 
 def test_one_runtime_is_refused(tmp_path):

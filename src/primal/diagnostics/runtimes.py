@@ -32,7 +32,7 @@ SPEED = window_key(WINDOWS_S[-1])
 MEASURES = ("asr", "ancr", "ard", SPEED, "jitter_pelvis", "jitter_feet")
 
 
-def relative(value, reference) -> float | None:
+def relative_change(value, reference) -> float | None:
     """(value - reference) / |reference|; None when either is missing or the reference is 0."""
     if value is None or reference is None or not math.isfinite(value) or not math.isfinite(reference) or reference == 0:
         return None
@@ -62,17 +62,17 @@ def run(cfg: DictConfig, root: Path) -> None:
 
     rows = []
     with tracked(cfg, "runtimes", runtimes=",".join(runtimes)) as run_:
+        models = {runtime: load_models([str(m) for m in d.models], root / e.model_dir, ctx.device, e.num_steps,
+                                       OmegaConf.to_container(e.model_num_steps), e.spacing, e.ema,
+                                       OmegaConf.to_container(e.rollout_overrides), skip_missing=False,
+                                       runtime=runtime)[0] for runtime in runtimes}   # once, for every protocol
         for protocol in d.protocols:
             settings = settings_from_cfg(cfg, str(protocol))
             states = select_initial_states(ctx.store("test"), settings.subsets, settings.chunk, settings.seed,
                                            settings.selection)
             impulses = load_impulses(root / e.impulses.file) if protocol == "impulses" else None
             for runtime in runtimes:
-                models, _ = load_models([str(m) for m in d.models], root / e.model_dir, ctx.device, e.num_steps,
-                                        OmegaConf.to_container(e.model_num_steps), e.spacing, e.ema,
-                                        OmegaConf.to_container(e.rollout_overrides), skip_missing=False,
-                                        runtime=runtime)
-                m = run_protocol(models, states, settings, ctx.metric_cfg, ctx.pose_distance, impulses,
+                m = run_protocol(models[runtime], states, settings, ctx.metric_cfg, ctx.pose_distance, impulses,
                                  scores=scores).metrics
                 for name, s in m["models"].items():
                     row = {"model": name, "protocol": str(protocol), "runtime": runtime,
@@ -86,8 +86,8 @@ def run(cfg: DictConfig, root: Path) -> None:
         for row in rows:
             ref = next(r for r in rows if (r["model"], r["protocol"], r["runtime"]) ==
                        (row["model"], row["protocol"], runtimes[0]))
-            row["asr_change"] = relative(row["asr"], ref["asr"])
-            row["speed_change"] = relative(row[SPEED], ref[SPEED])
+            row["asr_change"] = relative_change(row["asr"], ref["asr"])
+            row["speed_change"] = relative_change(row[SPEED], ref[SPEED])
             row["verdict"] = "reference" if row is ref else verdict(row)
         table = runtimes_table(rows, ctx, runtimes, float(e.ard.report_scale))
         report = finite_or_none({"profile": ctx.profile, "data": ctx.data, "runtimes": runtimes,

@@ -39,6 +39,13 @@ class Condition:
     control: Callable[[np.ndarray], Any] | None = None
 
 
+Scores = Callable[[torch.Tensor], dict[str, np.ndarray]]  # generated joints (B, T, J, 3) -> per-sequence values
+
+
+def no_scores(joints: torch.Tensor) -> dict[str, np.ndarray]:
+    return {}
+
+
 @dataclass
 class ProtocolRun:
     """What makes a protocol: its conditions, labels and additions to the common scoring."""
@@ -51,9 +58,9 @@ class ProtocolRun:
     header: dict[str, Any] = field(default_factory=dict)
     variant: str | None = None                  # the rows' "variant" column (CBG: guided / unguided / real)
     gt_variant: str | None = None
-    scores: Callable[[torch.Tensor], dict[str, np.ndarray]] = lambda joints: {}
-    gt_scores: Callable[[torch.Tensor], dict[str, np.ndarray]] = lambda joints: {}
-    curves: Callable[[torch.Tensor], dict[str, np.ndarray]] = lambda joints: {}
+    scores: Scores = no_scores
+    gt_scores: Scores = no_scores
+    curves: Scores = no_scores
     tolerant: bool = False                      # unsupported / diverged models are reported, not fatal
     reference: Callable[[EvalModel, dict, list], None] | None = None  # after each model (CBG: unguided)
 
@@ -113,12 +120,9 @@ def state_info(states: InitialStates, index: Sequence[int] | None = None) -> dic
             "start": [states.starts[i] for i in idx]}
 
 
-Scores = Callable[[torch.Tensor], dict[str, np.ndarray]]  # generated joints (B, T, J, 3) -> per-sequence values
-
-
 def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: RealismSettings,
                 cfg: MetricConfig, pose_distance=None, skipped: Mapping[str, str] | None = None,
-                scores: Scores | None = None) -> ProtocolResult:
+                scores: Scores = no_scores) -> ProtocolResult:
     """Tab. 1: every initial state, random betas, ``num_frames`` frames; groups by subset.
     ``scores``: further per-sequence values of the generated motion (diagnostics)."""
     check_models(models, states, settings)
@@ -126,15 +130,14 @@ def run_realism(models: Sequence[EvalModel], states: InitialStates, settings: Re
     groups = {"subset": states.subsets}
     spec = ProtocolRun(conditions=[Condition(np.arange(n))], info=state_info(states), groups=groups,
                        gt_info=state_info(states),
-                       gt_summary=lambda vals, frames: {**finite_means_by_group(vals, groups), "num_frames": frames},
-                       **({"scores": scores} if scores else {}))
+                       gt_summary=lambda vals, frames: {**finite_means_by_group(vals, groups), "num_frames": frames}, scores=scores)
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
 
 
 def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: ImpulsesSettings,
                  cfg: MetricConfig, impulses: Mapping[str, Any], pose_distance=None,
-                 skipped: Mapping[str, str] | None = None, scores: Scores | None = None) -> ProtocolResult:
+                 skipped: Mapping[str, str] | None = None, scores: Scores = no_scores) -> ProtocolResult:
     """Tab. 2: every (impulse, initial state) pair, ``num_frames`` frames; groups by impulse.
     One batch per impulse (the same impulse for every sequence of a ``generate`` call);
     ``scores`` as :func:`run_realism`'s."""
@@ -150,7 +153,7 @@ def run_impulses(models: Sequence[EvalModel], states: InitialStates, settings: I
                        info={"impulse": labels, **{k: v * len(names) for k, v in base.items()}},
                        groups={"impulse": labels}, gt_info={"impulse": ["none"] * n, **base},
                        gt_summary=lambda vals, frames: {**finite_means_by_group(vals), "num_frames": frames},
-                       header={"impulses": names}, **({"scores": scores} if scores else {}))
+                       header={"impulses": names}, scores=scores)
     betas = random_betas(n, settings.num_betas, settings.betas_std, settings.seed)
     return run(spec, models, states, settings, cfg, betas, pose_distance, skipped)
 
@@ -237,7 +240,7 @@ def run_cbg(models: Sequence[EvalModel], states: InitialStates, settings: CbgSet
 
 def run_protocol(models: Sequence[EvalModel], states: InitialStates, settings: ProtocolSettings,
                  cfg: MetricConfig, pose_distance=None, impulses: Mapping[str, Any] | None = None,
-                 skipped: Mapping[str, str] | None = None, scores: Scores | None = None) -> ProtocolResult:
+                 skipped: Mapping[str, str] | None = None, scores: Scores = no_scores) -> ProtocolResult:
     """Dispatch on ``settings.protocol`` (``scores``: realism and impulses, :func:`run_realism`)."""
     if settings.protocol == "realism":
         return run_realism(models, states, settings, cfg, pose_distance, skipped, scores)
