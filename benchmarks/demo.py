@@ -106,7 +106,7 @@ def run(model, body, k: int, seconds: float, seed: int = 0, replan: bool = True)
     compute = list(stats.compute)[2:] or list(stats.compute)  # first segments: warm-up
     lat = [e.latency for e in controls.events if e.latency is not None and e.t - t0 > WARMUP_S]
     med = statistics.median(compute)
-    return {"K": k, "replan": replan, "re_plans": producer.splices, "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
+    return {"K": k, "replan": replan, "re_plans": producer.splices, "cancelled": producer.cancels, "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
             "segment_median_s": med, "segment_p95_s": pct(compute, 0.95),
             "x_real_time": (14 / FPS) / med, "stalls": stats.underflows,
             "controls": len(lat), "latency_p50_s": pct(lat, 0.5), "latency_p95_s": pct(lat, 0.95),
@@ -120,16 +120,19 @@ def markdown(report: dict) -> str:
              f"Machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']}; load average "
              f"before {m['load_before']}, after {m['load_after']}. {report['note']}", "",
              "| model | parameters | K | impl | threads | re-plan | seconds | segment median (p95) | real time | stalls | "
-             "controls | latency p50 | latency p95 | target |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "controls | cancelled | latency p50 | latency p95 | target |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["runs"]:
         lines.append(f"| {r['size']} | {r['parameters'] / 1e6:.2f} M | {r['K']} | {r['impl']} | {r['threads']} | "
                      f"{'yes' if r['replan'] else 'no'} | {r['seconds']:g} | {r['segment_median_s'] * 1e3:.0f} ms "
                      f"({r['segment_p95_s'] * 1e3:.0f} ms) | {r['x_real_time']:.2f}x | {r['stalls']} | {r['controls']} | "
+                     f"{r.get('cancelled', 0)} | "
                      f"{r['latency_p50_s']:.2f} s | {r['latency_p95_s']:.2f} s | {r['target']} |")
     lines += ["", "Segment = 14 new frames (0.467 s of motion); real time = 0.467 s / median segment; stalls = "
               "player ticks (1/30 s) with no frame ready; latency = control call -> first played frame generated "
               "with it; re-plan = the buffered frames after `ahead` are dropped and regenerated from there on a control "
-              "(the demo's default); impl: `reference` / `fast` = torch without / with the inference fast path, "
+              "(the demo's default); cancelled = segments a control cancelled while they were being generated "
+              "(src/primal/demo/stream.py); impl: `reference` / `fast` = torch without / with the inference fast path, "
               "`onnx` / `onnx-int8` = `primal demo runtime=onnx` / `runtime=onnx-int8`. Targets: faster than real time "
               f"and p95 latency < {LATENCY_TARGET_S:g} s (K = 10, both sizes; paper K = 50), and for paper K = 50 no stall "
               "over the long run of its fastest implementation and thread count.", ""]

@@ -82,7 +82,7 @@ from primal.models.factory import build_denoiser, num_parameters  # noqa: E402
 from primal.models.onnx_runtime import RUNTIMES, on_runtime  # noqa: E402
 from primal.motion import canonical as cn  # noqa: E402
 from primal.motion.layout import FPS  # noqa: E402
-from primal.rollout.generator import Rollout, RolloutConfig  # noqa: E402
+from primal.rollout.generator import Rollout, RolloutConfig, RolloutError  # noqa: E402
 
 TARGETS_S = {("paper", 50): 14 / 30, ("paper", 10): 0.1}  # batch-1 segment, end to end
 # issue 24's targets for the best runtime (the ONNX ones): K = 50 at most 0.25 s, K = 10 at most 0.05 s
@@ -247,22 +247,29 @@ def impl_net(model: nn.Module, impl: str, threads: int, cache: Path):
 
 
 def memory_row(model: nn.Module, impl: str, body, frames: int, cache: Path) -> dict:
-    """The RSS of ``impl``'s session and its growth over a ``frames``-frame batch-1 rollout (K = 2)."""
+    """The RSS of ``impl``'s session and its growth over a ``frames``-frame batch-1 rollout (K = 2).
+    Random weights can walk the body into a pose without a canonical frame (a RolloutError): the
+    rollout then starts again from the initial state, and its frames count on (``restarts``)."""
     before = rss_mb()
     net = impl_net(model, impl, torch.get_num_threads(), cache / "memory")
     session = rss_mb() - before
-    runner = Runner(impl, net, body, 2, 1, frames // 14 + 1)
+    per_segment = 14
+    runner = Runner(impl, net, body, 2, 1, frames // per_segment + 1)
     runner.step(record=False)
     start = rss_mb()
     t0 = time.perf_counter()
-    while True:
+    done, restarts = per_segment, 0
+    while done < frames:
         try:
-            runner.step(record=False)
+            done += runner.step(record=False)["frames"]
+        except RolloutError:
+            restarts += 1
+            runner = Runner(impl, net, body, 2, 1, (frames - done) // per_segment + 1)
         except StopIteration:
             break
     grown = rss_mb() - start
     return {"impl": impl, "frames": frames, "session_mb": session, "rss_start_mb": start, "growth_mb": grown,
-            "seconds": time.perf_counter() - t0, "met": grown < MEMORY_TARGET_MB}
+            "restarts": restarts, "seconds": time.perf_counter() - t0, "met": grown < MEMORY_TARGET_MB}
 
 
 def last_level_cache_mb() -> float | None:

@@ -120,6 +120,48 @@ def test_replan_continues_from_the_first_dropped_frame():
     assert not np.allclose(new[1].joints, first[4].joints, atol=1e-3)  # the kick and fresh noise
 
 
+def kick_once(controls, name):
+    """A conditioner that kicks ``name`` while the next segment is being made (before its first step)."""
+    state = {"done": False}
+
+    def conditioner(model, frame, index):
+        if not state["done"]:
+            state["done"] = True
+            controls.kick(name)
+        return model
+    return conditioner
+
+
+def test_a_control_cancels_the_segment_in_the_making():
+    """A control during a segment's denoising with frames buffered: the segment is dropped between two
+    steps and the re-plan starts at once from ``ahead`` frames on, as a re-plan would."""
+    ro = tiny_rollout()
+    c = Controls(IMPULSES, Settings(num_steps=2))
+    p = Producer(ro, c, init_fn(ro.body), ahead=3)
+    first = p.step() + p.step()  # 28 frames buffered
+    p.conditioner = kick_once(c, "left_kick")
+    assert p.step() == [] and p.cancels == 1 and len(p.buffer) == 3  # cut after frame 3, nothing added
+    new = p.step()
+    frames = [p.buffer.pop() for _ in range(len(p.buffer))]
+    assert [f.index for f in frames] == list(range(3 + 14))
+    assert frames[3] is new[0] and new[0].events and c.event(new[0].events[0]).kind == "impulse"
+    np.testing.assert_allclose(new[0].transl, first[3].transl, atol=1e-5)
+
+
+def test_a_control_with_too_few_frames_buffered_lets_the_segment_finish():
+    """Cancelling would leave fewer frames than a segment's compute covers: the segment completes
+    (and carries no event of the control, which waits for the next)."""
+    ro = tiny_rollout()
+    c = Controls(IMPULSES, Settings(num_steps=2))
+    p = Producer(ro, c, init_fn(ro.body), ahead=3)
+    p.step()
+    while len(p.buffer) > 2:
+        p.buffer.pop()
+    p.conditioner = kick_once(c, "left_kick")
+    done = p.step()
+    assert len(done) == 14 and p.cancels == 0 and not done[0].events and c.has_pending()
+
+
 @pytest.mark.slow
 def test_10000_frames_with_random_controls():
     """No NaN, never below the floor, keeps moving, memory flat: RSS grows < 40 MB from frame 2000

@@ -74,6 +74,24 @@ def test_int8_graph_stays_close(tmp_path):
     assert "onnx-int8" in run.path.name
 
 
+@pytest.mark.parametrize("kind", ["incontext", "adaln"])
+def test_int8_quantizes_the_transformer_body_only(kind, tmp_path):
+    """The blocks' weight matrices become int8; the state's projections, the condition's embeddings
+    and AdaLN's modulation stay float32 (docs/models.md#runtimes)."""
+    import onnx
+
+    run = on_runtime(network(kind), "onnx-int8", tmp_path)
+    nodes = onnx.load(str(run.path)).graph.node
+    quantized = [n.name for n in nodes if n.op_type in ("MatMulInteger", "DynamicQuantizeMatMul")]
+    float_mm = [n.name for n in nodes if n.op_type in ("MatMul", "Gemm")]
+    assert len(quantized) == 4 * SMALL["depth"]  # per block: qkv, attention out, the two feed-forward layers
+    kept_float = {"incontext": ("in_proj", "out_proj", "time_emb", "seed_emb"),
+                  "adaln": ("in_proj", "final", "time_emb", "seed_emb", "modulation")}[kind]
+    for kept in kept_float:
+        assert any(kept in n for n in float_mm), kept
+        assert not any(kept in n.split("/") for n in quantized), kept
+
+
 def test_a_rollout_on_the_runtime_follows_the_torch_one(tmp_path):
     """240 frames from the same initial state and seed: joints within 1 mm of the torch rollout."""
     body = MannequinBody()

@@ -43,6 +43,7 @@ runtimes:                    # diagnostics/dvc.yaml stage runtimes: the protocol
   models: [incontext_15f, adaln_15f]
   protocols: [realism, impulses]
   runtimes: [torch, onnx-int8]   # the first is the reference the others are compared with
+  spread_seeds: [1, 2]         # the reference also at these seeds: the spread its measures have between seeds
   out_dir: reports/diagnostics/runtimes
 
 real_seeds:                  # pipelines/real_seeds.py (NOT a DVC stage: the clips lie outside the repository): the

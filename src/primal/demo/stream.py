@@ -7,13 +7,17 @@ only when the frames still to play fall to ``ahead`` frames. A control change re
 the default): the producer drops the buffered frames after the first ``ahead`` and starts a new
 ``segments`` run from the first dropped frames, so the change shows after about one segment's
 compute time instead of waiting for the frames already generated (without ``replan``: at most one
-segment plus the buffer). The player pops one frame per 1/30 s tick; when the buffer is empty the
-body holds its pose and the stats say that generation is behind real time (with ``auto_k``, the
-producer lowers K until it keeps up).
+segment plus the buffer). A control that arrives while a segment is being generated cancels it
+(between two denoising steps) when the buffer still holds enough frames to cover a fresh segment's
+compute: the producer then re-plans at once, from ``ahead`` frames on or from the end of a shorter
+buffer, instead of first finishing a segment it would drop. The player pops one frame per 1/30 s
+tick; when the buffer is empty the body holds its pose and the stats say that generation is behind
+real time (with ``auto_k``, the producer lowers K until it keeps up).
 """
 from __future__ import annotations
 
 import math
+import statistics
 import threading
 import time
 from collections import deque
@@ -66,10 +70,12 @@ class FrameBuffer:
             self.cond.notify_all()
             return f
 
-    def truncate(self, keep: int, min_drop: int = 2) -> list[Frame]:
-        """Drop the frames after the first ``keep`` (when at least ``min_drop`` would go); returns them."""
+    def cut(self, keep_max: int, keep_min: int, min_drop: int) -> list[Frame]:
+        """Drop the frames after the first min(``keep_max``, all but ``min_drop``), if that keeps at
+        least ``keep_min``; returns them (at once: the player may pop in between otherwise)."""
         with self.cond:
-            if len(self._frames) < keep + min_drop:
+            keep = min(keep_max, len(self._frames) - min_drop)
+            if keep < keep_min:
                 return []
             dropped = [self._frames.pop() for _ in range(len(self._frames) - keep)][::-1]
             self.cond.notify_all()
@@ -125,6 +131,25 @@ def segment_frames(seg: Segment, epoch: int, events: tuple[int, ...], index: int
 InitFn = Callable[[int], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]  # epoch -> (transl, rotmats, betas)
 
 
+class SegmentCancelled(Exception):
+    """Raised between two denoising steps: a control came and the segment will be generated anew."""
+
+
+class _Interruptible:
+    """The rollout's model, asking ``cancel()`` before every forward (any other attribute is the model's)."""
+
+    def __init__(self, model, cancel: Callable[[], bool]) -> None:
+        self.__dict__.update(model=model, cancel=cancel)
+
+    def __call__(self, *args, **kwargs):
+        if self.cancel():
+            raise SegmentCancelled
+        return self.model(*args, **kwargs)
+
+    def __getattr__(self, name: str):
+        return getattr(self.__dict__["model"], name)
+
+
 class Producer:
     """Generates segments ahead of the player. ``run`` loops until :meth:`stop`; :meth:`step` makes one.
 
@@ -143,6 +168,8 @@ class Producer:
         self.seed, self.ahead, self.auto_k, self.min_k = seed, ahead, auto_k, min_k
         self.conditioner, self.clock, self.replan = conditioner, clock, replan
         self.splices = 0  # re-plans so far
+        self.cancels = 0  # segments cancelled by a control while they were generated
+        self._resume: list[Frame] = []  # the frames a cancelled segment's successor starts from
         self._gen: torch.Generator | None = None
         self._frame0, self._keep_height, self._count = 0, False, 0
         self.epoch = -1
@@ -179,12 +206,32 @@ class Producer:
         c = list(self.stats.compute)[-3:]
         return 2 if not c else max(2, math.ceil(1.3 * max(c) * FPS) + 1)
 
+    def cover_frames(self) -> int:
+        """Buffered frames that cover a fresh segment's compute (1.1x the recent median): the least a
+        cancellation leaves to play while the producer starts again."""
+        c = list(self.stats.compute)[-5:]
+        return 2 if not c else math.ceil(1.1 * statistics.median(c) * FPS) + 1
+
+    def _cancel(self) -> bool:
+        """Asked before every denoising step: cancel the segment in the making for a pending control
+        (``replan``) when the buffer can be cut where a re-plan would (``ahead`` frames on) or, when it
+        is shorter, at its end, and still keep :meth:`cover_frames` to play meanwhile."""
+        if not (self.replan and self.controls.has_pending()) or self._reset:
+            return False
+        self._resume = self.buffer.cut(self.ahead_frames(), self.cover_frames(), self.rollout.required_frames)
+        return bool(self._resume)
+
+    def _model(self, model, frame, index):
+        """The per-segment model: the caller's ``conditioner`` applied, made interruptible."""
+        model = self.conditioner(model, frame, index) if self.conditioner is not None else model
+        return _Interruptible(model, self._cancel)
+
     def _start(self, transl, rot, betas, frame0: int, keep_height: bool) -> None:
         """A new ``Rollout.segments`` run from world frames (transl (1, H+1, 3), rot) at timeline frame ``frame0``."""
         if self._it is not None:
             self._it.close()
         self._it = self.rollout.segments(transl, rot, betas, ENDLESS, generator=self._gen, impulse=self._impulse,
-                                         guidance_schedule=self._guidance, conditioner=self.conditioner)
+                                         guidance_schedule=self._guidance, conditioner=self._model)
         self._frame0, self._keep_height = frame0, keep_height
 
     def _restart(self) -> None:
@@ -203,17 +250,22 @@ class Producer:
     def _splice(self, keep: int) -> bool:
         """Re-plan: drop the buffered frames after the first ``keep`` and continue the rollout from the
         first two dropped ones (the next segment's seed is the first, exactly where playback will be)."""
-        dropped = self.buffer.truncate(keep, min_drop=self.rollout.required_frames)
+        dropped = self.buffer.cut(keep, keep, min_drop=self.rollout.required_frames)
         if not dropped:
             return False
+        self._continue_from(dropped)
+        self.splices += 1
+        return True
+
+    def _continue_from(self, dropped: list[Frame]) -> None:
+        """A new rollout run seeded by the first ``required_frames`` of ``dropped`` (cut off the
+        buffer; the first of them is the seed, where the new frames begin)."""
         n = self.rollout.required_frames
         self.controls.requeue([i for f in dropped for i in f.events])
         transl = torch.from_numpy(np.stack([f.transl for f in dropped[:n]]))[None]
         rot = aa_to_mat(torch.from_numpy(np.stack([f.pose for f in dropped[:n]])))[None]
         self.buffer.extend(dropped[:n - 2])  # a history longer than 1 frame: those frames still play
         self._start(transl, rot, self.betas, dropped[n - 2].index, keep_height=True)
-        self.splices += 1
-        return True
 
     def step(self) -> list[Frame]:
         """Generate one segment now: after a pending reset from a new initial state, after a pending
@@ -232,6 +284,12 @@ class Producer:
         try:
             with torch.inference_mode():
                 seg = next(self._it)
+        except SegmentCancelled:  # the rollout run ended with it: continue from where the buffer was cut
+            self._it = None
+            self.controls.requeue(snap.events)
+            self._continue_from(self._resume)
+            self.cancels += 1
+            return []
         finally:
             self.rollout.cfg.initial_height = height
         self.recent.append((snap, seg))

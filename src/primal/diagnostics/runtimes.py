@@ -8,10 +8,13 @@ initial states, betas and seed) for every model of ``models``, once per runtime 
 study's pelvis speed over seconds 6-8 and jitter of the same rollouts. Each other runtime is
 compared with the reference per (model, protocol): the relative change of ASR and of the 6-8 s
 speed against the tolerances below, which decide whether it may be a default anywhere
-(docs/models.md#runtimes). Writes ``runtimes.{md,csv,tex,json}`` at once.
+(docs/models.md#runtimes). The reference runtime also runs at the seeds of ``spread_seeds`` (other
+initial states and noise draws): how far the measures move between seeds says what change the
+protocol's rollouts can resolve at all. Writes ``runtimes.{md,csv,tex,json}`` at once.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -68,31 +71,37 @@ def run(cfg: DictConfig, root: Path) -> None:
                                        runtime=runtime)[0] for runtime in runtimes}   # once, for every protocol
         for protocol in d.protocols:
             settings = settings_from_cfg(cfg, str(protocol))
-            states = select_initial_states(ctx.store("test"), settings.subsets, settings.chunk, settings.seed,
-                                           settings.selection)
             impulses = load_impulses(root / e.impulses.file) if protocol == "impulses" else None
-            for runtime in runtimes:
-                m = run_protocol(models[runtime], states, settings, ctx.metric_cfg, ctx.pose_distance, impulses,
-                                 scores=scores).metrics
+            runs = [(r, r, settings) for r in runtimes] + [
+                (f"{runtimes[0]}, seed {seed}", runtimes[0], dataclasses.replace(settings, seed=int(seed)))
+                for seed in d.spread_seeds]
+            for name_, runtime, run_settings in runs:
+                states = select_initial_states(ctx.store("test"), run_settings.subsets, run_settings.chunk,
+                                               run_settings.seed, run_settings.selection)
+                m = run_protocol(models[runtime], states, run_settings, ctx.metric_cfg, ctx.pose_distance,
+                                 impulses, scores=scores).metrics
                 for name, s in m["models"].items():
-                    row = {"model": name, "protocol": str(protocol), "runtime": runtime,
+                    row = {"model": name, "protocol": str(protocol), "runtime": name_, "seed": run_settings.seed,
                            "checkpoint": ctx.relative(s["checkpoint"]), "num_sequences": s["num_sequences"],
                            "generate_s": s.get("generate_s"), **{k: s.get(k) for k in MEASURES}}
                     rows.append(row)
-                    run_.log_metrics({f"{name}.{protocol}.{runtime}.{k}": v for k, v in row.items()
+                    key = name_.replace(", seed ", ".seed")
+                    run_.log_metrics({f"{name}.{protocol}.{key}.{k}": v for k, v in row.items()
                                       if k in MEASURES and v is not None and math.isfinite(v)})
-                    print(f"{name:14s} {protocol:9s} {runtime:9s} ASR {fmt(row['asr'], '.3f')}, speed 6-8 s "
+                    print(f"{name:14s} {protocol:9s} {name_:9s} ASR {fmt(row['asr'], '.3f')}, speed 6-8 s "
                           f"{fmt(row[SPEED], '.3f')} m/s, {fmt(row['generate_s'], '.0f')} s", flush=True)
         for row in rows:
             ref = next(r for r in rows if (r["model"], r["protocol"], r["runtime"]) ==
                        (row["model"], row["protocol"], runtimes[0]))
             row["asr_change"] = relative_change(row["asr"], ref["asr"])
             row["speed_change"] = relative_change(row[SPEED], ref[SPEED])
-            row["verdict"] = "reference" if row is ref else verdict(row)
+            row["verdict"] = ("reference" if row is ref else "seed spread" if row["seed"] != ref["seed"]
+                              else verdict(row))
         table = runtimes_table(rows, ctx, runtimes, float(e.ard.report_scale))
         report = finite_or_none({"profile": ctx.profile, "data": ctx.data, "runtimes": runtimes,
                                  "tolerances": {"asr": ASR_TOLERANCE, "speed_6_8s": SPEED_TOLERANCE},
-                                 "num_steps": e.num_steps, "seed": ctx.seed, "rows": rows})
+                                 "num_steps": e.num_steps, "seed": ctx.seed,
+                                 "spread_seeds": [int(x) for x in d.spread_seeds], "rows": rows})
         out_dir = ctx.root / d.out_dir
         write_outputs(out_dir, run_, "diagnostics", tables=[table], documents={"runtimes.json": report},
                       log=[f"runtimes.{ext}" for ext in ("md", "csv", "json")])
@@ -111,7 +120,10 @@ def runtimes_table(rows: list[dict], ctx, runtimes: list[str], ard_scale: float)
                f"Reference: {runtimes[0]}; changes are relative to its row of the same model and protocol. "
                f"Tolerance for a runtime to be offered as a default: ASR within {ASR_TOLERANCE:.0%} and the "
                f"pelvis speed over seconds 6-8 within {SPEED_TOLERANCE:.0%} (the impulse rollouts are shorter "
-               f"than 8 s: ASR alone). Speed and jitter: the fidelity study's measures of the same rollouts. "
+               f"than 8 s: ASR alone). Rows '{runtimes[0]}, seed N': the reference at another seed (other initial "
+               f"states and noise draws) against its seed-{ctx.seed} row, the spread between seeds; a runtime's "
+               f"change is paired (the same states and noise draws). Speed and jitter: the fidelity study's "
+               f"measures of the same rollouts. "
                f"Rollout s: wall seconds of the protocol's rollouts on this machine.")
     return Table("runtimes", "The evaluation protocols on each runtime, side by side",
                  cols, body, ["", "", "", ".3f", ".3f", ".1f", ".3f", ".1f", ".1f", "+.1%", "+.1%", "", ".0f", "d"],

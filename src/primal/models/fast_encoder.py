@@ -19,8 +19,16 @@ It only takes what it can reproduce exactly: standard ``nn.TransformerEncoderLay
 ``norm_first=True`` and ``batch_first=True``, without hooks, in eval mode, with autograd off, no
 autocast and ``torch.backends.mha.get_fastpath_enabled()``; anything else (a changed block
 included) runs the modules themselves, so a block is never implemented twice by accident.
+
+It is also what an ONNX export traces (:mod:`primal.models.onnx_runtime`; under tracing the
+``mha`` fast-path switch, which the export turns off for PyTorch's own fused kernels, does not
+apply): its shapes are constants except the batch (``-1``), so the graph has no shape arithmetic,
+where ``nn.MultiheadAttention``'s Python path traces to ~60 shape nodes per block (a third of an
+int8 step at batch 1).
 """
 from __future__ import annotations
+
+import math
 
 import torch
 import torch.nn.functional as F
@@ -65,11 +73,18 @@ class FastEncoder:
     def __setstate__(self, state: dict) -> None:
         self._packed = None
 
+    def clear(self) -> None:
+        """Drop the transposed copies (an ONNX export then traces them from the parameters, so they
+        become the graph's weight initializers rather than anonymous constants)."""
+        self._packed = None
+
     def applies(self, blocks: nn.ModuleList, h: torch.Tensor) -> bool:
         """Whether the fast path reproduces ``blocks`` on ``h`` here (module docstring)."""
         if blocks.training or torch.is_grad_enabled() or h.dim() != 3:
             return False
-        if not torch.backends.mha.get_fastpath_enabled() or torch.is_autocast_enabled():
+        if torch.is_autocast_enabled():
+            return False
+        if not torch.backends.mha.get_fastpath_enabled() and not torch.jit.is_tracing():
             return False
         if _module._global_forward_hooks or _module._global_forward_pre_hooks:
             return False
@@ -110,8 +125,8 @@ class FastEncoder:
         return self._packed[1]
 
     def _run(self, blocks: nn.ModuleList, h: torch.Tensor, block_hook=None, rows: slice | None = None) -> torch.Tensor:
-        b, L, d = h.shape
-        x = h.reshape(b * L, d)
+        b, L, d = (int(n) for n in h.shape)  # traced: constants, and -1 below keeps the batch dynamic
+        x = h.reshape(-1, d)
         small = b * L <= self.TRANSPOSED_MAX_TOKENS
         layers = blocks._modules.values()
         packed = self._transposed(blocks) if small else [_params(blk) for blk in layers]
@@ -124,12 +139,13 @@ class FastEncoder:
             sub = blk._modules
             nh = sub["self_attn"].num_heads
             y = F.layer_norm(x, (d,), n1w, n1b, sub["norm1"].eps)
-            qkv = lin(y, w_qkv, b_qkv).view(b, L, 3, nh, d // nh).permute(2, 0, 3, 1, 4)
-            a = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])  # (B, heads, L, d/heads)
-            x = lin(a.transpose(1, 2).reshape(b * L, d), w_o, b_o).add_(x)  # residual 1
+            qkv = lin(y, w_qkv, b_qkv).view(-1, L, 3, nh, d // nh).permute(2, 0, 3, 1, 4)
+            # (B, heads, L, d/heads); the scale given (SDPA's own, bit for bit) is a constant when traced
+            a = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2], scale=1.0 / math.sqrt(d // nh))
+            x = lin(a.transpose(1, 2).reshape(-1, d), w_o, b_o).add_(x)  # residual 1
             y = F.layer_norm(x, (d,), n2w, n2b, sub["norm2"].eps)
             y = blk.activation(lin(y, w_1, b_1))
             x = lin(y, w_2, b_2).add_(x)  # residual 2
             if block_hook is not None:
-                x = block_hook(i, x_in.view(b, L, d), x.view(b, L, d), rows).reshape(b * L, d)
-        return x.view(b, L, d)
+                x = block_hook(i, x_in.view(-1, L, d), x.view(-1, L, d), rows).reshape(-1, d)
+        return x.view(-1, L, d)

@@ -6,8 +6,12 @@ axis on every input and output) and run in its place, called exactly like it (``
 
 - ``torch``: the module itself (the default everywhere);
 - ``onnx``: the float32 graph;
-- ``onnx-int8``: the same graph with int8 weights (onnxruntime's dynamic quantization of its
-  MatMul / Gemm weights; activations are quantized per call).
+- ``onnx-int8``: the same graph with int8 weights (onnxruntime's dynamic quantization;
+  activations are quantized per call) in the transformer body only: the weight matrices of the
+  blocks' attention and feed-forward layers (:func:`int8_nodes`). The paths that carry the
+  condition (timestep and seed embeddings, AdaLN modulation) and the state's input and output
+  projections stay float32: quantized, they double the error of x0_hat (3.6 % against 1.9 %
+  relative RMS on the cpu InContext) for no measurable speed (they are ~10 % of the weights).
 
 Graphs are cached beside the checkpoint, in ``<checkpoint dir>/.onnx/`` (``.dvcignore``d, so a
 DVC output stays unchanged), one file per (part, runtime), named by and carrying (model metadata
@@ -30,10 +34,16 @@ import torch
 from torch import nn
 
 from primal.io_utils import atomic_path
+from primal.models.fast_encoder import FastEncoder
 
 RUNTIMES = ("torch", "onnx", "onnx-int8")
 OPSET = 17
 KEY_PROP = "primal.key"
+GRAPH_FORMAT = 2  # how graphs are exported and quantized: part of the cache key (2: traced fast path, body int8)
+# modules whose layers onnx-int8 keeps float32 (node names carry them as path segments): the state's
+# projections in and out, the condition's embeddings and AdaLN modulation (module docstring)
+FLOAT32_MODULES = frozenset({"in_proj", "out_proj", "time_emb", "seed_emb", "hist_proj", "z_proj", "dec_z",
+                             "dec_hist", "dec_out", "out", "final", "modulation"})
 
 
 def check_runtime(runtime: str) -> str:
@@ -139,7 +149,8 @@ def weights_sha256(module: nn.Module) -> str:
 def graph_key(module: nn.Module, part: str, runtime: str) -> str:
     """The cache key of one exported graph (module docstring)."""
     ort = _ort()
-    text = "|".join([weights_sha256(module), part, runtime, f"opset={OPSET}", f"torch={torch.__version__}",
+    text = "|".join([weights_sha256(module), part, runtime, f"opset={OPSET}", f"format={GRAPH_FORMAT}",
+                     f"torch={torch.__version__}",
                      f"onnxruntime={ort.__version__}"])
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
@@ -171,24 +182,23 @@ def _usable(path: Path, key: str, names: Sequence[str], threads: int):
 
 
 def _export(module: nn.Module, example: Sequence[torch.Tensor], names: Sequence[str], out: Path) -> None:
-    """Trace the module path: neither the fast path of fast_encoder.py (it branches on the batch in
-    Python) nor PyTorch's fused encoder kernel (no ONNX form). The tracer's warnings are silenced:
-    they flag the modules' shape checks, constants of the graph by design (only the batch varies)."""
+    """Trace the module: the encoder stacks on their fast path (fast_encoder.py: constant shapes but
+    the batch), never PyTorch's fused encoder kernel (no ONNX form). The tracer's warnings are
+    silenced: they flag the modules' shape checks, constants of the graph by design (only the batch
+    varies)."""
     axes = {n: {0: "batch"} for n in (*names, "out")}
-    fast = [(m, m.fast_inference) for m in module.modules() if hasattr(m, "fast_inference")]
     mha = torch.backends.mha.get_fastpath_enabled()
+    for m in module.modules():
+        if isinstance(getattr(m, "fast", None), FastEncoder):
+            m.fast.clear()
     try:
         torch.backends.mha.set_fastpath_enabled(False)
-        for m, _ in fast:
-            m.fast_inference = False
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
             torch.onnx.export(module, tuple(example), str(out), input_names=list(names), output_names=["out"],
                               dynamic_axes=axes, opset_version=OPSET, dynamo=False, do_constant_folding=True)
     finally:
         torch.backends.mha.set_fastpath_enabled(mha)
-        for m, value in fast:
-            m.fast_inference = value
 
 
 def _stamp(path: Path, key: str) -> None:
@@ -202,6 +212,19 @@ def _stamp(path: Path, key: str) -> None:
     onnx.save(graph, str(path))
 
 
+def int8_nodes(path: Path) -> list[str]:
+    """The nodes of a float32 graph that ``onnx-int8`` quantizes: MatMul / Gemm with a weight
+    matrix outside :data:`FLOAT32_MODULES`; each Gemm also under the name of the MatMul the quantizer
+    rewrites it to."""
+    import onnx
+
+    graph = onnx.load(str(path)).graph
+    weights = {i.name for i in graph.initializer}
+    names = [n.name for n in graph.node if n.op_type in ("MatMul", "Gemm") and n.input[1] in weights
+             and not FLOAT32_MODULES & set(n.name.split("/"))]
+    return names + [f"{n}_MatMul" for n in names]
+
+
 def build_graph(module: nn.Module, example: Sequence[torch.Tensor], names: Sequence[str], path: Path,
                 key: str, runtime: str) -> None:
     """Export ``module`` (and quantize its weights for ``onnx-int8``) to ``path``, atomically."""
@@ -213,7 +236,7 @@ def build_graph(module: nn.Module, example: Sequence[torch.Tensor], names: Seque
             if runtime == "onnx-int8":
                 from onnxruntime.quantization import QuantType, quantize_dynamic
 
-                quantize_dynamic(str(fp32), str(tmp), weight_type=QuantType.QInt8)
+                quantize_dynamic(str(fp32), str(tmp), weight_type=QuantType.QInt8, nodes_to_quantize=int8_nodes(fp32))
             else:
                 fp32.replace(tmp)
             _stamp(tmp, key)
