@@ -106,7 +106,8 @@ def run(model, body, k: int, seconds: float, seed: int = 0, replan: bool = True)
     compute = list(stats.compute)[2:] or list(stats.compute)  # first segments: warm-up
     lat = [e.latency for e in controls.events if e.latency is not None and e.t - t0 > WARMUP_S]
     med = statistics.median(compute)
-    return {"K": k, "replan": replan, "re_plans": producer.splices, "cancelled": producer.cancels, "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
+    return {"K": k, "replan": replan, "re_plans": producer.splices, "cancelled": producer.cancels,
+            "seconds": seconds, "segments": len(stats.compute), "frames_played": stats.played,
             "segment_median_s": med, "segment_p95_s": pct(compute, 0.95),
             "x_real_time": (14 / FPS) / med, "stalls": stats.underflows,
             "controls": len(lat), "latency_p50_s": pct(lat, 0.5), "latency_p95_s": pct(lat, 0.95),

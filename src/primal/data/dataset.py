@@ -8,37 +8,69 @@ from torch.utils.data import Dataset
 from primal.body.models import BodyModel
 from primal.body.rotations import aa_to_mat
 from primal.data.store import MotionStore
-from primal.motion.layout import LAYOUT, StateLayout
+from primal.motion.layout import FPS, LAYOUT, StateLayout
 from primal.motion.states import make_windows
 
 
 class WindowDataset(Dataset):
-    """Uniformly random windows of ``horizon + 1`` consecutive frames (world params + betas).
+    """Random windows of ``horizon + 1`` consecutive frames (world params + betas): uniformly, or in
+    proportion to ``weights`` (one per window, in store order: :func:`start_window_weights`).
 
     Item ``i`` depends only on (seed, i), so the data are deterministic under a seed whatever
     the number of loader workers. ``length`` sets the epoch size (default: the number of windows).
     """
 
-    def __init__(self, store: MotionStore, horizon: int = 15, seed: int = 0, length: int | None = None) -> None:
+    def __init__(self, store: MotionStore, horizon: int = 15, seed: int = 0, length: int | None = None,
+                 weights: np.ndarray | None = None) -> None:
         self.store, self.window, self.seed = store, horizon + 1, seed
         counts = np.clip(store.lengths - self.window + 1, 0, None)
         if counts.sum() == 0:
             raise ValueError(f"{store.root}: no sequence has {self.window} frames")
         self.cum = np.cumsum(counts)
         self.length = int(length or self.cum[-1])
+        if weights is not None and len(weights) != self.cum[-1]:
+            raise ValueError(f"{store.root}: {len(weights)} window weights for {self.cum[-1]} windows")
+        self.cdf = None if weights is None else np.cumsum(weights) / np.sum(weights)
 
     def __len__(self) -> int:
         return self.length
 
     def __getitem__(self, idx: int) -> dict[str, torch.Tensor]:
         rng = np.random.default_rng((self.seed, idx))
-        k = int(rng.integers(self.cum[-1]))
+        if self.cdf is None:
+            k = int(rng.integers(self.cum[-1]))
+        else:
+            k = min(int(np.searchsorted(self.cdf, rng.random(), side="right")), int(self.cum[-1]) - 1)
         s = int(np.searchsorted(self.cum, k, side="right"))
         start = int(self.store.offsets[s]) + k - (int(self.cum[s - 1]) if s else 0)
         sl = slice(start, start + self.window)
         return {"transl": torch.from_numpy(np.array(self.store.transl[sl])),
                 "pose": torch.from_numpy(np.array(self.store.pose[sl])),
                 "betas": torch.from_numpy(np.array(self.store.betas[s]))}
+
+
+def start_window_weights(store: MotionStore, window: int, factor: float, speed: float = 0.2,
+                         frames: int = 14) -> np.ndarray:
+    """Per window of ``window`` frames (:class:`WindowDataset`'s order): ``factor`` for the windows
+    that start moving, 1 for the others. A window starts moving when the ``frames`` frame steps
+    before its first frame average below ``speed`` (m/s, horizontal root translation) and its own
+    first ``frames`` steps average at least that: the rare branch of a standing seed that a
+    converged denoiser loses (docs/diffusion.md#on-the-33-h-corpus-skating-or-starting)."""
+    if not factor > 0:
+        raise ValueError(f"train.start_windows must be positive, got {factor}")
+    out = []
+    for o, n in zip(store.offsets, store.lengths):
+        count = max(int(n) - window + 1, 0)
+        w = np.ones(count)
+        tr = np.asarray(store.transl[o:o + n], np.float64)
+        v = np.linalg.norm(np.diff(tr[:, [0, 2]], axis=0), axis=1) * FPS  # step t -> t + 1, Y up
+        c = np.concatenate([[0.0], np.cumsum(v)])
+        f = np.arange(frames, count)
+        f = f[f + frames <= len(v)]
+        before, after = (c[f] - c[f - frames]) / frames, (c[f + frames] - c[f]) / frames
+        w[f[(before < speed) & (after >= speed)]] = factor
+        out.append(w)
+    return np.concatenate(out)
 
 
 def canonical_batch(batch: dict[str, torch.Tensor], body: BodyModel, shape_noise: float = 0.0,

@@ -72,23 +72,22 @@ def run(cfg: DictConfig, root: Path) -> None:
         for protocol in d.protocols:
             settings = settings_from_cfg(cfg, str(protocol))
             impulses = load_impulses(root / e.impulses.file) if protocol == "impulses" else None
-            runs = [(r, r, settings) for r in runtimes] + [
-                (f"{runtimes[0]}, seed {seed}", runtimes[0], dataclasses.replace(settings, seed=int(seed)))
-                for seed in d.spread_seeds]
-            for name_, runtime, run_settings in runs:
+            runs = [(r, r, r, settings) for r in runtimes] + [  # (row name, metric key, runtime, settings)
+                (f"{runtimes[0]}, seed {seed}", f"{runtimes[0]}.seed{seed}", runtimes[0],
+                 dataclasses.replace(settings, seed=int(seed))) for seed in d.spread_seeds]
+            for row_name, key, runtime, run_settings in runs:
                 states = select_initial_states(ctx.store("test"), run_settings.subsets, run_settings.chunk,
                                                run_settings.seed, run_settings.selection)
                 m = run_protocol(models[runtime], states, run_settings, ctx.metric_cfg, ctx.pose_distance,
                                  impulses, scores=scores).metrics
                 for name, s in m["models"].items():
-                    row = {"model": name, "protocol": str(protocol), "runtime": name_, "seed": run_settings.seed,
+                    row = {"model": name, "protocol": str(protocol), "runtime": row_name, "seed": run_settings.seed,
                            "checkpoint": ctx.relative(s["checkpoint"]), "num_sequences": s["num_sequences"],
                            "generate_s": s.get("generate_s"), **{k: s.get(k) for k in MEASURES}}
                     rows.append(row)
-                    key = name_.replace(", seed ", ".seed")
                     run_.log_metrics({f"{name}.{protocol}.{key}.{k}": v for k, v in row.items()
                                       if k in MEASURES and v is not None and math.isfinite(v)})
-                    print(f"{name:14s} {protocol:9s} {name_:9s} ASR {fmt(row['asr'], '.3f')}, speed 6-8 s "
+                    print(f"{name:14s} {protocol:9s} {row_name:9s} ASR {fmt(row['asr'], '.3f')}, speed 6-8 s "
                           f"{fmt(row[SPEED], '.3f')} m/s, {fmt(row['generate_s'], '.0f')} s", flush=True)
         for row in rows:
             ref = next(r for r in rows if (r["model"], r["protocol"], r["runtime"]) ==

@@ -23,7 +23,7 @@ included) runs the modules themselves, so a block is never implemented twice by 
 It is also what an ONNX export traces (:mod:`primal.models.onnx_runtime`; under tracing the
 ``mha`` fast-path switch, which the export turns off for PyTorch's own fused kernels, does not
 apply): its shapes are constants except the batch (``-1``), so the graph has no shape arithmetic,
-where ``nn.MultiheadAttention``'s Python path traces to ~60 shape nodes per block (a third of an
+where ``nn.MultiheadAttention``'s Python path traces to ~50 shape nodes per block (a third of an
 int8 step at batch 1).
 """
 from __future__ import annotations

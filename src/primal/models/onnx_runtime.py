@@ -11,7 +11,7 @@ axis on every input and output) and run in its place, called exactly like it (``
   blocks' attention and feed-forward layers (:func:`int8_nodes`). The paths that carry the
   condition (timestep and seed embeddings, AdaLN modulation) and the state's input and output
   projections stay float32: quantized, they double the error of x0_hat (3.6 % against 1.9 %
-  relative RMS on the cpu InContext) for no measurable speed (they are ~10 % of the weights).
+  relative RMS on the cpu InContext) for no measurable speed.
 
 Graphs are cached beside the checkpoint, in ``<checkpoint dir>/.onnx/`` (``.dvcignore``d, so a
 DVC output stays unchanged), one file per (part, runtime), named by and carrying (model metadata

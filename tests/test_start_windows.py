@@ -1,0 +1,60 @@
+"""Training windows that start moving, drawn more often (train.start_windows,
+primal.data.dataset.start_window_weights): which windows count, how often they are drawn, and that
+the uniform default draws exactly the windows it always did."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from primal.data.dataset import WindowDataset, start_window_weights
+from primal.data.store import MotionStore, SequenceRecord, write_split
+
+START = 60  # the frame where the sequence starts walking
+
+
+def stand_then_walk(frames: int = 120, speed: float = 1.0, sequence: int = 0) -> SequenceRecord:
+    """Still until frame START, then walking along +x at ``speed`` m/s (Y up); z names the frame
+    (``sequence`` + frame x 1e-5 m: too slow to count as motion)."""
+    x = np.where(np.arange(frames) < START, 0.0, (np.arange(frames) - START) * speed / 30.0)
+    transl = np.stack([x, np.full(frames, 0.9), sequence + np.arange(frames) * 1e-5], 1)
+    zeros = np.zeros((frames, 22, 3))
+    return SequenceRecord("walk", "test", transl, zeros, zeros, np.zeros(10), 30.0)
+
+
+@pytest.fixture()
+def store(tmp_path):
+    write_split(tmp_path / "train", [stand_then_walk(), stand_then_walk(90, sequence=1)])
+    return MotionStore(tmp_path / "train")
+
+
+def test_the_windows_that_start_moving_are_those_whose_past_stands_and_future_moves(store):
+    w = start_window_weights(store, window=16, factor=5.0, speed=0.2, frames=14)
+    assert len(w) == (120 - 15) + (90 - 15)
+    marked = np.flatnonzero(w[:105] == 5.0)  # first sequence: windows by their first frame
+    # past steps (f-14 .. f-1) average below 0.2 m/s: f <= START + 2; own steps average >= 0.2 m/s: f >= START - 11
+    assert marked.tolist() == list(range(START - 11, START + 3))
+    assert set(np.unique(w)) == {1.0, 5.0}
+
+
+def test_start_windows_are_drawn_factor_times_as_often(store):
+    w = start_window_weights(store, 16, 4.0)
+    ds = WindowDataset(store, 15, seed=0, weights=w)
+    drawn = []
+    for i in range(4000):
+        z = float(ds[i]["transl"][0, 2])  # the window's first frame, named by z
+        seq, frame = int(z), int(round((z - int(z)) / 1e-5))
+        drawn.append(frame + (120 - 15) * seq)  # the window's index in store order
+    on_start = np.mean(w[drawn] == 4.0)
+    expected = 4.0 * (w == 4.0).sum() / w.sum()
+    assert (w == 4.0).sum() / len(w) < 0.2 < expected  # rare among the windows, common among the draws
+    assert abs(on_start - expected) < 0.04
+
+
+def test_uniform_default_draws_the_windows_it_always_did(store):
+    plain, ones = WindowDataset(store, 15, seed=3), WindowDataset(store, 15, seed=3, weights=None)
+    for i in range(50):
+        assert np.array_equal(plain[i]["transl"], ones[i]["transl"])
+    with pytest.raises(ValueError, match="window weights for"):
+        WindowDataset(store, 15, weights=np.ones(3))
+    with pytest.raises(ValueError, match="must be positive"):
+        start_window_weights(store, 16, 0.0)
