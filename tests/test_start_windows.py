@@ -51,9 +51,13 @@ def test_start_windows_are_drawn_factor_times_as_often(store):
 
 
 def test_uniform_default_draws_the_windows_it_always_did(store):
-    plain, ones = WindowDataset(store, 15, seed=3), WindowDataset(store, 15, seed=3, weights=None)
+    """Without weights, item i is the window numbered by the seeded integer draw of (seed, i), as before
+    the option existed (so the pipeline's runs are unchanged)."""
+    ds = WindowDataset(store, 15, seed=3)
     for i in range(50):
-        assert np.array_equal(plain[i]["transl"], ones[i]["transl"])
+        k = int(np.random.default_rng((3, i)).integers((120 - 15) + (90 - 15)))
+        seq, frame = (0, k) if k < 105 else (1, k - 105)
+        assert np.array_equal(ds[i]["transl"], np.asarray(store.transl[store.offsets[seq] + frame:][:16]))
     with pytest.raises(ValueError, match="window weights for"):
         WindowDataset(store, 15, weights=np.ones(3))
     with pytest.raises(ValueError, match="must be positive"):
