@@ -132,7 +132,9 @@ def check_recipes(repo: Path) -> None:
     assert not any(r["sampler"] for r in causes) and all(r["num_sequences"] > 0 for r in causes)  # no temperature
     rt = json.loads((repo / "reports/diagnostics/runtimes/runtimes.json").read_text())
     assert {(r["model"], r["protocol"], r["runtime"]) for r in rt["rows"]} == {
-        (m, p, r) for m in ("incontext_15f", "adaln_15f") for p in ("realism", "impulses") for r in ("torch", "onnx-int8")}
+        (m, p, r) for m in ("incontext_15f", "adaln_15f") for p in ("realism", "impulses")
+        for r in ("torch", "onnx-int8", "torch, seed 1", "torch, seed 2")}  # the reference at the spread seeds too
+    assert {r["verdict"] for r in rt["rows"] if r["runtime"].startswith("torch, seed")} == {"seed spread"}
 
 
 def check_adaptation(repo: Path, runs: dict[str, str]) -> None:
