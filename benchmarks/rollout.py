@@ -253,8 +253,8 @@ def memory_row(model: nn.Module, impl: str, body, frames: int, cache: Path) -> d
     before = rss_mb()
     net = impl_net(model, impl, torch.get_num_threads(), cache / "memory")
     session = rss_mb() - before
-    per_segment = 14
-    runner = Runner(impl, net, body, 2, 1, frames // per_segment + 1)
+    runner = Runner(impl, net, body, 2, 1, frames // 14 + 1)
+    per_segment = runner.rollout.frames_per_segment
     runner.step(record=False)
     start = rss_mb()
     t0 = time.perf_counter()
