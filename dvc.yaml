@@ -194,6 +194,7 @@ stages:
       - src/primal/diagnostics/fidelity_tables.py
       - src/primal/diagnostics/measures.py
       - src/primal/diagnostics/outputs.py
+      - src/primal/diagnostics/paces.py
       - src/primal/diagnostics/restarts.py
       - src/primal/diagnostics/rollouts.py
       - src/primal/diagnostics/rows.py
@@ -221,6 +222,9 @@ stages:
       - reports/diagnostics/fidelity/transitions.md: {cache: false}
       - reports/diagnostics/fidelity/transitions.csv: {cache: false}
       - reports/diagnostics/fidelity/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity/paces.md: {cache: false}
+      - reports/diagnostics/fidelity/paces.csv: {cache: false}
+      - reports/diagnostics/fidelity/paces.tex: {cache: false}
       - reports/diagnostics/fidelity/speed.png: {cache: false}
     metrics:
       - reports/diagnostics/fidelity/fidelity.json: {cache: false}

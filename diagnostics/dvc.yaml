@@ -80,6 +80,7 @@ stages:
       - src/primal/diagnostics/fidelity_tables.py
       - src/primal/diagnostics/measures.py
       - src/primal/diagnostics/outputs.py
+      - src/primal/diagnostics/paces.py
       - src/primal/diagnostics/restarts.py
       - src/primal/diagnostics/rollouts.py
       - src/primal/diagnostics/rows.py
@@ -107,6 +108,9 @@ stages:
       - reports/diagnostics/fidelity_recipes/transitions.md: {cache: false}
       - reports/diagnostics/fidelity_recipes/transitions.csv: {cache: false}
       - reports/diagnostics/fidelity_recipes/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity_recipes/paces.md: {cache: false}
+      - reports/diagnostics/fidelity_recipes/paces.csv: {cache: false}
+      - reports/diagnostics/fidelity_recipes/paces.tex: {cache: false}
       - reports/diagnostics/fidelity_recipes/speed.png: {cache: false}
     metrics:
       - reports/diagnostics/fidelity_recipes/fidelity.json: {cache: false}
@@ -134,6 +138,7 @@ stages:
       - src/primal/diagnostics/fidelity_tables.py
       - src/primal/diagnostics/measures.py
       - src/primal/diagnostics/outputs.py
+      - src/primal/diagnostics/paces.py
       - src/primal/diagnostics/restarts.py
       - src/primal/diagnostics/rollouts.py
       - src/primal/diagnostics/rows.py
@@ -161,6 +166,9 @@ stages:
       - reports/diagnostics/fidelity_causes/transitions.md: {cache: false}
       - reports/diagnostics/fidelity_causes/transitions.csv: {cache: false}
       - reports/diagnostics/fidelity_causes/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity_causes/paces.md: {cache: false}
+      - reports/diagnostics/fidelity_causes/paces.csv: {cache: false}
+      - reports/diagnostics/fidelity_causes/paces.tex: {cache: false}
       - reports/diagnostics/fidelity_causes/speed.png: {cache: false}
     metrics:
       - reports/diagnostics/fidelity_causes/fidelity.json: {cache: false}

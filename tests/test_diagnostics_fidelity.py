@@ -14,6 +14,8 @@ from primal.body.models import MannequinBody
 from primal.data.store import MotionStore, SequenceRecord, write_split
 from primal.diagnostics.context import make_context
 from primal.diagnostics.measures import MOVING_SPEED, SPEED_TOLERANCE
+from primal.diagnostics.fidelity_tables import pace_table
+from primal.diagnostics.paces import keeps_pace, steady_moments
 from primal.diagnostics.restarts import restarts, still_seeds
 from primal.diagnostics.rollouts import rollout, spread, teacher_forced
 from primal.diagnostics.rows import public, seeds_real, settings
@@ -98,6 +100,29 @@ def test_restarts_from_the_still_moments_of_the_data(tmp_path):
     assert restarts(FakeRollout(), test, {"frame": np.zeros(0, int), "sequence": np.zeros(0, int)}, 10, cfg, 0)["seeds"] == 0
 
 
+def test_paces_continue_the_steady_walks_of_the_data(tmp_path):
+    body, frames = MannequinBody(), 400
+    x = np.arange(frames, dtype=np.float32) / 30.0          # walking along +x at 1 m/s
+    transl = np.stack([x, np.full(frames, 0.95, np.float32), np.zeros(frames, np.float32)], 1)
+    pose = np.zeros((frames, 22, 3), np.float32)
+    with torch.no_grad():
+        joints = body.joints(torch.zeros(16), torch.from_numpy(transl), torch.from_numpy(pose[:, 0]),
+                             torch.from_numpy(pose[:, 1:])).numpy()
+    write_split(tmp_path / "test", [SequenceRecord("S/walk", "SFU", transl, pose, joints, np.zeros(16, np.float32), 30.0)])
+    test = MotionStore(tmp_path / "test")
+    cfg = make_context(diagnostics_config(), diagnostics_workspace(tmp_path / "ws")).metric_cfg
+    steady = steady_moments(test, [test.joints[:]], cfg, count=3, seed=0)
+    assert len(steady["frame"]) == 3 and steady["summary"]["found"] >= 3
+    assert steady["pace"] == pytest.approx(np.ones(3), rel=1e-3)      # the data keeps its 1 m/s
+    assert steady["summary"]["last_window"] == pytest.approx(1.0, rel=1e-3) and steady["summary"]["runs_away"] == 0.0
+    kept = keeps_pace(FakeRollout(speed=1.0), test, steady, 10, cfg, 0, 240)
+    away = keeps_pace(FakeRollout(speed=2.5), test, steady, 10, cfg, 0, 240)
+    assert kept["first_segment"] == pytest.approx(1.0, rel=1e-2) and (kept["keeps_moving"], kept["runs_away"]) == (1.0, 0.0)
+    assert away["last_window"] == pytest.approx(2.5, rel=1e-2) and away["runs_away"] == 1.0
+    assert pace_table([{"group": "pipeline", "setting": "m", "paces": away}], steady["summary"], "smoke", "data",
+                      240).rows[1][-1] == 1.0
+
+
 def test_captions_state_the_thresholds_of_their_constants(monkeypatch):
     ref = {k: 1.0 for k in ("speed_0_2s", "speed_6_8s", "stopped", "peak_speed_max", "turn_rate", "turn_bias", "asr",
                             "ancr", "jitter_pelvis", "jitter_feet")}
@@ -125,7 +150,7 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
                         lambda spec, device, runtime: used.append((spec["setting"], device, runtime)) or FakeRollout(0.8))
     fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40", "eval.runtime=onnx", RECIPES), ws)
     out = ws / "reports" / "diagnostics" / "fidelity"
-    assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions")
+    assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions", "paces")
                                               for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png"}
     report = json.loads((out / "fidelity.json").read_text())
     assert "real_seeds" not in report and report["profile"] == "smoke" and report["states"] == 2
@@ -134,7 +159,7 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     assert len(used) == len(report["rows"]) - 2 and {d for _, d, _ in used} == {"cpu"}  # eval.device
     assert {r for _, _, r in used} == {"onnx"} and report["runtime"] == "onnx"  # eval.runtime, recorded
     assert "Profile: smoke; runtime: onnx;" in (out / "fidelity.md").read_text()
-    assert "restarts" in report["rows"][0]
+    assert "restarts" in report["rows"][0] and "paces" in report["rows"][0] and "steady_walks" in report
     assert report["rows"][0]["checkpoint"] == "models/incontext_15f/model.ckpt"
     text = (out / "fidelity.md").read_text()
     assert "NOT a reproduction" in text and "| pipeline | incontext_15f as evaluated (K=5) |" in text

@@ -3,11 +3,14 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import primal.diagnostics.real_seeds as real_seeds
 from fakes import FakeRollout, diagnostics_config, diagnostics_workspace, smooth_motion
 from primal.body.models import MannequinBody
+from primal.diagnostics.measures import steady_walks
+from primal.eval.metrics import MetricConfig
 from primal.io.export import write_amass_npz
 from primal.io_utils import file_sha256
 
@@ -49,8 +52,8 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     assert len(walk["sweep_frames"]) == 8 and (walk["sweep_at_pace"], walk["sweep_runs_away"]) == (1.0, 0.0)
     assert "error" in report["rows"][1] and [s["setting"] for s in report["settings"]] == settings
     assert len(walk["sweep_speeds"]) == 8 and len(walk["sweep_jitter_ratios"]) == 8 and walk["clip_jitter_pelvis"] > 0
-    targets = {t["setting"]: t for t in report["targets"]}   # the walk's sweep, pooled per setting
-    assert list(targets) == settings and targets[settings[0]]["clips"] == ["walk.npz"]
+    targets = {t["setting"]: t for t in report["targets"]}   # the data's own row, then the walk's sweep per setting
+    assert list(targets) == [real_seeds.DATA_SETTING, *settings] and targets[settings[0]]["clips"] == ["walk.npz"]
     t = targets[settings[0]]
     assert t["continuations"] == 8 and (t["moving"], t["runs_away"]) == (1.0, 0.0) and t["moving_ok"] and t["runs_away_ok"]
     assert t["jitter_ratio"] == pytest.approx(sorted(walk["sweep_jitter_ratios"])[4], rel=0.6)
@@ -77,3 +80,24 @@ def test_sweep_targets_pool_walking_clips_and_judge_each_target():
     assert t["moving"] == pytest.approx(5 / 7) and not t["moving_ok"]        # 0.6, 0.5, 2.5, 1.0, 1.0 of 7
     assert t["runs_away"] == pytest.approx(1 / 7) and not t["runs_away_ok"]   # 2.5x
     assert t["jitter_ratio"] == 1.0 and t["jitter_ok"]
+
+
+def test_steady_walks_continue_only_steady_walks():
+    fps = 30.0
+    ratios = lambda v: np.asarray([m[2] for m in steady_walks(v, fps)])  # noqa: E731
+    walk = np.full(int(10 * fps), 1.0)                     # 10 s at 1 m/s
+    assert steady_walks(walk, fps) == [(60, 1.0, 1.0, 1.0)]  # the one moment with 8 s after it
+    faster = np.concatenate([np.full(60, 1.0), np.full(300, 2.5)])       # a steady walk, then 2.5x
+    assert ratios(faster)[0] == pytest.approx(2.5) and steady_walks(faster, fps)[0][3] == pytest.approx(2.5)
+    start = np.concatenate([np.zeros(30), np.full(30, 1.0), np.full(300, 1.0)])  # standing, then off: not steady
+    assert steady_walks(start, fps)[0][0] == 90                # only 2 s after it set off
+    assert steady_walks(np.full(360, 0.1), fps) == []          # too slow to be a walk
+
+
+def test_data_targets_judge_the_data_as_the_models():
+    t = np.arange(310)[:, None, None] / 30.0   # 10.3 s
+    walk = np.concatenate([t * np.array([1.0, 0.0, 0.0]), np.zeros((len(t), 1, 3))], axis=1)  # pelvis at 1 m/s
+    row = real_seeds.data_targets([walk, walk * 0.0], MetricConfig())
+    assert row["setting"] == real_seeds.DATA_SETTING and row["continuations"] == 1   # the standing one has no walk
+    assert (row["moving"], row["runs_away"]) == (1.0, 0.0) and row["moving_ok"] and row["runs_away_ok"]
+    assert row["jitter_ratio"] is None and row["jitter_ok"] is None

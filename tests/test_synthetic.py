@@ -14,6 +14,7 @@ import torch
 from primal.data.coords import zup_to_yup
 from primal.data.synthetic import (FRAME_RATES, KINDS, MANIFEST_NAME, MIN_SECONDS, PROFILES, TEST_SUBSETS,
                                    TRAIN_SUBSETS, amass_arrays, generate_dataset, generate_sequence, sample_betas)
+from primal.data.synthetic.plans import BRISK, WALK, _plan
 
 AMASS_KEYS = {"poses", "root_orient", "pose_body", "pose_hand", "pose_jaw", "pose_eye", "trans", "betas",
               "num_betas", "gender", "surface_model_type", "mocap_frame_rate"}
@@ -300,3 +301,22 @@ def test_backward_segments_walk_backwards_at_the_requested_speed():
                 assert along[m].mean() < 0 and abs(-along[m].mean() / s.speed - 1) < 0.25, (seed, s)
                 checked += 1
     assert checked >= 2
+
+
+def test_plans_keep_their_pace_over_the_range():
+    """Successive walks of a sequence stay near each other's pace; over many sequences the paces span the range,
+    and a sequence that runs walks briskly."""
+    ratios, firsts, brisk = [], [], []
+    for i in range(300):
+        kind = ("walk", "turn", "run", "mixed")[i % 4]
+        walks = [s.speed for s in _plan(kind, 30.0, np.random.default_rng(i)) if s.type == "walk" and not s.backward]
+        if kind in ("run", "mixed"):
+            brisk += walks
+            continue
+        firsts.append(walks[0])
+        ratios += [b / a for a, b in zip(walks, walks[1:])]
+    ratios = np.asarray(ratios)
+    assert len(ratios) > 200 and (np.maximum(ratios, 1 / ratios) > 2).mean() < 0.1   # renewals only
+    assert np.median(np.abs(np.log(ratios))) < 0.15                                  # drift of ~10 %
+    assert min(firsts) < WALK[0] + 0.1 and max(firsts) > WALK[1] - 0.1
+    assert min(brisk) >= BRISK[0] and max(brisk) <= BRISK[1]

@@ -37,6 +37,7 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
     - {temperature: 2.0, temperature_from_t: 40}
   num_betas: ${body.num_betas}
   still_seeds: 192           # restarts: one segment from this many still moments of the test data (pipeline and recipe rows)
+  steady_walks: 48           # paces: this many moments after a steady walk of the test data continued for num_frames (the same rows)
   out_dir: reports/diagnostics/fidelity
 
 runtimes:                    # diagnostics/dvc.yaml stage runtimes: the protocols on each runtime (pipelines/runtimes.py)

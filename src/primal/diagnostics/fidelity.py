@@ -19,9 +19,10 @@ change per row, grouped by cause (:func:`primal.diagnostics.rows.settings`):
 Each row gives the pelvis speed over seconds 0-2 and 6-8 against the test chunks', the jitter of
 pelvis and feet against the data's, ASR, ANCR and whether the targets hold
 (:func:`primal.diagnostics.measures.meets_targets`); the pipeline, recipe and temperature rows also
-restart from still moments of the data (:mod:`primal.diagnostics.restarts`). Continuations of real
+restart from still moments of the data (:mod:`primal.diagnostics.restarts`) and continue its steady walks
+(:mod:`primal.diagnostics.paces`). Continuations of real
 clips are a separate diagnostic (:mod:`primal.diagnostics.real_seeds`). Writes
-``reports/diagnostics/fidelity/{fidelity,skating,transitions}.{md,csv,tex}``, ``fidelity.json`` and
+``reports/diagnostics/fidelity/{fidelity,skating,transitions,paces}.{md,csv,tex}``, ``fidelity.json`` and
 ``speed.png`` at once; logs to MLflow. Rollouts run on ``eval.device``.
 """
 from __future__ import annotations
@@ -33,10 +34,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from primal.diagnostics.context import make_context
-from primal.diagnostics.fidelity_tables import fidelity_table, skating_table, transitions_table
+from primal.diagnostics.fidelity_tables import fidelity_table, pace_table, skating_table, transitions_table
 from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, segment_transitions,
                                          skating_breakdown, summarize_fidelity, window_key)
 from primal.diagnostics.outputs import write_outputs
+from primal.diagnostics.paces import keeps_pace, steady_moments
 from primal.diagnostics.restarts import restarts, still_seeds
 from primal.diagnostics.rollouts import rollout
 from primal.diagnostics.rows import generator, public, seeds_real, settings
@@ -61,6 +63,7 @@ def run(cfg: DictConfig, root: Path) -> None:
     test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
     data_transitions = segment_transitions(test_joints, metric_cfg)
     still = still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), seed)
+    steady = steady_moments(test, test_joints, metric_cfg, int(f.steady_walks), seed)
     with tracked(cfg, "fidelity") as run_:
         for spec in settings(f, ctx.root / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
@@ -73,8 +76,9 @@ def run(cfg: DictConfig, root: Path) -> None:
             ok = meets_targets(s, ref)
             rows.append({**public(spec, ctx.root), **s, "targets": ok,
                          "transitions": segment_transitions(joints, metric_cfg, per)})
-            if seeds_real(spec):  # + restarts from the data's still moments
+            if seeds_real(spec):  # + restarts from the data's still moments, continuations of its steady walks
                 rows[-1]["restarts"] = restarts(gen, test, still, int(f.num_betas), metric_cfg, seed, ctx.device)
+                rows[-1]["paces"] = keeps_pace(gen, test, steady, int(f.num_betas), metric_cfg, seed, frames, ctx.device)
                 curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
             if spec["group"] == "pipeline":
                 skating["model"] = skating_breakdown(joints, metric_cfg, per)
@@ -84,10 +88,11 @@ def run(cfg: DictConfig, root: Path) -> None:
         data = ctx.data
         report = finite_or_none({"profile": ctx.profile, "runtime": ctx.runtime, "data": data, "reference": ref, "rows": rows,
                                  "skating": skating, "transitions_data": data_transitions,
-                                 "still_seeds": still["summary"], "states": len(states), "num_frames": frames,
+                                 "still_seeds": still["summary"], "steady_walks": steady["summary"], "states": len(states), "num_frames": frames,
                                  "seed": seed})
         tables = [fidelity_table(rows, ref, ctx.setting, data, len(states), frames, seed),
-                  transitions_table(rows, data_transitions, still["summary"], ctx.setting, data)]
+                  transitions_table(rows, data_transitions, still["summary"], ctx.setting, data),
+                  pace_table(rows, steady["summary"], ctx.setting, data, frames)]
         if "model" in skating:
             tables.append(skating_table(skating, f.model, ctx.setting, data, len(states)))
         out_dir = ctx.root / f.out_dir
@@ -95,7 +100,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                       extra=lambda tmp: plot_traces(curves, "speed", tmp / "speed.png",
                                                     f"rollout fidelity ({ctx.profile} profile, {data})",
                                                     metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)"),
-                      log=["fidelity.md", "fidelity.json", "transitions.md", "speed.png"])
+                      log=["fidelity.md", "fidelity.json", "transitions.md", "paces.md", "speed.png"])
         for r in rows:
             if r.get("speed_ratio") is not None:
                 name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset

@@ -1,5 +1,6 @@
 """The fidelity diagnostic's tables: ``fidelity`` (one row per cause), ``skating`` (where the
-pipeline's model skates) and ``transitions`` (how often rollouts start and stop). Every threshold a
+pipeline's model skates), ``transitions`` (how often rollouts start and stop) and ``paces`` (whether
+they keep the pace of the data's steady walks). Every threshold a
 caption states is formatted from the constant that defines it (:mod:`primal.diagnostics.measures`).
 """
 from __future__ import annotations
@@ -7,8 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 from primal.diagnostics.context import not_paper
-from primal.diagnostics.measures import (ASR_FACTOR, ASR_FLOOR, JITTER_FACTOR, MOVING_SPEED, SEGMENT_FRAMES,
-                                         SPEED_TOLERANCE, STILL_SPEED, STOPPED_SPEED, WINDOWS_S, window_key)
+from primal.diagnostics.measures import (ASR_FACTOR, ASR_FLOOR, JITTER_FACTOR, KEEPS_MOVING, MOVING_SPEED, RUNAWAY,
+                                         SEGMENT_FRAMES, SPEED_TOLERANCE, STEADY_S, STEADY_TOLERANCE, STILL_SPEED,
+                                         STOPPED_SPEED, WALKING_SPEED, WINDOWS_S, window_key)
 from primal.diagnostics.rollouts import SPREAD_DRAWS
 from primal.report.tables import Table
 
@@ -99,3 +101,24 @@ def transitions_table(rows: list[dict], data_rates: dict, data_still: dict, prof
                f"mean of 'stay' and 'start' instead of choosing one (it ignores its noise there).")
     return Table("transitions", "Standing and moving: how often rollouts start and stop, against the data", cols,
                  body, fm, caption, not_paper(data))
+
+
+def pace_table(rows: list[dict], data_paces: dict, profile: str, data: str, frames: int) -> Table:
+    """Continuations of the data's steady walks (:func:`primal.diagnostics.paces.keeps_pace`), model vs data."""
+    last = span(WINDOWS_S[-1])
+    cols = ["Cause", "Setting", "First segment / pace (median)", f"{last} s / pace (median)",
+            f"Keep moving ({last} s >= {KEEPS_MOVING:g}x the pace)", f"Run away ({last} s > {RUNAWAY:g}x)"]
+    fm = ["", "", ".2f", ".2f", ".0%", ".0%"]
+    d = data_paces
+    body = [["data", "test sequences", d["first_segment"], d["last_window"], d["keeps_moving"], d["runs_away"]]]
+    body += [[r["group"], r["setting"], p["first_segment"], p["last_window"], p["keeps_moving"], p["runs_away"]]
+             for r in rows if (p := r.get("paces"))]
+    caption = (f"Profile: {profile}; data: {data}. {d['moments']} moments of the test data after {STEADY_S:g} s of steady "
+               f"walking (a mean pelvis speed, the pace, of at least {WALKING_SPEED:g} m/s, every third of a second "
+               f"within {STEADY_TOLERANCE:.0%} of it; {d['found']} found, a seeded random pick), each continued for "
+               f"{frames} frames from its own state and betas: the mean pelvis speed over the first segment "
+               f"({SEGMENT_FRAMES} frames) and over {last} s as shares of the pace, model vs what the data did next at "
+               "the same moments. A first segment faster than the data's, compounded segment after segment, is a model "
+               "that speeds up every walk it continues (real_seed_targets.md: the same on real clips).")
+    return Table("paces", "Steady walks continued: does the model keep the walker's pace?", cols, body, fm, caption,
+                 not_paper(data))

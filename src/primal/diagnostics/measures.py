@@ -20,6 +20,8 @@ reference (the data's own rows), the ratios the fidelity diagnostic's targets ar
 
 :func:`segment_transitions` says how often a motion starts moving again from standing and stops
 from moving, window by window (a rollout that never restarts ends standing, however well it walks).
+:func:`steady_walks` finds the moments where a motion has walked steadily for a while, and what it
+did next: where a continuation shows whether a model keeps a walker's pace.
 """
 from __future__ import annotations
 
@@ -45,6 +47,7 @@ ASR_FLOOR = 0.05
 # running away above RUNAWAY x; :func:`unseen_joints`: beyond the training range in over UNSEEN_SHARE of the frames
 PACE = (0.5, 1.5)
 RUNAWAY = 2.0
+KEEPS_MOVING = 0.5   # a continuation keeps moving when its last window is at least this x the pace it continues
 UNSEEN_SHARE = 0.5
 
 
@@ -214,6 +217,29 @@ def summarize_fidelity(stats: Mapping[str, np.ndarray], reference: Mapping[str, 
         out["jitter_ratio_pelvis"] = ratio("jitter_pelvis", "jitter_pelvis")
         out["jitter_ratio_feet"] = ratio("jitter_feet", "jitter_feet")
         out["turn_ratio"] = ratio("turn_rate", "turn_rate")
+    return out
+
+
+WALKING_SPEED = 0.3   # m/s: a clip, or a steady stretch of the data, at least this fast on average walks
+STEADY_S, STEADY_TOLERANCE = 2.0, 0.3   # a steady walk: STEADY_S s whose every third of a second is within
+                                        # STEADY_TOLERANCE of their mean speed (:func:`steady_walks`)
+
+
+def steady_walks(speeds: np.ndarray, fps: float, after: float = WINDOWS_S[-1][1], stride: int = 15,
+                 frames: int = SEGMENT_FRAMES) -> list[tuple[int, float, float, float]]:
+    """Moments after a steady walk in one sequence (``speeds``: (T - 1,) pelvis speeds, speed[t] from frame t
+    to t + 1): every ``stride``-th frame f whose ``STEADY_S`` seconds before walk steadily, with ``after``
+    seconds of the sequence left. Per moment: (f, the walk's mean speed before f (its pace), the speed over
+    the last window ``WINDOWS_S[-1]`` after f and over the next ``frames`` steps, both as shares of that pace)."""
+    n, third = int(round(STEADY_S * fps)), int(round(fps / 3))
+    a, b = (int(round(t * fps)) for t in WINDOWS_S[-1])
+    out = []
+    for f in range(n, len(speeds) - int(round(after * fps)) + 1, stride):
+        before = speeds[f - n:f]
+        pace = float(before.mean())
+        parts = before[: n // third * third].reshape(-1, third).mean(1)
+        if pace >= WALKING_SPEED and (np.abs(parts / pace - 1) <= STEADY_TOLERANCE).all():
+            out.append((f, pace, float(speeds[f + a:f + b].mean() / pace), float(speeds[f:f + frames].mean() / pace)))
     return out
 
 

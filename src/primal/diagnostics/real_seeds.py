@@ -28,9 +28,9 @@ from primal.data.initial_states import initial_state_from_motion
 from primal.data.loading import load_motion
 from primal.diagnostics.context import Context, make_context
 from primal.diagnostics.fidelity_tables import span
-from primal.diagnostics.measures import (PACE, RUNAWAY, STOPPED_SPEED, UNSEEN_SHARE, WINDOWS_S, fidelity_stats,
-                                         joint_angles_deg, pace_outcomes, summarize_fidelity, unseen_joints,
-                                         window_key)
+from primal.diagnostics.measures import (KEEPS_MOVING, PACE, RUNAWAY, STEADY_S, STEADY_TOLERANCE, STOPPED_SPEED, UNSEEN_SHARE,
+                                         WALKING_SPEED, WINDOWS_S, fidelity_stats, joint_angles_deg, pace_outcomes,
+                                         pelvis_speed, steady_walks, summarize_fidelity, unseen_joints, window_key)
 from primal.diagnostics.outputs import write_outputs
 from primal.diagnostics.rows import generator, public, seeds_real, settings
 from primal.eval.metrics import MetricConfig
@@ -40,13 +40,12 @@ from primal.motion.layout import FPS
 from primal.report.tables import Table
 from primal.stages.common import body_from_cfg, tracked
 
-KEEPS_MOVING = 0.5   # a continuation keeps moving when its last window is at least this x the clip's speed
 NARROW_DEG = 10      # the caption lists the joints the training data rotate by less than this (deg)
 # the targets over the seed sweep of every walking clip: at least MOVING_TARGET of the continuations
 # keep moving, at most RUNAWAY_TARGET run away (above RUNAWAY x the clip's speed), and their pelvis jitter is at
 # most JITTER_TARGET x the clip's (the median ratio)
-WALKING_SPEED = 0.3  # m/s: a clip whose mean pelvis speed is at least this is a walk
 MOVING_TARGET, RUNAWAY_TARGET, JITTER_TARGET = 0.75, 0.10, 2.0
+DATA_SETTING = "data: test sequences after 2 s of steady walking"   # the data's own row (:func:`data_targets`)
 
 
 def _share(x: float) -> str:
@@ -128,20 +127,35 @@ def sweep_targets(rows: list[dict]) -> list[dict]:
     return table
 
 
+def data_targets(joints: list, cfg: MetricConfig) -> dict:
+    """The targets' shares of the data itself (:func:`steady_walks` over the sequences ``joints``,
+    each (T_i, J, 3)): the bar a model of this corpus meets when it continues a walk as the data does."""
+    speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
+    rel = np.asarray([m[2] for v in speeds for m in steady_walks(v, cfg.fps)], np.float64)
+    moving = float((rel >= KEEPS_MOVING).mean()) if rel.size else float("nan")
+    away = float((rel > RUNAWAY).mean()) if rel.size else float("nan")
+    return {"setting": DATA_SETTING, "clips": [], "continuations": int(rel.size), "moving": moving, "runs_away": away,
+            "jitter_ratio": None, "moving_ok": moving >= MOVING_TARGET, "runs_away_ok": away <= RUNAWAY_TARGET,
+            "jitter_ok": None}
+
+
 def targets_table(targets: list[dict], profile: str, r: DictConfig) -> Table:
     """The seed-sweep targets of every setting (:func:`sweep_targets`)."""
     last = span(WINDOWS_S[-1])
-    ok = lambda b: "pass" if b else "fail"  # noqa: E731
+    ok = lambda b: None if b is None else "pass" if b else "fail"  # noqa: E731
     cols = ["Setting", "Walking clips", "Continuations", f"Keep moving ({last} s >= {_share(KEEPS_MOVING)} the clip's)",
             f"Target (>= {MOVING_TARGET:.0%})", f"Run away (> {RUNAWAY:g}x)", f"Target (<= {RUNAWAY_TARGET:.0%})",
             "Pelvis jitter / the clip's (median)", f"Target (<= {JITTER_TARGET:g}x)"]
-    body = [[t["setting"], len(t["clips"]), t["continuations"], t["moving"], ok(t["moving_ok"]), t["runs_away"],
+    body = [[t["setting"], len(t["clips"]) or None, t["continuations"], t["moving"], ok(t["moving_ok"]), t["runs_away"],
              ok(t["runs_away_ok"]), t["jitter_ratio"], ok(t["jitter_ok"])] for t in targets]
     caption = (f"Profile: {profile}; the seed sweeps of real_seeds.md ({r.seed_sweep} seed frames spread over each clip) "
                f"pooled over the walking clips (mean pelvis speed >= {WALKING_SPEED:g} m/s): "
                f"{', '.join(sorted({c for t in targets for c in t['clips']}))}. Each continuation is compared with "
                f"its own clip: its pelvis speed over {last} s against the clip's mean speed, its pelvis jitter over "
-               "the whole continuation against the clip's.")
+               "the whole continuation against the clip's. The data's row: what the test sequences themselves do "
+               f"after {STEADY_S:g} s of steady walking (a mean pelvis speed of at least {WALKING_SPEED:g} m/s, every "
+               f"third of a second within {STEADY_TOLERANCE:.0%} of it), their speed over the same window after "
+               "the moment against that walk's: the bar a model that continues walks as its corpus does would meet.")
     return Table("real_seed_targets", "Real walks continued from every seed frame: the targets",
                  cols, body, ["", "", "", ".0%", "", ".0%", "", ".2f", ""], caption, [])
 
@@ -203,7 +217,9 @@ def run(cfg: DictConfig, root: Path) -> None:
                                     ctx.device)
             print(f"{spec['setting']}: {len(r.clips)} clips", flush=True)
         table = seeds_table(seeds, ctx.setting, f, r, training_max)
-        targets = sweep_targets(seeds)
+        test = ctx.store("test")
+        targets = [data_targets([test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)], ctx.metric_cfg),
+                   *sweep_targets(seeds)]
         report = finite_or_none({"profile": ctx.profile, "runtime": ctx.runtime, "data": ctx.data, "clips_dir": str(r.clips_dir),
                                  "settings": [public(s, ctx.root) for s in used], "rows": seeds, "seed": ctx.seed,
                                  "targets": targets,

@@ -42,13 +42,19 @@ def restarts(gen, test: MotionStore, still: dict, num_betas: int, cfg: MetricCon
     idx = still["frame"]
     if not idx.size:
         return speed_summary(np.zeros(0))
-    h = gen.required_frames
-    frames = idx[:, None] + np.arange(1 - h, 1)[None]  # (S, h): the seed frame last
+    joints = gen.generate(*seed_states(test, idx, still["sequence"], gen.required_frames, num_betas, device),
+                          gen.frames_per_segment, torch.Generator().manual_seed(seed)).joints.cpu()  # one segment
+    return speed_summary(pelvis_speed(joints.double(), cfg).mean(1).numpy())
+
+
+def seed_states(test: MotionStore, frame: np.ndarray, sequence: np.ndarray, history: int, num_betas: int,
+                device: str = "cpu") -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A rollout's initial states at store frames ``frame`` (each the seed, the last of its ``history``
+    frames) of test sequences ``sequence``: (transl, rotmats, the sequence's own betas)."""
+    frames = frame[:, None] + np.arange(1 - history, 1)[None]  # (S, history): the seed frame last
     tr = torch.from_numpy(np.asarray(test.transl)[frames]).float().to(device)
     rot = aa_to_mat(torch.from_numpy(np.asarray(test.pose)[frames]).float()).to(device)
-    betas = torch.zeros(len(idx), num_betas)
-    src = torch.from_numpy(np.array(test.betas, np.float32))[still["sequence"], :num_betas]
+    betas = torch.zeros(len(frame), num_betas)
+    src = torch.from_numpy(np.array(test.betas, np.float32))[sequence, :num_betas]
     betas[:, : src.shape[1]] = src
-    joints = gen.generate(tr, rot, betas.to(device), gen.frames_per_segment,
-                          torch.Generator().manual_seed(seed)).joints.cpu()  # one segment
-    return speed_summary(pelvis_speed(joints.double(), cfg).mean(1).numpy())
+    return tr, rot, betas.to(device)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import ndtri
 
 from primal.data.synthetic.common import KINDS, Segment
 
@@ -37,9 +38,36 @@ def _jump_length(flight: float) -> float:
     return 0.25 + 0.45 + 0.22 + flight + 0.25 + 0.6 + 0.2
 
 
+WALK = (0.5, 2.0)    # m/s: the walking paces
+BRISK = (1.2, 2.0)   # the walks of sequences that also run (people break into a run from a brisk walk)
+RUN = (2.2, 4.5)
+
+
+class _Pace:
+    """One gait's speeds over a sequence: a pace drawn once (uniform in ``[lo, hi]``), every later segment
+    within a few percent of the one before (log-normal, sigma ``drift``), and a fresh pace with probability
+    ``renew``. People keep their pace for a while; independent draws per segment made the corpus double
+    its walking speed within 8 s in a fifth of its steady walks (docs/data.md#activity-scripts). Each speed
+    takes one uniform draw of ``rng``, as an independent draw did, so the rest of the script is unchanged."""
+
+    def __init__(self, rng: np.random.Generator, lo: float, hi: float, drift: float = 0.1, renew: float = 0.15):
+        self.rng, self.lo, self.hi, self.drift, self.renew = rng, lo, hi, drift, renew
+        self.speed: float | None = None
+
+    def __call__(self) -> float:
+        u = float(self.rng.uniform())
+        if self.speed is None or u < self.renew:
+            fresh = u if self.speed is None else u / self.renew
+            self.speed = self.lo + fresh * (self.hi - self.lo)
+        else:
+            step = self.drift * float(ndtri((u - self.renew) / (1.0 - self.renew)))
+            self.speed = float(np.clip(self.speed * np.exp(step), self.lo, self.hi))
+        return self.speed
+
+
 def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
-    walk_v = lambda: float(rng.uniform(0.5, 2.0))            # noqa: E731
-    run_v = lambda: float(rng.uniform(2.2, 4.5))             # noqa: E731
+    walk_v = _Pace(rng, *(BRISK if kind in ("run", "mixed") else WALK))
+    run_v = _Pace(rng, *RUN)
     turn = lambda lo, hi: float(rng.choice([-1, 1]) * rng.uniform(lo, hi))  # noqa: E731
     idle = lambda lo, hi: ("idle", float(rng.uniform(lo, hi)), 0, {}, False)  # noqa: E731
 
