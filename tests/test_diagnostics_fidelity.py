@@ -121,6 +121,10 @@ def test_paces_continue_the_steady_walks_of_the_data(tmp_path):
     assert away["last_window"] == pytest.approx(2.5, rel=1e-2) and away["runs_away"] == 1.0
     assert pace_table([{"group": "pipeline", "setting": "m", "paces": away}], steady["summary"], "smoke", "data",
                       240).rows[1][-1] == 1.0
+    short = steady_moments(test, [test.joints[:200]], cfg, count=3, seed=0)  # 6.7 s: no moment has 8 s after it
+    assert short["frame"].size == 0 and short["summary"]["moments"] == 0 and short["summary"]["runs_away"] is None
+    assert keeps_pace(FakeRollout(), test, short, 10, cfg, 0, 240)["moments"] == 0
+    assert "0 moments" in pace_table([], short["summary"], "smoke", "data", 240).caption
 
 
 def test_captions_state_the_thresholds_of_their_constants(monkeypatch):

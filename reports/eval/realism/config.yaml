@@ -63,6 +63,7 @@ train:
     foot_contact: 0.0
     contact_speed: 0.005
   normalize: true
+  start_windows: 1.0
   self_seed:
     prob: 0.0
     start_frac: 0.2
@@ -299,6 +300,7 @@ diagnostics:
       temperature_from_t: 40
     num_betas: 16
     still_seeds: 192
+    steady_walks: 48
     out_dir: reports/diagnostics/fidelity
   runtimes:
     models:
@@ -310,6 +312,9 @@ diagnostics:
     runtimes:
     - torch
     - onnx-int8
+    spread_seeds:
+    - 1
+    - 2
     out_dir: reports/diagnostics/runtimes
   real_seeds:
     clips_dir: ../shared/data/mocap
