@@ -115,16 +115,18 @@ def sweep_targets(rows: list[dict]) -> list[dict]:
         o["clips"].append(x["clip"])
         o["speeds"] += [v / x["clip_speed"] for v in x["sweep_speeds"] if np.isfinite(v)]
         o["ratios"] += [r for r in (x["sweep_jitter_ratios"] or []) if np.isfinite(r)]
-    table = []
-    for o in out.values():
-        rel, ratios = np.asarray(o.pop("speeds")), np.asarray(o.pop("ratios"))
-        moving = float((rel >= KEEPS_MOVING).mean()) if rel.size else float("nan")
-        away = float((rel > RUNAWAY).mean()) if rel.size else float("nan")
-        jitter = float(np.median(ratios)) if ratios.size else float("nan")
-        table.append({**o, "continuations": int(rel.size), "moving": moving, "runs_away": away,
-                      "jitter_ratio": jitter, "moving_ok": moving >= MOVING_TARGET,
-                      "runs_away_ok": away <= RUNAWAY_TARGET, "jitter_ok": jitter <= JITTER_TARGET})
-    return table
+    return [_judged(o, np.asarray(o.pop("speeds")), np.asarray(o.pop("ratios"))) for o in out.values()]
+
+
+def _judged(row: dict, rel: np.ndarray, ratios: np.ndarray | None) -> dict:
+    """``row`` with the shares of its continuations ``rel`` (last-window speed / pace) that keep moving and
+    run away, the median of its jitter ``ratios`` (None: not measured), and each against its target."""
+    moving = float((rel >= KEEPS_MOVING).mean()) if rel.size else float("nan")
+    away = float((rel > RUNAWAY).mean()) if rel.size else float("nan")
+    jitter = None if ratios is None else float(np.median(ratios)) if ratios.size else float("nan")
+    return {**row, "continuations": int(rel.size), "moving": moving, "runs_away": away, "jitter_ratio": jitter,
+            "moving_ok": moving >= MOVING_TARGET, "runs_away_ok": away <= RUNAWAY_TARGET,
+            "jitter_ok": None if jitter is None else jitter <= JITTER_TARGET}
 
 
 def data_targets(joints: list, cfg: MetricConfig) -> dict:
@@ -132,11 +134,7 @@ def data_targets(joints: list, cfg: MetricConfig) -> dict:
     each (T_i, J, 3)): the bar a model of this corpus meets when it continues a walk as the data does."""
     speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
     rel = np.asarray([m[2] for v in speeds for m in steady_walks(v, cfg.fps)], np.float64)
-    moving = float((rel >= KEEPS_MOVING).mean()) if rel.size else float("nan")
-    away = float((rel > RUNAWAY).mean()) if rel.size else float("nan")
-    return {"setting": DATA_SETTING, "clips": [], "continuations": int(rel.size), "moving": moving, "runs_away": away,
-            "jitter_ratio": None, "moving_ok": moving >= MOVING_TARGET, "runs_away_ok": away <= RUNAWAY_TARGET,
-            "jitter_ok": None}
+    return _judged({"setting": DATA_SETTING, "clips": []}, rel, None)
 
 
 def targets_table(targets: list[dict], profile: str, r: DictConfig) -> Table:
