@@ -82,16 +82,18 @@ def test_rollouts_free_running_teacher_forced_and_spread(tmp_path):
     assert spread(FakeRollout(noise=0.5), ctx.states, ctx.betas, 0) > 0.1  # the draws differ: the noise is heard
 
 
-def test_restarts_from_the_still_moments_of_the_data(tmp_path):
-    body, frames = MannequinBody(), 80
-    transl = np.tile(np.array([[0.0, 0.95, 0.0]], np.float32), (frames, 1))  # standing still
-    pose = np.zeros((frames, 22, 3), np.float32)
+def one_sequence_test_split(tmp_path, transl: np.ndarray):
+    """A test split of one rest-pose sequence moving by ``transl`` (T, 3), and the diagnostics' metric config."""
+    pose = np.zeros((len(transl), 22, 3), np.float32)
     with torch.no_grad():
-        joints = body.joints(torch.zeros(16), torch.from_numpy(transl), torch.from_numpy(pose[:, 0]),
-                             torch.from_numpy(pose[:, 1:])).numpy()
-    write_split(tmp_path / "test", [SequenceRecord("S/still", "SFU", transl, pose, joints, np.zeros(16, np.float32), 30.0)])
-    test = MotionStore(tmp_path / "test")
-    cfg = make_context(diagnostics_config(), diagnostics_workspace(tmp_path / "ws")).metric_cfg
+        joints = MannequinBody().joints(torch.zeros(16), torch.from_numpy(transl), torch.from_numpy(pose[:, 0]),
+                                        torch.from_numpy(pose[:, 1:])).numpy()
+    write_split(tmp_path / "test", [SequenceRecord("S/one", "SFU", transl, pose, joints, np.zeros(16, np.float32), 30.0)])
+    return MotionStore(tmp_path / "test"), make_context(diagnostics_config(), diagnostics_workspace(tmp_path / "ws")).metric_cfg
+
+
+def test_restarts_from_the_still_moments_of_the_data(tmp_path):
+    test, cfg = one_sequence_test_split(tmp_path, np.tile(np.array([[0.0, 0.95, 0.0]], np.float32), (80, 1)))  # still
     still = still_seeds(test, [test.joints[:]], cfg, count=4, seed=0)
     assert len(still["frame"]) == 4 and still["summary"]["start"] == 0.0 and still["summary"]["found"] > 4
     moving = restarts(FakeRollout(speed=1.0), test, still, 10, cfg, 0)
@@ -101,16 +103,8 @@ def test_restarts_from_the_still_moments_of_the_data(tmp_path):
 
 
 def test_paces_continue_the_steady_walks_of_the_data(tmp_path):
-    body, frames = MannequinBody(), 400
-    x = np.arange(frames, dtype=np.float32) / 30.0          # walking along +x at 1 m/s
-    transl = np.stack([x, np.full(frames, 0.95, np.float32), np.zeros(frames, np.float32)], 1)
-    pose = np.zeros((frames, 22, 3), np.float32)
-    with torch.no_grad():
-        joints = body.joints(torch.zeros(16), torch.from_numpy(transl), torch.from_numpy(pose[:, 0]),
-                             torch.from_numpy(pose[:, 1:])).numpy()
-    write_split(tmp_path / "test", [SequenceRecord("S/walk", "SFU", transl, pose, joints, np.zeros(16, np.float32), 30.0)])
-    test = MotionStore(tmp_path / "test")
-    cfg = make_context(diagnostics_config(), diagnostics_workspace(tmp_path / "ws")).metric_cfg
+    x = np.arange(400, dtype=np.float32) / 30.0          # walking along +x at 1 m/s
+    test, cfg = one_sequence_test_split(tmp_path, np.stack([x, np.full(400, 0.95, np.float32), np.zeros(400, np.float32)], 1))
     steady = steady_moments(test, [test.joints[:]], cfg, count=3, seed=0)
     assert len(steady["frame"]) == 3 and steady["summary"]["found"] >= 3
     assert steady["pace"] == pytest.approx(np.ones(3), rel=1e-3)      # the data keeps its 1 m/s

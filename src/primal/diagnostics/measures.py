@@ -68,6 +68,11 @@ def pelvis_speed(j: torch.Tensor, cfg: MetricConfig) -> torch.Tensor:
     return (pel[:, 1:, hor] - pel[:, :-1, hor]).norm(dim=-1) * cfg.fps
 
 
+def sequence_speeds(joints: Sequence, cfg: MetricConfig) -> list[np.ndarray]:
+    """Sequences of joints (each (T_i, J, 3)) -> their (T_i - 1,) horizontal pelvis speeds (m/s)."""
+    return [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
+
+
 def fidelity_stats(joints, cfg: MetricConfig | None = None,
                    windows: Sequence[tuple[float, float]] = WINDOWS_S,
                    breaks: Sequence[int] = ()) -> dict[str, np.ndarray]:

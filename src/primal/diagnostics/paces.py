@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from primal.data.store import MotionStore
-from primal.diagnostics.measures import KEEPS_MOVING, RUNAWAY, WINDOWS_S, pelvis_speed, steady_walks
+from primal.diagnostics.measures import KEEPS_MOVING, RUNAWAY, WINDOWS_S, pelvis_speed, sequence_speeds, steady_walks
 from primal.diagnostics.restarts import seed_states
 from primal.eval.metrics import MetricConfig
 
@@ -20,7 +20,7 @@ from primal.eval.metrics import MetricConfig
 def steady_moments(test: MotionStore, joints: list, cfg: MetricConfig, count: int, seed: int) -> dict:
     """Up to ``count`` moments after a steady walk in the test sequences ``joints`` (a seeded random pick):
     their store frames, sequences, paces and a summary of what the data did next."""
-    speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
+    speeds = sequence_speeds(joints, cfg)
     found = [(i, *m) for i, v in enumerate(speeds) for m in steady_walks(v, cfg.fps)]
     pick = np.random.default_rng(seed).permutation(len(found))[:count]
     chosen = np.asarray([found[k] for k in pick], np.float64).reshape(-1, 5)

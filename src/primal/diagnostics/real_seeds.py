@@ -30,7 +30,7 @@ from primal.diagnostics.context import Context, make_context
 from primal.diagnostics.fidelity_tables import span
 from primal.diagnostics.measures import (KEEPS_MOVING, PACE, RUNAWAY, STEADY_S, STEADY_TOLERANCE, STOPPED_SPEED, UNSEEN_SHARE,
                                          WALKING_SPEED, WINDOWS_S, fidelity_stats, joint_angles_deg, pace_outcomes,
-                                         pelvis_speed, steady_walks, summarize_fidelity, unseen_joints, window_key)
+                                         sequence_speeds, steady_walks, summarize_fidelity, unseen_joints, window_key)
 from primal.diagnostics.outputs import write_outputs
 from primal.diagnostics.rows import generator, public, seeds_real, settings
 from primal.eval.metrics import MetricConfig
@@ -132,7 +132,7 @@ def _judged(row: dict, rel: np.ndarray, ratios: np.ndarray | None) -> dict:
 def data_targets(joints: list, cfg: MetricConfig) -> dict:
     """The targets' shares of the data itself (:func:`steady_walks` over the sequences ``joints``,
     each (T_i, J, 3)): the bar a model of this corpus meets when it continues a walk as the data does."""
-    speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
+    speeds = sequence_speeds(joints, cfg)
     rel = np.asarray([m[2] for v in speeds for m in steady_walks(v, cfg.fps)], np.float64)
     return _judged({"setting": DATA_SETTING, "clips": []}, rel, None)
 

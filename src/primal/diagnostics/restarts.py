@@ -11,14 +11,14 @@ import torch
 
 from primal.body.rotations import aa_to_mat
 from primal.data.store import MotionStore
-from primal.diagnostics.measures import MOVING_SPEED, pelvis_speed, still_seed_frames
+from primal.diagnostics.measures import MOVING_SPEED, pelvis_speed, sequence_speeds, still_seed_frames
 from primal.eval.metrics import MetricConfig
 
 
 def still_seeds(test: MotionStore, joints: list, cfg: MetricConfig, count: int, seed: int) -> dict:
     """Up to ``count`` still moments of the test data (:func:`still_seed_frames`, a seeded random
     pick): their store frame indices, sequences and a summary of what the data did next."""
-    speeds = [pelvis_speed(torch.from_numpy(np.asarray(j, np.float64))[None], cfg)[0].numpy() for j in joints]
+    speeds = sequence_speeds(joints, cfg)
     found = still_seed_frames(speeds)
     pick = np.random.default_rng(seed).permutation(len(found))[:count]
     seq = np.array([found[k][0] for k in pick], int)
