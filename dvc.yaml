@@ -99,6 +99,51 @@ stages:
         - reports/pretrain/${key}/loss.png:
             cache: false
 
+  pretrain_long:  # the cpu profile's motor model, trained once, long, and committed (README, "The frozen motor model"):
+    frozen: true    # `dvc repro` restores it from git and never retrains it; to retrain: `dvc unfreeze pretrain_long`,
+                    # `dvc repro pretrain_long` (about 22 min on 2 cores), `dvc freeze pretrain_long`, commit models/incontext_15f_long
+    cmd: >-
+      python pipelines/pretrain.py profile=${profile} device=${device} model=incontext data.horizon=15
+      train.variant=incontext_15f_long train.resume=true train.max_steps=9000 train.ckpt_every=1500
+      train.validation.every=500 train.start_windows=6 train.loss.foot_contact=1
+    params: [profile, device]
+    deps:
+      - data/prepared
+      - pipelines/pretrain.py
+      - src/primal/__init__.py
+      - src/primal/body
+      - src/primal/data
+      - src/primal/diffusion
+      - src/primal/io_utils.py
+      - src/primal/models
+      - src/primal/motion
+      - src/primal/report
+      - src/primal/stages/__init__.py
+      - src/primal/stages/common.py
+      - src/primal/stages/pretraining.py
+      - src/primal/stages/sweep_callback.py
+      - src/primal/stages/training.py
+      - src/primal/tracking.py
+      - src/primal/train
+      - conf
+    outs:
+      - models/incontext_15f_long:
+          cache: false   # in git: a fresh clone has it without training
+    metrics:
+      - reports/pretrain/incontext_15f_long/metrics.json:
+          cache: false
+    plots:
+      - reports/pretrain/incontext_15f_long/loss.csv:
+          cache: false
+          x: step
+          y: loss
+      - reports/pretrain/incontext_15f_long/validation.csv:
+          cache: false
+          x: step
+          y: val/loss
+      - reports/pretrain/incontext_15f_long/loss.png:
+          cache: false
+
   evaluate:  # one model per stage, its three protocols (parts): changing one model re-runs only its own
     foreach: [incontext_15f, adaln_15f, incontext_8f, dip, dart]   # evaluations; one stage, not three, per model
     do:                                                            # saves two start-ups each (reports/stage_times.md)
@@ -177,12 +222,14 @@ stages:
     # diagnostics/dvc.yaml's, outside the default repro (its time budget, reports/stage_times.md).
     # The real-clip continuations read clips outside the repository: pipelines/real_seeds.py, not a stage.
     cmd: >-
-      python pipelines/fidelity.py profile=${profile} device=${device}
+      python pipelines/fidelity.py profile=${profile} device=${device} diagnostics.fidelity.model=${motor_model}
       'diagnostics.fidelity.rows=[training_budget,temperature]'
-    params: [profile, device]
+      'diagnostics.fidelity.temperatures=[{temperature:1.25,temperature_from_t:40},{temperature:1.5,temperature_from_t:40}]'
+    params: [profile, device, motor_model]
     deps:
       - data/prepared
       - models/incontext_15f
+      - models/${motor_model}
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/__init__.py
@@ -235,14 +282,14 @@ stages:
       goal: goal.speed=1.0 goal.direction=90
     do:
       cmd: >-
-        primal generate ${item} checkpoint=models/incontext_15f/model.ckpt init.split=data/prepared/test
+        primal generate ${item} checkpoint=models/${motor_model}/model.ckpt init.split=data/prepared/test
         num_frames=240 num_steps=${demo.num_steps} goal.mode=${demo.mode} goal.w_move=${demo.w_move}
         goal.w_facing=${demo.w_facing}
         device=${device}
         progress=false print_segments=false tracking.enabled=true out=reports/generate/${key}.npz
-      params: [device, demo]
+      params: [device, demo, motor_model]
       deps:
-        - models/incontext_15f
+        - models/${motor_model}
         - data/prepared
         - src/primal/__init__.py
         - src/primal/body

@@ -4,6 +4,8 @@ amass_root: ""      # empty: the embedded synthetic data; else the root of AMASS
 bvh_joint_map: ""   # empty: BVH files use the built-in CMU / Mixamo / 100STYLE / LAFAN1 names; else a map (docs/data.md#bvh)
 actions_root: ""    # empty: the embedded SYNTHETIC action clips; else <root>/<label>/<motion files> (docs/adaptation.md)
 device: cpu         # cpu | cuda
+motor_model: incontext_15f_long  # the model of the fidelity study and of generate@: the cpu profile's, trained once, long,
+                                 # and frozen in git (stage pretrain_long, README); incontext_15f at other profiles
 demo:                  # stages generate@{impulse,goal}: the two `primal generate` demos (docs/pipeline.md)
   num_steps: 50        # K (the paper's)
   mode: projection     # goal guidance: projection (x0 turned / sheared, docs/control.md) | gradient (the release)

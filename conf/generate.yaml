@@ -14,7 +14,7 @@ defaults:
   - bvh: default             # conf/bvh/default.yaml: bvh.joint_map for a BVH init.file of another skeleton
   - _self_
 
-checkpoint: models/incontext_15f/model.ckpt   # made by `dvc repro` (stage pretrain@incontext_15f)
+checkpoint: models/incontext_15f_long/model.ckpt   # the motor model, in git (dvc.yaml stage pretrain_long)
 ema: true                    # sample with the EMA weights (docs/diffusion.md)
 runtime: torch               # what runs the denoiser: torch | onnx | onnx-int8 (ONNX Runtime, CPU; docs/models.md#runtimes)
 device: cpu                  # cpu | cuda | cuda:N

@@ -17,7 +17,7 @@ from demo_fakes import init_fn, standing_init, tiny_rollout
 from primal.data.loading import load_motion
 from primal.demo.controls import Controls, GoalWeights, Settings
 from primal.demo.recording import Recorder
-from primal.demo.stream import Player, Producer, Stats
+from primal.demo.stream import LEAD, Player, Producer, Stats
 from primal.rollout.impulses import apply_impulse, load_impulses
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,6 +162,33 @@ def test_a_control_with_too_few_frames_buffered_lets_the_segment_finish():
     assert len(done) == 14 and p.cancels == 0 and not done[0].events and c.has_pending()
 
 
+def test_re_planning_starts_each_segment_early_enough_for_a_control_to_cut_it():
+    """With ``replan`` the next segment starts ``LEAD`` frames before the buffer is down to ``ahead``,
+    so a control arriving while it is generated still finds frames to cut; without, at ``ahead``."""
+    ro = tiny_rollout()
+    for replan, starts_at in ((True, 3 + LEAD), (False, 3)):
+        p = Producer(ro, Controls(IMPULSES, Settings(num_steps=2)), init_fn(ro.body), ahead=3, replan=replan)
+        p.step()
+        ready = []
+        while len(p.buffer):
+            ready.append((len(p.buffer), p._ready()))
+            p.buffer.pop()
+        assert [n for n, r in ready if r] == list(range(starts_at, 0, -1))
+
+
+def test_auto_ahead_covers_the_longest_recent_compute():
+    stats = Stats()
+    ro = tiny_rollout()
+    p = Producer(ro, Controls(IMPULSES, Settings(num_steps=2)), init_fn(ro.body), stats=stats)
+    assert p.ahead_frames() == 2  # nothing measured yet
+    for s in [0.2] * 19 + [0.4]:  # a spike among the last 20 segments sets the buffer
+        stats.segment(s, 14, 2)
+    assert p.ahead_frames() == int(np.ceil(1.2 * 0.4 * 30)) + 1
+    for s in [0.1] * 20:  # until it is 20 segments old
+        stats.segment(s, 14, 2)
+    assert p.ahead_frames() == int(np.ceil(1.2 * 0.1 * 30)) + 1
+
+
 @pytest.mark.slow
 def test_10000_frames_with_random_controls():
     """No NaN, never below the floor, keeps moving, memory flat: RSS grows < 40 MB from frame 2000
@@ -299,8 +326,8 @@ def test_cli_config_and_errors():
     out = run_cli("checkpoint=/nonexistent.ckpt")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
-        "primal demo: error: checkpoint /nonexistent.ckpt not found: train it with `dvc repro` "
-        "(stage pretrain@incontext_15f) or pass checkpoint=PATH"]
+        "primal demo: error: checkpoint /nonexistent.ckpt not found: pass checkpoint=PATH "
+        "(`dvc repro` trains models/<variant>/model.ckpt)"]
     out = run_cli("checkpoint=/nonexistent.ckpt", "host=0.0.0.0")
     assert "warning: serving on 0.0.0.0, not loopback" in out.stderr and out.returncode == 2
 

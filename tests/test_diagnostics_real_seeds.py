@@ -101,3 +101,27 @@ def test_data_targets_judge_the_data_as_the_models():
     assert row["setting"] == real_seeds.DATA_SETTING and row["continuations"] == 1   # the standing one has no walk
     assert (row["moving"], row["runs_away"]) == (1.0, 0.0) and row["moving_ok"] and row["runs_away_ok"]
     assert row["jitter_ratio"] is None and row["jitter_ok"] is None
+
+
+def test_it_follows_the_rows_the_committed_fidelity_study_measured(tmp_path, monkeypatch):
+    ws = diagnostics_workspace(tmp_path)
+    fake_clip(tmp_path / "clips" / "walk.npz")
+    ckpt = ws / "models" / "long" / "model.ckpt"
+    ckpt.parent.mkdir(parents=True)
+    ckpt.write_bytes(b"a checkpoint the faked generator never reads")
+    study = ws / "reports" / "diagnostics" / "fidelity" / "fidelity.json"
+    study.parent.mkdir(parents=True)
+    row = {"group": "pipeline", "setting": "long as evaluated (K=5)", "checkpoint": "models/long/model.ckpt",
+           "num_steps": 5, "spacing": "trailing", "ema": True, "teacher_forcing": False, "overrides": {}}
+    hot = {**row, "group": "sampler", "setting": "noise x1.5", "sampler": {"temperature": 1.5, "temperature_from_t": 3}}
+    budget = {**row, "group": "training budget", "setting": "after 1 step"}  # does not seed from real clips
+    study.write_text(json.dumps({"rows": [{**row, "sampler": {}}, hot, {**budget, "sampler": {}}]}))
+    specs = []
+    monkeypatch.setattr(real_seeds, "generator", lambda spec, device, runtime: specs.append(spec) or FakeRollout(1.0))
+    real_seeds.run(diagnostics_config(f"diagnostics.real_seeds.clips_dir={tmp_path / 'clips'}",
+                                      "diagnostics.real_seeds.clips=[walk.npz]"), ws)
+    assert [(s["setting"], s["checkpoint"], s["sampler"]) for s in specs] == [
+        ("long as evaluated (K=5)", ckpt, {}), ("noise x1.5", ckpt, hot["sampler"])]
+    study.write_text("{}")
+    with pytest.raises(ValueError, match=r"fidelity.json: not a fidelity report \(KeyError"):
+        real_seeds.run(diagnostics_config(f"diagnostics.real_seeds.clips_dir={tmp_path / 'clips'}"), ws)

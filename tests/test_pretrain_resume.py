@@ -61,6 +61,7 @@ def test_a_finished_run_resumed_again_keeps_its_training_figures(tmp_path):
     args = pretrain_args(tmp_path, "done", 4)
     run_pipeline("pretrain.py", *args)
     first = json.loads((tmp_path / "done/report/metrics.json").read_text())
+    (tmp_path / "done/report/metrics.json").unlink()  # as `dvc repro` removes a stage's outputs before it runs it
     run_pipeline("pretrain.py", *args)  # resumes from last.ckpt at the last step
     again = json.loads((tmp_path / "done/report/metrics.json").read_text())
     assert "loss" in first and again == first

@@ -13,6 +13,7 @@ from primal.stages import stage_times
 T0 = 1_700_000_000_000  # ms since the epoch: 2023-11-14T22:13:20Z
 DAG = ["synthesize", "prepare", "pretrain@dip", "evaluate@dip", "gather@realism", "generate@impulse",
        "generate@goal", "gamma_sweep", "study_score", "tables", "stage_times"]
+FROZEN = ["pretrain@long"]  # trained once, in git: `dvc repro` never runs it
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +64,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     add_run(client, exp, "tables", 131, 133, profile="smoke")     # another profile: not this report's
     add_run(client, exp, "real_seeds", 200, 300)                  # tracked, not a DVC stage
     add_run(client, exp, "synthesize", 400, None)                 # still running: ignored
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: DAG)
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: FROZEN if frozen else DAG)
 
     rep = stage_times.run(cfg_for(store, "times"), tmp_path)
 
@@ -80,6 +81,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
                             "span_s": 130.0, "sum_s": 129.0, "num_stages": 7, "largest_gap_s": 1.0}
     assert rep["not_tracked"] == ["generate@goal", "study_score", "tables"]  # this stage itself left out
     assert rep["outside_dag"] == ["real_seeds"]
+    assert rep["frozen"] == FROZEN
     assert rep["profile"] == "cpu" and rep["cpu_count"] >= 1 and rep["torch_threads"] >= 1
 
     assert json.loads((tmp_path / "reports/stage_times.json").read_text()) == rep
@@ -88,6 +90,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     assert "130.0 s (2.2 min)" in md and "129.0 s (2.1 min)" in md
     assert "Not tracked" in md and "`study_score`" in md and "`real_seeds`" in md
     assert "more than one `dvc repro`" not in md
+    assert "Frozen (outputs in git, restored by `dvc repro`, never run by it, not timed): `pretrain@long`." in md
 
 
 def test_runs_of_separate_repros_are_said_to_be():
@@ -124,7 +127,7 @@ def test_runs_name_their_dvc_stage():
 
 
 def test_no_store_or_tracking_disabled_writes_a_one_line_report(tmp_path, monkeypatch):
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: DAG)
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: [] if frozen else DAG)
     db = tmp_path / "none" / "mlflow.db"
     rep = stage_times.run(cfg_for(f"sqlite:///{db}", "primal"), tmp_path)
     assert not db.exists()  # reading never creates a store
@@ -138,7 +141,7 @@ def test_no_store_or_tracking_disabled_writes_a_one_line_report(tmp_path, monkey
 
 
 def test_a_missing_experiment_is_reported(store, tmp_path, monkeypatch):
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: DAG)
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: [] if frozen else DAG)
     rep = stage_times.run(cfg_for(store, "never_created"), tmp_path)
     assert "no MLflow experiment 'never_created'" in rep["note"]
 
@@ -156,10 +159,12 @@ def test_the_dvc_stage_list(tmp_path):
     Repo.init(str(tmp_path), no_scm=True).close()
     (tmp_path / "dvc.yaml").write_text(
         "stages:\n  a:\n    cmd: echo a\n  b:\n    foreach: [x, y]\n    do:\n      cmd: echo ${item}\n"
-        "  c:\n    matrix:\n      p: [u]\n      m: [v, w]\n    cmd: echo ${item.p}\n")
+        "  c:\n    matrix:\n      p: [u]\n      m: [v, w]\n    cmd: echo ${item.p}\n"
+        "  e:\n    frozen: true\n    cmd: echo e\n")
     (tmp_path / "diagnostics").mkdir()  # another dvc.yaml: not what `dvc repro` runs
     (tmp_path / "diagnostics" / "dvc.yaml").write_text("stages:\n  d:\n    wdir: ..\n    cmd: echo d\n")
     assert stage_times.dvc_stages(tmp_path) == ["a", "b@x", "b@y", "c@u-v", "c@u-w"]
+    assert stage_times.dvc_stages(tmp_path, frozen=True) == ["e"]
 
 
 def test_an_evaluate_part_is_a_run_of_its_own(store, tmp_path, monkeypatch):
@@ -167,6 +172,6 @@ def test_an_evaluate_part_is_a_run_of_its_own(store, tmp_path, monkeypatch):
 
     monkeypatch.setattr(evaluation, "evaluate_models", lambda cfg, protocols, root: None)
     evaluation.run(cfg_for(store, "parts", "eval.protocol=cbg", "eval.part=dart"), tmp_path)
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: ["evaluate@dart", "gather@cbg"])
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: [] if frozen else ["evaluate@dart", "gather@cbg"])
     rep = stage_times.run(cfg_for(store, "parts"), tmp_path)
     assert [r["stage"] for r in rep["stages"]] == ["evaluate@dart"] and rep["not_tracked"] == ["gather@cbg"]

@@ -245,8 +245,8 @@ def _generate(cfg: Mapping, out=None) -> GenerateOutput:
     impulse = resolve_impulse(cfg.get("impulse"), (cfg.get("control") or {}).get("impulses"))
     ckpt = Path(cfg.get("checkpoint") or "")
     if not ckpt.is_file():
-        raise CLIError(f"checkpoint {ckpt} not found: train it with `dvc repro` (stage pretrain@incontext_15f) "
-                       "or pass checkpoint=PATH")
+        raise CLIError(f"checkpoint {ckpt} not found: pass checkpoint=PATH "
+                       "(`dvc repro` trains models/<variant>/model.ckpt)")
     rollout = load_rollout(cfg, ckpt, device)
     T = rollout.sampler.num_train_timesteps
     if num_steps > T:

@@ -99,8 +99,8 @@ def build(cfg: Mapping):
         raise CLIError(str(e)) from None
     ckpt = Path(cfg.get("checkpoint") or "")
     if not ckpt.is_file():
-        raise CLIError(f"checkpoint {ckpt} not found: train it with `dvc repro` (stage pretrain@incontext_15f) "
-                       "or pass checkpoint=PATH")
+        raise CLIError(f"checkpoint {ckpt} not found: pass checkpoint=PATH "
+                       "(`dvc repro` trains models/<variant>/model.ckpt)")
     k = cfg.get("num_steps", Settings.num_steps)
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise CLIError(f"num_steps must be a positive integer, got {k!r}")

@@ -9,15 +9,15 @@ the default): the producer drops the buffered frames after the first ``ahead`` a
 compute time instead of waiting for the frames already generated (without ``replan``: at most one
 segment plus the buffer). A control that arrives while a segment is being generated cancels it
 (between two denoising steps) when the buffer still holds enough frames to cover a fresh segment's
-compute: the producer then re-plans at once, from ``ahead`` frames on or from the end of a shorter
-buffer, instead of first finishing a segment it would drop. The player pops one frame per 1/30 s
-tick; when the buffer is empty the body holds its pose and the stats say that generation is behind
-real time (with ``auto_k``, the producer lowers K until it keeps up).
+compute (``ahead`` frames): the producer then re-plans at once, from ``ahead`` frames on, instead
+of first finishing a segment it would drop; re-planning starts each segment ``LEAD`` frames before
+the buffer is down to ``ahead``, so those frames are nearly always there. The player pops one frame
+per 1/30 s tick; when the buffer is empty the body holds its pose and the stats say that generation
+is behind real time (with ``auto_k``, the producer lowers K until it keeps up).
 """
 from __future__ import annotations
 
 import math
-import statistics
 import threading
 import time
 from collections import deque
@@ -34,6 +34,8 @@ from primal.rollout.generator import Rollout, RolloutError, Segment
 
 ENDLESS = 10 ** 12  # frames asked of the rollout: it runs until stopped or reset
 RECENT = 120        # segments kept for the stats
+LEAD = 7            # re-planning: frames beyond ``ahead`` at which the next segment starts (half a segment),
+                    # so that a control arriving while it is generated can always cut and re-plan at once
 
 
 @dataclass
@@ -70,12 +72,11 @@ class FrameBuffer:
             self.cond.notify_all()
             return f
 
-    def cut(self, keep_max: int, keep_min: int, min_drop: int) -> list[Frame]:
-        """Drop the frames after the first min(``keep_max``, all but ``min_drop``), if that keeps at
-        least ``keep_min``; returns them (at once: the player may pop in between otherwise)."""
+    def cut(self, keep: int, min_drop: int) -> list[Frame]:
+        """Drop the frames after the first ``keep``, if that drops at least ``min_drop``; returns them
+        (at once: the player may pop in between otherwise)."""
         with self.cond:
-            keep = min(keep_max, len(self._frames) - min_drop)
-            if keep < keep_min:
+            if len(self._frames) - keep < min_drop:
                 return []
             dropped = [self._frames.pop() for _ in range(len(self._frames) - keep)][::-1]
             self.cond.notify_all()
@@ -154,8 +155,9 @@ class Producer:
     """Generates segments ahead of the player. ``run`` loops until :meth:`stop`; :meth:`step` makes one.
 
     init_fn(epoch) -> (transl (1, H+1, 3), rotmats (1, H+1, 22, 3, 3), betas (1, K)) gives the
-    initial state of every (re)start. ``ahead``: frames kept buffered before the next segment is
-    started (``"auto"``: enough to cover 1.3x the recent compute time, at least 2).
+    initial state of every (re)start. ``ahead``: frames kept buffered when a control re-plans
+    (``"auto"``: :meth:`ahead_frames`); the next segment starts at ``ahead`` frames left, or with
+    ``replan`` at ``ahead`` + :data:`LEAD`.
     """
 
     def __init__(self, rollout: Rollout, controls: Controls, init_fn: InitFn, buffer: FrameBuffer | None = None,
@@ -201,24 +203,19 @@ class Producer:
             self.buffer.cond.notify_all()
 
     def ahead_frames(self) -> int:
+        """Frames that cover a fresh segment's compute: ``ahead``, or (``"auto"``) 1.2x the longest of
+        the last 20 segments' compute times, in frames, plus one (a segment slower than that is a stall)."""
         if self.ahead != "auto":
             return int(self.ahead)
-        c = list(self.stats.compute)[-3:]
-        return 2 if not c else max(2, math.ceil(1.3 * max(c) * FPS) + 1)
-
-    def cover_frames(self) -> int:
-        """Buffered frames that cover a fresh segment's compute (1.1x the recent median): the least a
-        cancellation leaves to play while the producer starts again."""
-        c = list(self.stats.compute)[-5:]
-        return 2 if not c else math.ceil(1.1 * statistics.median(c) * FPS) + 1
+        c = list(self.stats.compute)[-20:]
+        return 2 if not c else max(2, math.ceil(1.2 * max(c) * FPS) + 1)
 
     def _cancel(self) -> bool:
         """Asked before every denoising step: cancel the segment in the making for a pending control
-        (``replan``) when the buffer can be cut where a re-plan would (``ahead`` frames on) or, when it
-        is shorter, at its end, and still keep :meth:`cover_frames` to play meanwhile."""
+        (``replan``) when the buffer can be cut where a re-plan would (``ahead`` frames on)."""
         if not (self.replan and self.controls.has_pending()) or self._reset:
             return False
-        self._resume = self.buffer.cut(self.ahead_frames(), self.cover_frames(), self.rollout.required_frames)
+        self._resume = self.buffer.cut(self.ahead_frames(), self.rollout.required_frames)
         return bool(self._resume)
 
     def _model(self, model, frame, index):
@@ -250,7 +247,7 @@ class Producer:
     def _splice(self, keep: int) -> bool:
         """Re-plan: drop the buffered frames after the first ``keep`` and continue the rollout from the
         first two dropped ones (the next segment's seed is the first, exactly where playback will be)."""
-        dropped = self.buffer.cut(keep, keep, min_drop=self.rollout.required_frames)
+        dropped = self.buffer.cut(keep, min_drop=self.rollout.required_frames)
         if not dropped:
             return False
         self._continue_from(dropped)
@@ -320,7 +317,7 @@ class Producer:
         if self.stats.error is not None:  # the rollout failed: wait for a reset
             return False
         keep = self.ahead_frames()
-        return (len(self.buffer) <= keep
+        return (len(self.buffer) <= keep + (LEAD if self.replan else 0)
                 or (self.replan and self.controls.has_pending()
                     and len(self.buffer) >= keep + self.rollout.required_frames))
 

@@ -64,7 +64,7 @@ def run(cfg: DictConfig, root: Path) -> None:
     data_transitions = segment_transitions(test_joints, metric_cfg)
     still = still_seeds(test, test_joints, metric_cfg, int(f.still_seeds), seed)
     steady = steady_moments(test, test_joints, metric_cfg, int(f.steady_walks), seed)
-    with tracked(cfg, "fidelity") as run_:
+    with tracked(cfg, Path(f.out_dir).name) as run_:  # its DVC stage: fidelity, fidelity_causes, fidelity_recipes
         for spec in settings(f, ctx.root / e.model_dir):
             if not Path(spec["checkpoint"]).is_file():
                 rows.append({**public(spec, ctx.root), "missing": f"{ctx.relative(spec['checkpoint'])} not found"})

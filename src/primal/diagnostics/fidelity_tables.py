@@ -49,7 +49,8 @@ def fidelity_table(rows: list[dict], ref: dict, profile: str, data: str, n: int,
                f"Spread: how far the pelvis at the end of the first segment varies over {SPREAD_DRAWS} noise draws from the same seed (std, mean over states; near 0: the model ignores its noise and returns one mean future, which slows down segment after segment). Turn bias: signed yaw rate (the data's own bias comes from its finite number of left and right turns). "
                f"Targets: speed {last} s within {SPEED_TOLERANCE * 100:g} % of the data's, "
                f"jitter within {JITTER_FACTOR:g}x, ASR <= max({ASR_FACTOR:g}x the data's, {ASR_FLOOR:g}). Every row changes one thing against the first "
-               f"model row; checkpoints as named in fidelity.json.")
+               f"model row (the training-budget rows: checkpoints of the model they name, trained with its own recipe); "
+               f"checkpoints as named in fidelity.json.")
     return Table("fidelity", "Rollout fidelity: speed, jitter and skating by cause", cols, body, fm, caption,
                  not_paper(data))
 

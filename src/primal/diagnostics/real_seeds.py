@@ -5,7 +5,8 @@
 The clips (``diagnostics.real_seeds.clips`` under ``clips_dir``, outside the repository: a clone
 may lack them, so no DVC stage reads them) seed the fidelity rows that seed from real data
 (:func:`primal.diagnostics.rows.seeds_real`: the pipeline's model, each training recipe, each
-temperature row of ``diagnostics.fidelity``) at ``seed_frame``, with the clip's own betas; each
+temperature row; those the committed study measured, its ``fidelity.json``, else those of
+``diagnostics.fidelity``) at ``seed_frame``, with the clip's own betas; each
 continuation's speed is compared with the clip's own, and ``seed_sweep`` seed frames spread over
 the clip say how often continuations stop, keep the clip's pace or run away; pooled over the walking
 clips, ``real_seed_targets`` judges each setting against the targets (``MOVING_TARGET``,
@@ -32,7 +33,7 @@ from primal.diagnostics.measures import (KEEPS_MOVING, PACE, RUNAWAY, STEADY_S, 
                                          WALKING_SPEED, WINDOWS_S, fidelity_stats, joint_angles_deg, pace_outcomes,
                                          sequence_speeds, steady_walks, summarize_fidelity, unseen_joints, window_key)
 from primal.diagnostics.outputs import write_outputs
-from primal.diagnostics.rows import generator, public, seeds_real, settings
+from primal.diagnostics.rows import generator, measured, public, seeds_real, settings
 from primal.eval.metrics import MetricConfig
 from primal.eval.protocols import finite_or_none, traces
 from primal.io_utils import file_sha256
@@ -174,8 +175,8 @@ def seeds_table(rows: list[dict], profile: str, f: DictConfig, r: DictConfig, tr
              x["sweep_runs_away"], ", ".join(x["unseen_joints"]) or "none"] for x in rows]
     caption = (f"Profile: {profile}; K={f.num_steps}; real clips from {r.clips_dir} (never trained on), "
                f"seeded at their frame {r.seed_frame} ({FPS:g} fps), the clip's own betas, {r.num_frames} frames. "
-               f"Setting: {f.model} as evaluated, each training recipe (its own model) and {f.model} under each "
-               f"temperature row of fidelity.md. "
+               "Settings: the rows of the fidelity study (fidelity.md) that seed from real data: the pipeline's model "
+               "as evaluated, each training recipe (its own model) and each temperature row. "
                f"Sweep: the same from {r.seed_sweep} seed frames spread over each clip, the shares of continuations "
                f"that stopped ({last} s below {STOPPED_SPEED:g} m/s), kept the clip's pace ({PACE[0]:g}x-{PACE[1]:g}x its speed) or ran away "
                f"(above {RUNAWAY:g}x); how often rollouts start and stop: transitions.md of the fidelity study; the targets "
@@ -205,7 +206,10 @@ def run(cfg: DictConfig, root: Path) -> None:
     body = body_from_cfg(cfg)
     seeds, used = [], []
     with tracked(cfg, "real_seeds") as run_:
-        for spec in filter(seeds_real, settings(f, ctx.root / cfg.eval.model_dir)):
+        study = ctx.root / f.out_dir / "fidelity.json"  # the rows the committed study measured, else the config's
+        specs = measured(study, ctx.root) if study.is_file() else settings(f, ctx.root / cfg.eval.model_dir)
+        print(f"real_seeds: the rows of {ctx.relative(study) if study.is_file() else 'diagnostics.fidelity'}", flush=True)
+        for spec in filter(seeds_real, specs):
             if not Path(spec["checkpoint"]).is_file():
                 print(f"{spec['setting']}: {ctx.relative(spec['checkpoint'])} not found", flush=True)
                 continue

@@ -8,6 +8,7 @@ data (restarts) and from real clips (the real-seeds diagnostic).
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -68,6 +69,17 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     if "exposure" in kinds:
         rows.append(of("exposure", "teacher forcing: every segment seeded from the data", teacher=True))
     return rows
+
+
+def measured(report: Path, root: Path) -> list[dict]:
+    """The rows a fidelity report measured (its ``fidelity.json``), checkpoints under ``root``: what
+    another diagnostic continues when it follows the committed study (``real_seeds``)."""
+    try:
+        rows = json.loads(Path(report).read_text())["rows"]
+        return [row(r["group"], r["setting"], root / r["checkpoint"], int(r["num_steps"]), spacing=r["spacing"],
+                    ema=r["ema"], teacher=r["teacher_forcing"], sampler=r["sampler"], **r["overrides"]) for r in rows]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{report}: not a fidelity report ({type(e).__name__}: {e})") from None
 
 
 def seeds_real(spec: dict) -> bool:

@@ -154,7 +154,7 @@ def run(cfg: DictConfig, root: Path) -> float:
             save_adaptor(tmp / "adaptor.pt", module.model, base_ckpt, labels=labels,
                          config=OmegaConf.to_container(cfg.adapt, resolve=True), ema=True, weights=weights)
             save_config(cfg, tmp / "config.yaml")
-        metrics = training_figures(trainer, report_dir, resume is not None)
+        metrics = training_figures(trainer, ckpt_dir, resume is not None)
         trained = trainer.global_step - step0
         if trained or "steps_per_s" not in metrics:  # else: the figures of the run that trained
             metrics.update({"steps_this_run": trained, "steps_per_s": trained / seconds if trained else 0.0,

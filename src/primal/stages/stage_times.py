@@ -154,15 +154,17 @@ def stage_rows(runs: Sequence[Run], profile: str, stages: Sequence[str] | None) 
     return rows, sorted(outside)
 
 
-def dvc_stages(root: Path) -> list[str] | None:
+def dvc_stages(root: Path, frozen: bool = False) -> list[str] | None:
     """The default DAG's stage addresses (``pretrain@dip``, ``evaluate@cbg-dart``, ...: ./dvc.yaml's, what
-    ``dvc repro`` runs; diagnostics/dvc.yaml's runs count as outside it), None without a DVC repo."""
+    ``dvc repro`` runs; diagnostics/dvc.yaml's runs count as outside it), None without a DVC repo.
+    ``frozen``: its frozen stages instead (their outputs are in git: ``dvc repro`` never runs them)."""
     try:
         from dvc.repo import Repo
 
         with Repo(str(root)) as repo:
             main = (root / "dvc.yaml").resolve()
-            return [s.name for s in repo.index.stages if Path(s.dvcfile.path).resolve() == main]
+            return [s.name for s in repo.index.stages
+                    if Path(s.dvcfile.path).resolve() == main and bool(s.frozen) == frozen]
     except Exception:
         return None
 
@@ -180,10 +182,11 @@ def machine(cfg: DictConfig) -> dict:
     return {"profile": str(cfg.profile_name), "cpu_count": os.cpu_count(), "torch_threads": torch_threads()}
 
 
-def report(cfg: DictConfig, root: Path, stages: Sequence[str] | None) -> dict:
-    """The report as one JSON-able dict (``note`` set when there is nothing to read)."""
+def report(cfg: DictConfig, root: Path, stages: Sequence[str] | None, frozen: Sequence[str] = ()) -> dict:
+    """The report as one JSON-able dict (``note`` set when there is nothing to read). ``frozen``: the
+    DAG's frozen stages, listed apart (never timed: ``dvc repro`` restores their outputs from git)."""
     out = {**machine(cfg), "experiment": str(cfg.experiment), "tracking_uri": str(cfg.tracking.uri),
-           "stages": [], "not_tracked": [], "outside_dag": [], "note": None}
+           "stages": [], "not_tracked": [], "outside_dag": [], "frozen": list(frozen), "note": None}
     if not cfg.tracking.enabled:
         return {**out, "note": "tracking is disabled (tracking.enabled=false): no stage times"}
     uri, why = store_uri(str(cfg.tracking.uri), Path(root))
@@ -249,6 +252,10 @@ def markdown(rep: dict) -> str:
         lines.append("")
         lines.append("Not tracked (no FINISHED MLflow run of this profile, not timed): "
                      + ", ".join(f"`{s}`" for s in rep["not_tracked"]) + ".")
+    if rep.get("frozen"):
+        lines.append("")
+        lines.append("Frozen (outputs in git, restored by `dvc repro`, never run by it, not timed): "
+                     + ", ".join(f"`{s}`" for s in rep["frozen"]) + ".")
     if rep["outside_dag"]:
         lines.append("")
         lines.append("Tracked runs outside the DAG (not in the table): "
@@ -259,7 +266,7 @@ def markdown(rep: dict) -> str:
 def run(cfg: DictConfig, root: Path) -> dict:
     """Stage ``stage_times``: ``reports/stage_times.{md,json}`` under ``root`` (its dvc.yaml: the DAG)."""
     root = Path(root)
-    rep = report(cfg, root, dvc_stages(root))
+    rep = report(cfg, root, dvc_stages(root), dvc_stages(root, frozen=True) or ())
     write_json(root / OUT_JSON, rep)
     write_text(root / OUT_MD, markdown(rep))
     print((root / OUT_MD).read_text(), end="")

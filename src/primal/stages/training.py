@@ -62,6 +62,9 @@ def resume_point(ckpt_dir: Path, resume: bool, max_steps: int, identity: dict) -
     return None
 
 
+FIGURES = "figures.json"  # a run's training figures, beside its checkpoints (:func:`training_figures`)
+
+
 def write_identity(ckpt_dir: Path, identity: dict) -> None:
     """``<ckpt_dir>/run.json``: what the checkpoints in ``ckpt_dir`` are trained as (:func:`resume_point`)."""
     ckpt_dir = Path(ckpt_dir)
@@ -115,12 +118,14 @@ def fit(trainer, module, data, resume: str | None, frozen_modules: bool = False)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
 
 
-def training_figures(trainer, report_dir: Path, resumed: bool) -> dict:
-    """The run's ``train/`` figures; a resumed run with no step left to train keeps the numbers of
-    the run that trained (``<report_dir>/metrics.json``) instead of emptying them."""
+def training_figures(trainer, ckpt_dir: Path, resumed: bool) -> dict:
+    """The run's ``train/`` figures, also kept beside its checkpoints (``<ckpt_dir>/figures.json``):
+    a resumed run with no step left to train keeps those of the run that trained instead of emptying
+    them (``dvc repro`` removes a stage's outputs, its metrics file included, before it runs it)."""
     figures = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
-    previous = Path(report_dir) / "metrics.json"
-    if not figures and resumed and previous.is_file():
-        figures = {k: v for k, v in json.loads(previous.read_text()).items()
-                   if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    kept = Path(ckpt_dir) / FIGURES
+    if figures:
+        kept.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
+    elif resumed and kept.is_file():
+        figures = json.loads(kept.read_text())
     return figures
