@@ -71,13 +71,17 @@ def test_dvc_repro_smoke_then_noop(repo):
     runs = mlflow_runs(repo / "mlflow.db")  # every stage is a finished MLflow run
     for stage in ("synthesize", "prepare", "pretrain/incontext_15f", "evaluate/realism", "generate", "tables"):
         assert runs.get(f"primal/{stage}") == "FINISHED", (stage, runs)
+    assert "primal/pretrain/incontext_15f_long" not in runs  # stage pretrain_long is frozen: restored, never run
     fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
     # the pipeline's model, its training budget and the temperatures; the other causes and the recipes: diagnostics/
     assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler"}
     assert all(r["sampler"] for r in fid["rows"] if r["group"] == "sampler")  # the temperature rows only
+    pipeline = [r for r in fid["rows"] if r["group"] == "pipeline"]  # params.yaml's motor_model: frozen, in git
+    assert [r["checkpoint"] for r in pipeline] == ["models/incontext_15f_long/model.ckpt"]
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
-    assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"], budget
-    # steps 2 and 4 of the 6-step run (step 6 is the pipeline row's model itself) + the raw weights
+    assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "incontext_15f after 6 steps",
+                      "raw weights (no EMA)"], budget
+    # every step of the DAG's 6-step run (another model than the pipeline row's) + the motor model's raw weights
     assert all(r["num_sequences"] > 0 for r in fid["rows"])
     assert "real_seeds" not in fid  # the real clips lie outside the repository: pipelines/real_seeds.py, no stage
     assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
