@@ -73,8 +73,8 @@ def assert_round_trip(path: Path, out, body, i: int = 0) -> None:
 # --- fast: config and argument handling (no model) -------------------------------------------
 def test_config_composes_with_defaults_and_overrides():
     cfg = cli.compose(["goal.speed=1.5", "init.frame=3", "goal.schedule=[{frame: 28, direction: 90}]"])
-    assert cfg["checkpoint"] == "models/incontext_15f_long/model.ckpt"  # the frozen motor model: in git,
-    assert (Path(__file__).resolve().parents[1] / cfg["checkpoint"]).is_file()  # a clone generates untrained
+    assert cfg["checkpoint"] == "models/incontext_15f_long/model.ckpt"  # the frozen motor model,
+    assert (Path(__file__).resolve().parents[1] / cfg["checkpoint"]).is_file()  # in git: a clone has it untrained
     assert cfg["out"] == "outputs/generated.npz" and cfg["num_frames"] == 240 and cfg["num_steps"] == 50
     assert cfg["init"] == {"file": None, "frame": 3, "split": "data/prepared/test", "split_index": 0}
     assert cfg["betas"] is None and cfg["impulse"] is None
