@@ -101,7 +101,7 @@ stages:
 
   pretrain_long:  # the cpu profile's motor model, trained once, long, and committed (README, "The frozen motor model"):
     frozen: true    # `dvc repro` restores it from git and never retrains it; to retrain: `dvc unfreeze pretrain_long`,
-                    # `dvc repro pretrain_long` (about 22 min on 2 cores), `dvc freeze pretrain_long`, commit models/incontext_15f_long
+                    # `dvc repro pretrain_long`, `dvc freeze pretrain_long`, commit models/incontext_15f_long
     cmd: >-
       python pipelines/pretrain.py profile=${profile} device=${device} model=incontext data.horizon=15
       train.variant=incontext_15f_long train.resume=true train.max_steps=9000 train.ckpt_every=1500
@@ -126,9 +126,11 @@ stages:
       - src/primal/tracking.py
       - src/primal/train
       - conf
-    outs:
-      - models/incontext_15f_long:
-          cache: false   # in git: a fresh clone has it without training
+    outs:              # in git (cache: false): a fresh clone has the model without training
+      - models/incontext_15f_long/model.ckpt:
+          cache: false
+      - models/incontext_15f_long/config.yaml:
+          cache: false
     metrics:
       - reports/pretrain/incontext_15f_long/metrics.json:
           cache: false
@@ -229,7 +231,7 @@ stages:
     deps:
       - data/prepared
       - models/incontext_15f
-      - models/${motor_model}
+      - models/${motor_model}/model.ckpt
       - reports/data/data_report.json
       - pipelines/fidelity.py
       - src/primal/__init__.py
@@ -289,7 +291,7 @@ stages:
         progress=false print_segments=false tracking.enabled=true out=reports/generate/${key}.npz
       params: [device, demo, motor_model]
       deps:
-        - models/${motor_model}
+        - models/${motor_model}/model.ckpt
         - data/prepared
         - src/primal/__init__.py
         - src/primal/body

@@ -63,6 +63,7 @@ def test_a_checkpoint_past_max_steps_is_not_resumed(tmp_path):
     short, again = weights(tmp_path / "short/out/adaptor.pt"), weights(tmp_path / "long/out/adaptor.pt")
     assert all(torch.equal(short[k], again[k]) for k in short)
     assert json.loads((tmp_path / "long/report/metrics.json").read_text())["steps"] == 2
+    (tmp_path / "long/report/metrics.json").unlink()  # as `dvc repro` removes a stage's outputs before it runs it
     run_pipeline("adapt.py", *adapt_args(tmp_path, "long", 2, *extra))  # resumed with no step left to train
     again = json.loads((tmp_path / "long/report/metrics.json").read_text())
     assert again["steps"] == 2 and again["steps_this_run"] == 2 and again["steps_per_s"] > 0  # the training run's

@@ -64,7 +64,7 @@ def test_one_row_per_stage_from_its_latest_finished_run_the_totals_and_the_untra
     add_run(client, exp, "tables", 131, 133, profile="smoke")     # another profile: not this report's
     add_run(client, exp, "real_seeds", 200, 300)                  # tracked, not a DVC stage
     add_run(client, exp, "synthesize", 400, None)                 # still running: ignored
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: FROZEN if frozen else DAG)
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: (DAG, FROZEN))
 
     rep = stage_times.run(cfg_for(store, "times"), tmp_path)
 
@@ -127,7 +127,7 @@ def test_runs_name_their_dvc_stage():
 
 
 def test_no_store_or_tracking_disabled_writes_a_one_line_report(tmp_path, monkeypatch):
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: [] if frozen else DAG)
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: (DAG, []))
     db = tmp_path / "none" / "mlflow.db"
     rep = stage_times.run(cfg_for(f"sqlite:///{db}", "primal"), tmp_path)
     assert not db.exists()  # reading never creates a store
@@ -141,7 +141,7 @@ def test_no_store_or_tracking_disabled_writes_a_one_line_report(tmp_path, monkey
 
 
 def test_a_missing_experiment_is_reported(store, tmp_path, monkeypatch):
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: [] if frozen else DAG)
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: (DAG, []))
     rep = stage_times.run(cfg_for(store, "never_created"), tmp_path)
     assert "no MLflow experiment 'never_created'" in rep["note"]
 
@@ -155,7 +155,7 @@ def test_relative_sqlite_paths_are_the_repository_roots(tmp_path):
 def test_the_dvc_stage_list(tmp_path):
     from dvc.repo import Repo
 
-    assert stage_times.dvc_stages(tmp_path) is None  # not a DVC repository
+    assert stage_times.dvc_stages(tmp_path) == (None, [])  # not a DVC repository
     Repo.init(str(tmp_path), no_scm=True).close()
     (tmp_path / "dvc.yaml").write_text(
         "stages:\n  a:\n    cmd: echo a\n  b:\n    foreach: [x, y]\n    do:\n      cmd: echo ${item}\n"
@@ -163,8 +163,7 @@ def test_the_dvc_stage_list(tmp_path):
         "  e:\n    frozen: true\n    cmd: echo e\n")
     (tmp_path / "diagnostics").mkdir()  # another dvc.yaml: not what `dvc repro` runs
     (tmp_path / "diagnostics" / "dvc.yaml").write_text("stages:\n  d:\n    wdir: ..\n    cmd: echo d\n")
-    assert stage_times.dvc_stages(tmp_path) == ["a", "b@x", "b@y", "c@u-v", "c@u-w"]
-    assert stage_times.dvc_stages(tmp_path, frozen=True) == ["e"]
+    assert stage_times.dvc_stages(tmp_path) == (["a", "b@x", "b@y", "c@u-v", "c@u-w"], ["e"])
 
 
 def test_an_evaluate_part_is_a_run_of_its_own(store, tmp_path, monkeypatch):
@@ -172,6 +171,6 @@ def test_an_evaluate_part_is_a_run_of_its_own(store, tmp_path, monkeypatch):
 
     monkeypatch.setattr(evaluation, "evaluate_models", lambda cfg, protocols, root: None)
     evaluation.run(cfg_for(store, "parts", "eval.protocol=cbg", "eval.part=dart"), tmp_path)
-    monkeypatch.setattr(stage_times, "dvc_stages", lambda root, frozen=False: [] if frozen else ["evaluate@dart", "gather@cbg"])
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: (["evaluate@dart", "gather@cbg"], []))
     rep = stage_times.run(cfg_for(store, "parts"), tmp_path)
     assert [r["stage"] for r in rep["stages"]] == ["evaluate@dart"] and rep["not_tracked"] == ["gather@cbg"]

@@ -207,8 +207,9 @@ def run(cfg: DictConfig, root: Path) -> None:
     seeds, used = [], []
     with tracked(cfg, "real_seeds") as run_:
         study = ctx.root / f.out_dir / "fidelity.json"  # the rows the committed study measured, else the config's
-        specs = measured(study, ctx.root) if study.is_file() else settings(f, ctx.root / cfg.eval.model_dir)
-        print(f"real_seeds: the rows of {ctx.relative(study) if study.is_file() else 'diagnostics.fidelity'}", flush=True)
+        committed = study.is_file()
+        specs = measured(study, ctx.root) if committed else settings(f, ctx.root / cfg.eval.model_dir)
+        print(f"real_seeds: the rows of {ctx.relative(study) if committed else 'diagnostics.fidelity'}", flush=True)
         for spec in filter(seeds_real, specs):
             if not Path(spec["checkpoint"]).is_file():
                 print(f"{spec['setting']}: {ctx.relative(spec['checkpoint'])} not found", flush=True)

@@ -154,11 +154,9 @@ def run(cfg: DictConfig, root: Path) -> float:
             save_adaptor(tmp / "adaptor.pt", module.model, base_ckpt, labels=labels,
                          config=OmegaConf.to_container(cfg.adapt, resolve=True), ema=True, weights=weights)
             save_config(cfg, tmp / "config.yaml")
-        metrics = training_figures(trainer, ckpt_dir, resume is not None)
         trained = trainer.global_step - step0
-        if trained or "steps_per_s" not in metrics:  # else: the figures of the run that trained
-            metrics.update({"steps_this_run": trained, "steps_per_s": trained / seconds if trained else 0.0,
-                            "fit_seconds": seconds})
+        metrics = training_figures(trainer, ckpt_dir, steps_this_run=trained, fit_seconds=seconds,
+                                   steps_per_s=trained / seconds if trained else 0.0)
         metrics.update({"steps": trainer.global_step, "trainable_parameters": sum(v.numel() for v in weights.values()),
                         "variant": a.variant, "profile": cfg.profile_name, "labels": labels})
         write_json(report_dir / "metrics.json", metrics)

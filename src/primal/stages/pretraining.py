@@ -143,7 +143,7 @@ def run(cfg: DictConfig, root: Path) -> float:
                 for p in ckpt_dir.glob("step=*.ckpt"):
                     shutil.copy(p, tmp / "steps" / p.name)
             save_config(cfg, tmp / "config.yaml")
-        metrics = training_figures(trainer, ckpt_dir, resume is not None)
+        metrics = training_figures(trainer, ckpt_dir)
         metrics.update({"steps": trainer.global_step, "parameters": sum(p.numel() for p in module.model.parameters()),
                         "variant": t.variant, "profile": cfg.profile_name})
         logs = sorted((report_dir / "log").glob("version_*/metrics.csv"))

@@ -154,19 +154,19 @@ def stage_rows(runs: Sequence[Run], profile: str, stages: Sequence[str] | None) 
     return rows, sorted(outside)
 
 
-def dvc_stages(root: Path, frozen: bool = False) -> list[str] | None:
+def dvc_stages(root: Path) -> tuple[list[str] | None, list[str]]:
     """The default DAG's stage addresses (``pretrain@dip``, ``evaluate@cbg-dart``, ...: ./dvc.yaml's, what
-    ``dvc repro`` runs; diagnostics/dvc.yaml's runs count as outside it), None without a DVC repo.
-    ``frozen``: its frozen stages instead (their outputs are in git: ``dvc repro`` never runs them)."""
+    ``dvc repro`` runs; diagnostics/dvc.yaml's runs count as outside it) and its frozen stages (their
+    outputs are in git: ``dvc repro`` never runs them); (None, []) without a DVC repo."""
     try:
         from dvc.repo import Repo
 
         with Repo(str(root)) as repo:
             main = (root / "dvc.yaml").resolve()
-            return [s.name for s in repo.index.stages
-                    if Path(s.dvcfile.path).resolve() == main and bool(s.frozen) == frozen]
+            stages = [s for s in repo.index.stages if Path(s.dvcfile.path).resolve() == main]
+            return [s.name for s in stages if not s.frozen], [s.name for s in stages if s.frozen]
     except Exception:
-        return None
+        return None, []
 
 
 def torch_threads() -> int | None:
@@ -266,7 +266,7 @@ def markdown(rep: dict) -> str:
 def run(cfg: DictConfig, root: Path) -> dict:
     """Stage ``stage_times``: ``reports/stage_times.{md,json}`` under ``root`` (its dvc.yaml: the DAG)."""
     root = Path(root)
-    rep = report(cfg, root, dvc_stages(root), dvc_stages(root, frozen=True) or ())
+    rep = report(cfg, root, *dvc_stages(root))
     write_json(root / OUT_JSON, rep)
     write_text(root / OUT_MD, markdown(rep))
     print((root / OUT_MD).read_text(), end="")

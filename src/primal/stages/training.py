@@ -118,14 +118,15 @@ def fit(trainer, module, data, resume: str | None, frozen_modules: bool = False)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
 
 
-def training_figures(trainer, ckpt_dir: Path, resumed: bool) -> dict:
-    """The run's ``train/`` figures, also kept beside its checkpoints (``<ckpt_dir>/figures.json``):
-    a resumed run with no step left to train keeps those of the run that trained instead of emptying
-    them (``dvc repro`` removes a stage's outputs, its metrics file included, before it runs it)."""
+def training_figures(trainer, ckpt_dir: Path, **stage_figures) -> dict:
+    """The run's ``train/`` figures and the stage's own (``stage_figures``), also kept beside its
+    checkpoints (``<ckpt_dir>/figures.json``): a run that trained no step (resumed at its end) returns
+    those of the run that trained instead (``dvc repro`` removes a stage's outputs, its metrics file
+    included, before it runs it)."""
     figures = {k.split("/", 1)[1]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
     kept = Path(ckpt_dir) / FIGURES
     if figures:
+        figures.update(stage_figures)
         kept.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
-    elif resumed and kept.is_file():
-        figures = json.loads(kept.read_text())
-    return figures
+        return figures
+    return json.loads(kept.read_text()) if kept.is_file() else stage_figures
