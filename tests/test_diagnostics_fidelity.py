@@ -113,8 +113,10 @@ def test_paces_continue_the_steady_walks_of_the_data(tmp_path):
     away = keeps_pace(FakeRollout(speed=2.5), test, steady, 10, cfg, 0, 240)
     assert kept["first_segment"] == pytest.approx(1.0, rel=1e-2) and (kept["keeps_moving"], kept["runs_away"]) == (1.0, 0.0)
     assert away["last_window"] == pytest.approx(2.5, rel=1e-2) and away["runs_away"] == 1.0
-    assert pace_table([{"group": "pipeline", "setting": "m", "paces": away}], steady["summary"], "smoke", "data",
-                      240).rows[1][-1] == 1.0
+    table = pace_table([{"group": "pipeline", "setting": "m", "paces": away}], steady["summary"], "smoke", "data", 240)
+    assert [r[2] for r in table.rows] == ["all", "0.3-0.8", "0.8-1.2", ">= 1.2"] * 2   # all, then per walker's pace
+    assert table.rows[4][-1] == 1.0 and table.rows[6][3] == 3 and table.rows[5][3] == 0 and table.rows[5][4] is None
+    assert [b["moments"] for b in away["by_pace"]] == [0, 3, 0] and "in turn from each pace: 0.3-0.8" in table.caption
     short = steady_moments(test, [test.joints[:200]], cfg, count=3, seed=0)  # 6.7 s: no moment has 8 s after it
     assert short["frame"].size == 0 and short["summary"]["moments"] == 0 and short["summary"]["runs_away"] is None
     assert keeps_pace(FakeRollout(), test, short, 10, cfg, 0, 240)["moments"] == 0
@@ -161,3 +163,15 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     assert report["rows"][0]["checkpoint"] == "models/incontext_15f/model.ckpt"
     text = (out / "fidelity.md").read_text()
     assert "NOT a reproduction" in text and "| pipeline | incontext_15f as evaluated (K=5) |" in text
+
+
+def test_steady_walks_are_picked_in_turn_from_each_pace(tmp_path):
+    """Slow walks are rare among the steady ones: the pick takes one of each pace in turn until a pace runs out."""
+    t = np.arange(1800)
+    pace = np.select([t < 600, t < 1200], [0.5, 1.0], 1.6)                      # 20 s at 0.5, 1.0 and 1.6 m/s
+    x = np.concatenate([[0.0], np.cumsum(pace[1:] / 30.0)])
+    test, cfg = one_sequence_test_split(tmp_path, np.stack([x, np.full(1800, 0.95), np.zeros(1800)], 1).astype(np.float32))
+    steady = steady_moments(test, [test.joints[:]], cfg, count=9, seed=0)
+    assert sorted(np.round(steady["pace"], 1).tolist()) == [0.5] * 3 + [1.0] * 3 + [1.6] * 3
+    assert [b["moments"] for b in steady["summary"]["by_pace"]] == [3, 3, 3]
+    assert steady_moments(test, [test.joints[:]], cfg, count=1000, seed=0)["frame"].size == steady["summary"]["found"]

@@ -51,15 +51,16 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     assert walk["speed_6_8s"] == pytest.approx(1.0) and walk["keeps_moving"]  # the fake walks on at 1 m/s
     assert len(walk["sweep_frames"]) == 8 and (walk["sweep_at_pace"], walk["sweep_runs_away"]) == (1.0, 0.0)
     assert "error" in report["rows"][1] and [s["setting"] for s in report["settings"]] == settings
-    assert len(walk["sweep_speeds"]) == 8 and len(walk["sweep_jitter_ratios"]) == 8 and walk["clip_jitter_pelvis"] > 0
+    assert len(walk["sweep_speeds"]) == 32 and len(walk["sweep_jitter_ratios"]) == 32 and walk["clip_jitter_pelvis"] > 0
     targets = {t["setting"]: t for t in report["targets"]}   # the data's own row, then the walk's sweep per setting
     assert list(targets) == [real_seeds.DATA_SETTING, *settings] and targets[settings[0]]["clips"] == ["walk.npz"]
     t = targets[settings[0]]
-    assert t["continuations"] == 8 and (t["moving"], t["runs_away"]) == (1.0, 0.0) and t["moving_ok"] and t["runs_away_ok"]
-    assert t["jitter_ratio"] == pytest.approx(sorted(walk["sweep_jitter_ratios"])[4], rel=0.6)
+    assert t["continuations"] == 32 and (t["moving"], t["runs_away"]) == (1.0, 0.0) and t["moving_ok"] and t["runs_away_ok"]
+    assert t["jitter_ratio"] == pytest.approx(sorted(walk["sweep_jitter_ratios"])[16], rel=0.6)
     md = (out / "real_seed_targets.md").read_text()
     assert "Real walks continued from every seed frame: the targets" in md and "| pass |" in md
-    assert gens[0].calls[0] == (1, 240) and gens[0].calls[1] == (8, 240)  # the seed frame, then the sweep in one batch
+    assert gens[0].calls[0] == (1, 240) and gens[0].calls[1] == (32, 240)  # the seed frame, then 8 frames x 4 draws at once
+    assert report["seed_draws"] == 4 and "8 seed frames spread over each clip, 4 noise draws from each" in md
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["clips"] == {"walk.npz": file_sha256(clip), "missing.bvh": None}
     assert manifest["checkpoints"] == {"models/incontext_15f/model.ckpt": file_sha256(ckpt)}

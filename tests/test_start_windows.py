@@ -1,12 +1,12 @@
-"""Training windows that start moving, drawn more often (train.start_windows,
-primal.data.dataset.start_window_weights): which windows count, how often they are drawn, and that
-the uniform default draws exactly the windows it always did."""
+"""Training windows that start moving and those of a steady slow walk, drawn more often (train.start_windows,
+train.slow_walk_windows, primal.data.dataset.window_weights): which windows count, how often they are drawn,
+and that the uniform default draws exactly the windows it always did."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from primal.data.dataset import WindowDataset, start_window_weights
+from primal.data.dataset import WindowDataset, window_weights
 from primal.data.store import MotionStore, SequenceRecord, write_split
 
 START = 60  # the frame where the sequence starts walking
@@ -28,7 +28,7 @@ def store(tmp_path):
 
 
 def test_the_windows_that_start_moving_are_those_whose_past_stands_and_future_moves(store):
-    w = start_window_weights(store, window=16, factor=5.0, speed=0.2, frames=14)
+    w = window_weights(store, window=16, start=5.0, speed=0.2, frames=14)
     assert len(w) == (120 - 15) + (90 - 15)
     marked = np.flatnonzero(w[:105] == 5.0)  # first sequence: windows by their first frame
     # past steps (f-14 .. f-1) average below 0.2 m/s: f <= START + 2; own steps average >= 0.2 m/s: f >= START - 11
@@ -37,7 +37,7 @@ def test_the_windows_that_start_moving_are_those_whose_past_stands_and_future_mo
 
 
 def test_start_windows_are_drawn_factor_times_as_often(store):
-    w = start_window_weights(store, 16, 4.0)
+    w = window_weights(store, 16, 4.0)
     ds = WindowDataset(store, 15, seed=0, weights=w)
     drawn = []
     for i in range(4000):
@@ -61,4 +61,20 @@ def test_uniform_default_draws_the_windows_it_always_did(store):
     with pytest.raises(ValueError, match="window weights for"):
         WindowDataset(store, 15, weights=np.ones(3))
     with pytest.raises(ValueError, match="must be positive"):
-        start_window_weights(store, 16, 0.0)
+        window_weights(store, 16, 0.0)
+    with pytest.raises(ValueError, match="slow_walk_windows must be positive"):
+        window_weights(store, 16, slow_walk=-1.0)
+
+
+def test_slow_walk_windows_are_those_of_a_steady_slow_pace_not_of_a_change_of_pace(tmp_path):
+    frames = np.arange(120)
+    steady = stand_then_walk(120, 0.6)
+    steady.transl[:, 0] = frames * 0.6 / 30.0                   # 0.6 m/s throughout
+    ramp = stand_then_walk(120, sequence=1)
+    ramp.transl[:, 0] = 1.8 / 120 * frames ** 2 / 2 / 30.0       # from 0 to 1.8 m/s: through the slow paces, never steady
+    write_split(tmp_path / "train", [steady, ramp])
+    w = window_weights(MotionStore(tmp_path / "train"), 16, start=5.0, slow_walk=3.0)
+    # every window with 14 steps before and 14 of its own: the 14 before average 0.6 m/s, the next within 15 %
+    assert np.flatnonzero(w[:105] == 3.0).tolist() == list(range(14, 105))
+    assert not (w[105:] == 3.0).any() and (w[105:] == 5.0).any()   # the ramp starts moving, it is no slow walk
+    assert np.array_equal(window_weights(MotionStore(tmp_path / "train"), 16, start=5.0), np.where(w == 3.0, 1.0, w))

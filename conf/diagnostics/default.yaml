@@ -37,7 +37,8 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
     - {temperature: 2.0, temperature_from_t: 40}
   num_betas: ${body.num_betas}
   still_seeds: 192           # restarts: one segment from this many still moments of the test data (pipeline and recipe rows)
-  steady_walks: 48           # paces: this many moments after a steady walk of the test data continued for num_frames (the same rows)
+  steady_walks: 48           # paces: this many moments after a steady walk of the test data (in turn from each pace of
+                             # primal.diagnostics.paces.PACE_BINS) continued for num_frames (the same rows)
   out_dir: reports/diagnostics/fidelity
 
 runtimes:                    # diagnostics/dvc.yaml stage runtimes: the protocols on each runtime (pipelines/runtimes.py)
@@ -55,6 +56,7 @@ real_seeds:                  # pipelines/real_seeds.py (NOT a DVC stage: the cli
           bvh/xia_sexy_01_000.bvh]
   seed_frame: 10             # first of the two seed frames (30 fps)
   seed_sweep: 8              # and continuations from this many seed frames spread over each clip
+  seed_draws: 4              # noise draws from each swept seed frame (the targets' shares rest on sweep x draws per clip)
   num_frames: ${diagnostics.fidelity.num_frames}
   num_betas: ${diagnostics.fidelity.num_betas}
   out_dir: reports/diagnostics/real_seeds   # real_seeds.{md,csv,tex,json} and manifest.json (sha256 of clips, checkpoints)

@@ -13,7 +13,9 @@ ema_start_frac: 0.05
 loss: {fk: 1.0, fkv: 1.0, standardised_fk_scale: 1.0, foot_contact: 0.0, contact_speed: 0.005}   # (primal.train.losses.LossWeights)
 normalize: false             # diffuse per-channel standardised states (primal.motion.normalization); the paper: raw
 start_windows: 1.0           # windows that start moving from standing drawn this many times as often (1: uniform,
-                             # the paper; primal.data.dataset.start_window_weights, docs/diffusion.md)
+                             # the paper; primal.data.dataset.window_weights, docs/diffusion.md)
+slow_walk_windows: 1.0       # windows of a steady slow walk (0.3-0.9 m/s) drawn this many times as often (1: uniform,
+                             # the paper; docs/diffusion.md#slow-walks)
 self_seed:                   # exposure training (primal.train.module.SelfSeedConfig); PRIMAL's models only
   prob: 0.0                  # share of each batch seeded by the model's own rollout (0: teacher forcing, the paper)
   start_frac: 0.2            # from this fraction of max_steps on

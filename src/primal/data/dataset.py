@@ -49,15 +49,22 @@ class WindowDataset(Dataset):
                 "betas": torch.from_numpy(np.array(self.store.betas[s]))}
 
 
-def start_window_weights(store: MotionStore, window: int, factor: float, speed: float = 0.2,
-                         frames: int = 14) -> np.ndarray:
-    """Per window of ``window`` frames (:class:`WindowDataset`'s order): ``factor`` for the windows
-    that start moving, 1 for the others. A window starts moving when the ``frames`` frame steps
-    before its first frame average below ``speed`` (m/s, horizontal root translation) and its own
-    first ``frames`` steps average at least that: the rare branch of a standing seed that a
-    converged denoiser loses (docs/diffusion.md#on-the-33-h-corpus-skating-or-starting)."""
-    if not factor > 0:
-        raise ValueError(f"train.start_windows must be positive, got {factor}")
+SLOW_WALK = (0.3, 0.9)  # m/s: the paces of the slow walks that ``slow_walk`` draws more often
+
+
+def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_walk: float = 1.0, speed: float = 0.2,
+                   frames: int = 14, steady: float = 0.15) -> np.ndarray:
+    """Per window of ``window`` frames (:class:`WindowDataset`'s order): ``start`` for the windows that start
+    moving, ``slow_walk`` for those of a steady slow walk, 1 for the others. Over the ``frames`` frame steps
+    before a window's first frame and its own first ``frames`` (their mean horizontal root speeds, m/s): a window
+    starts moving when the first is below ``speed`` and the second at least that, the rare branch of a standing
+    seed that a converged denoiser loses (docs/diffusion.md#on-the-33-h-corpus-skating-or-starting); it walks
+    slowly and steadily when the first lies in ``SLOW_WALK`` and the second within ``steady`` of it. Most slow
+    frames of the synthetic corpus speed up or slow down (its starts and stops pass through them), so one
+    frame reads as "about to change pace" (docs/diffusion.md#slow-walks)."""
+    for name, factor in (("start_windows", start), ("slow_walk_windows", slow_walk)):
+        if not factor > 0:
+            raise ValueError(f"train.{name} must be positive, got {factor}")
     out = []
     for o, n in zip(store.offsets, store.lengths):
         count = max(int(n) - window + 1, 0)
@@ -68,7 +75,9 @@ def start_window_weights(store: MotionStore, window: int, factor: float, speed: 
         f = np.arange(frames, count)
         f = f[f + frames <= len(v)]
         before, after = (c[f] - c[f - frames]) / frames, (c[f + frames] - c[f]) / frames
-        w[f[(before < speed) & (after >= speed)]] = factor
+        w[f[(before < speed) & (after >= speed)]] = start
+        slow = (before >= SLOW_WALK[0]) & (before < SLOW_WALK[1])
+        w[f[slow & (np.abs(after - before) <= steady * before)]] = slow_walk
         out.append(w)
     return np.concatenate(out)
 

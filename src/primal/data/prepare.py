@@ -14,6 +14,7 @@ from primal.body.models import BodyModel
 from primal.body.skeleton import JOINT_NAMES
 from primal.data.errors import MotionFileError
 from primal.data.loading import MIN_CLIP_FRAMES, iter_motion_files, load_motion
+from primal.data.pace_changes import STEADY, pace_changes, pace_lines
 from primal.data.store import SequenceRecord, write_split
 from primal.io_utils import atomic_path
 from primal.motion.layout import FPS
@@ -177,12 +178,14 @@ def inside_range(pose, ranges: dict[str, dict]) -> dict[str, np.ndarray]:
 
 
 def corpus_report(records: list, fps: float) -> dict:
-    """The training corpus's own statistics: sequences, frames and minutes, and every body joint's range
-    (:func:`joint_ranges`, rounded to 0.01 deg)."""
+    """The training corpus's own statistics: sequences, frames and minutes, how it changes pace
+    (:func:`primal.data.pace_changes.pace_changes`) and every body joint's range (:func:`joint_ranges`,
+    rounded to 0.01 deg)."""
     pose = (np.concatenate([r.pose for r in records]) if records else np.zeros((0, 22, 3), np.float32))
     rnd = lambda x: [round(v, 2) for v in x] if isinstance(x, list) else round(x, 2)  # noqa: E731
     return {"split": "train", "sequences": len(records), "frames": int(len(pose)),
-            "minutes": round(len(pose) / fps / 60, 2), "definition": RANGE_DEFINITION,
+            "minutes": round(len(pose) / fps / 60, 2), "paces": pace_changes([r.transl for r in records], fps),
+            "definition": RANGE_DEFINITION,
             "angle_percentile": RANGE_ANGLE_PERCENTILE, "box_percentiles": list(RANGE_BOX_PERCENTILES),
             "joints": {j: {k: rnd(v) for k, v in r.items()} for j, r in joint_ranges(pose).items()}}
 
@@ -208,9 +211,13 @@ def corpus_lines(report: dict) -> list[str]:
     c = report.get("corpus")
     if not c:
         return []
-    lines = ["\n## Training corpus: its rotation range per body joint\n",
-             f"Training motion: {c['minutes']:.2f} min ({c['sequences']} sequences, {c['frames']} frames at "
-             f"{report['fps']:g} fps). Range: {c['definition']}.\n"]
+    lines = ["\n## Training corpus\n", f"Training motion: {c['minutes']:.2f} min ({c['sequences']} sequences, "
+             f"{c['frames']} frames at {report['fps']:g} fps).\n"]
+    if c.get("paces"):
+        lines += ["How it changes pace: per band of walking speed (the mean horizontal root speed over half a second), "
+                  f"the training frames whose next half second keeps that mean within {STEADY:.0%}, rises above or "
+                  "falls below it.\n", *pace_lines(c["paces"]), ""]
+    lines += ["### Its rotation range per body joint\n", f"Range: {c['definition']}.\n"]
     if not c["joints"]:
         return lines + ["(no training frames: no range)"]
     lines += [f"| joint | angle p{c['angle_percentile']:g} (deg) | angle max (deg) | x box (deg) | y box (deg) "

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from primal.data.pace_changes import band_label
 from primal.diagnostics.context import not_paper
 from primal.diagnostics.measures import (ASR_FACTOR, ASR_FLOOR, JITTER_FACTOR, KEEPS_MOVING, MOVING_SPEED, RUNAWAY,
                                          SEGMENT_FRAMES, SPEED_TOLERANCE, STEADY_S, STEADY_TOLERANCE, STILL_SPEED,
                                          STOPPED_SPEED, WALKING_SPEED, WINDOWS_S, window_key)
+from primal.diagnostics.paces import PACE_BINS
 from primal.diagnostics.rollouts import SPREAD_DRAWS
 from primal.report.tables import Table
 
@@ -105,18 +107,25 @@ def transitions_table(rows: list[dict], data_rates: dict, data_still: dict, prof
 
 
 def pace_table(rows: list[dict], data_paces: dict, profile: str, data: str, frames: int) -> Table:
-    """Continuations of the data's steady walks (:func:`primal.diagnostics.paces.keeps_pace`), model vs data."""
+    """Continuations of the data's steady walks (:func:`primal.diagnostics.paces.keeps_pace`), model vs data:
+    all of them, then per walker's pace (``PACE_BINS``)."""
     last = span(WINDOWS_S[-1])
-    cols = ["Cause", "Setting", "First segment / pace (median)", f"{last} s / pace (median)",
-            f"Keep moving ({last} s >= {KEEPS_MOVING:g}x the pace)", f"Run away ({last} s > {RUNAWAY:g}x)"]
-    fm = ["", "", ".2f", ".2f", ".0%", ".0%"]
+    cols = ["Cause", "Setting", "Walker's pace (m/s)", "Moments", "First segment / pace (median)",
+            f"{last} s / pace (median)", f"Keep moving ({last} s >= {KEEPS_MOVING:g}x the pace)",
+            f"Run away ({last} s > {RUNAWAY:g}x)"]
+    fm = ["", "", "", "", ".2f", ".2f", ".0%", ".0%"]
+    line = lambda cause, setting, paces, p: [cause, setting, paces, p["moments"], p["first_segment"],  # noqa: E731
+                                             p["last_window"], p["keeps_moving"], p["runs_away"]]
     d = data_paces
-    body = [["data", "test sequences", d["first_segment"], d["last_window"], d["keeps_moving"], d["runs_away"]]]
-    body += [[r["group"], r["setting"], p["first_segment"], p["last_window"], p["keeps_moving"], p["runs_away"]]
-             for r in rows if (p := r.get("paces"))]
+    body = []
+    for cause, setting, p in [("data", "test sequences", d)] + [(r["group"], r["setting"], r["paces"]) for r in rows
+                                                                 if r.get("paces")]:
+        body += [line(cause, setting, "all", p)] + [line(cause, setting, band_label(*b["paces"]), b) for b in p.get("by_pace", [])]
+    bins = ", ".join(band_label(lo, hi) for lo, hi in PACE_BINS)
     caption = (f"Profile: {profile}; data: {data}. {d['moments']} moments of the test data after {STEADY_S:g} s of steady "
                f"walking (a mean pelvis speed, the pace, of at least {WALKING_SPEED:g} m/s, every third of a second "
-               f"within {STEADY_TOLERANCE:.0%} of it; {d['found']} found, a seeded random pick), each continued for "
+               f"within {STEADY_TOLERANCE:.0%} of it; {d['found']} found, a seeded random pick taken in turn from each "
+               f"pace: {bins} m/s), each continued for "
                f"{frames} frames from its own state and betas: the mean pelvis speed over the first segment "
                f"({SEGMENT_FRAMES} frames) and over {last} s as shares of the pace, model vs what the data did next at "
                "the same moments. A first segment faster than the data's, compounded segment after segment, is a model "

@@ -8,7 +8,7 @@ may lack them, so no DVC stage reads them) seed the fidelity rows that seed from
 temperature row; those the committed study measured, its ``fidelity.json``, else those of
 ``diagnostics.fidelity``) at ``seed_frame``, with the clip's own betas; each
 continuation's speed is compared with the clip's own, and ``seed_sweep`` seed frames spread over
-the clip say how often continuations stop, keep the clip's pace or run away; pooled over the walking
+the clip (``seed_draws`` noise draws from each) say how often continuations stop, keep the clip's pace or run away; pooled over the walking
 clips, ``real_seed_targets`` judges each setting against the targets (``MOVING_TARGET``,
 ``RUNAWAY_TARGET``, ``JITTER_TARGET``). Writes ``reports/diagnostics/real_seeds/real_seeds.{md,csv,tex,json}``,
 ``real_seed_targets.{md,csv,tex}`` and ``manifest.json`` (the sha256 of every clip read and every
@@ -93,12 +93,13 @@ def real_seed_rows(r: DictConfig, clips: Path, body, gen, setting: str, cfg: Met
 
 
 def seed_frame_sweep(gen, motion, body, betas, r: DictConfig, cfg: MetricConfig, seed: int, device: str = "cpu") -> dict:
-    """Continuations of one clip from ``r.seed_sweep`` seed frames spread over it (one batch):
-    the seed frames and each continuation's pelvis speed over the last window."""
-    n = gen.required_frames
+    """Continuations of one clip from ``r.seed_sweep`` seed frames spread over it, ``r.seed_draws`` noise draws
+    from each (one batch): the seed frames and each continuation's pelvis speed over the last window."""
+    n, draws = gen.required_frames, int(r.seed_draws)
     frames = sorted({int(a) for a in np.linspace(2, motion.num_frames - n, int(r.seed_sweep))})
     tr, rot = initial_state_from_motion(motion, body, frames, n).init_frames(n, device)  # one FK of the clip
-    joints = gen.generate(tr, rot, betas.to(device).expand(len(frames), -1), int(r.num_frames),
+    tr, rot = tr.repeat_interleave(draws, 0), rot.repeat_interleave(draws, 0)
+    joints = gen.generate(tr, rot, betas.to(device).expand(len(frames) * draws, -1), int(r.num_frames),
                           torch.Generator().manual_seed(seed)).joints.cpu()
     st = fidelity_stats(joints, cfg)
     return {"frames": frames, "speeds": st[window_key(WINDOWS_S[-1])], "jitter": st["jitter_pelvis"]}
@@ -147,7 +148,8 @@ def targets_table(targets: list[dict], profile: str, r: DictConfig) -> Table:
             "Pelvis jitter / the clip's (median)", f"Target (<= {JITTER_TARGET:g}x)"]
     body = [[t["setting"], len(t["clips"]) or None, t["continuations"], t["moving"], ok(t["moving_ok"]), t["runs_away"],
              ok(t["runs_away_ok"]), t["jitter_ratio"], ok(t["jitter_ok"])] for t in targets]
-    caption = (f"Profile: {profile}; the seed sweeps of real_seeds.md ({r.seed_sweep} seed frames spread over each clip) "
+    caption = (f"Profile: {profile}; the seed sweeps of real_seeds.md ({r.seed_sweep} seed frames spread over each clip, "
+               f"{r.seed_draws} noise draws from each) "
                f"pooled over the walking clips (mean pelvis speed >= {WALKING_SPEED:g} m/s): "
                f"{', '.join(sorted({c for t in targets for c in t['clips']}))}. Each continuation is compared with "
                f"its own clip: its pelvis speed over {last} s against the clip's mean speed, its pelvis jitter over "
@@ -177,7 +179,8 @@ def seeds_table(rows: list[dict], profile: str, f: DictConfig, r: DictConfig, tr
                f"seeded at their frame {r.seed_frame} ({FPS:g} fps), the clip's own betas, {r.num_frames} frames. "
                "Settings: the rows of the fidelity study (fidelity.md) that seed from real data: the pipeline's model "
                "as evaluated, each training recipe (its own model) and each temperature row. "
-               f"Sweep: the same from {r.seed_sweep} seed frames spread over each clip, the shares of continuations "
+               f"Sweep: the same from {r.seed_sweep} seed frames spread over each clip ({r.seed_draws} noise draws from "
+               "each), the shares of continuations "
                f"that stopped ({last} s below {STOPPED_SPEED:g} m/s), kept the clip's pace ({PACE[0]:g}x-{PACE[1]:g}x its speed) or ran away "
                f"(above {RUNAWAY:g}x); how often rollouts start and stop: transitions.md of the fidelity study; the targets "
                f"over every walking clip: real_seed_targets.md. Joints beyond the training range: those whose "
@@ -227,6 +230,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                                  "settings": [public(s, ctx.root) for s in used], "rows": seeds, "seed": ctx.seed,
                                  "targets": targets,
                                  "seed_frame": int(r.seed_frame), "seed_sweep": int(r.seed_sweep),
+                                 "seed_draws": int(r.seed_draws),
                                  "num_frames": int(r.num_frames),
                                  "training_max_deg": dict(zip(JOINT_NAMES[1:], map(float, training_max)))})
         out_dir = ctx.root / r.out_dir

@@ -42,6 +42,7 @@ class TrainSettings:
     loss: dict                  # primal.train.losses.LossWeights
     normalize: bool
     start_windows: float        # windows that start moving drawn this many times as often (1: uniform)
+    slow_walk_windows: float    # windows of a steady slow walk drawn this many times as often (1: uniform)
     self_seed: dict             # primal.train.module.SelfSeedConfig
     gradient_clip_val: float | None
     num_workers: int
@@ -115,8 +116,9 @@ def run(cfg: DictConfig, root: Path) -> float:
     store_dir = root / cfg.data.store_dir
     kwargs = module_kwargs(cfg, t)
     identity = {"module": without_max_steps(kwargs), "data": folder_sha256(store_dir / "train")}
-    if t.start_windows != 1:  # how the windows are drawn is part of a run (uniform: as before the key)
-        identity["start_windows"] = t.start_windows
+    for key in ("start_windows", "slow_walk_windows"):  # how the windows are drawn is part of a run (uniform: as
+        if getattr(t, key) != 1:                          # before the keys)
+            identity[key] = getattr(t, key)
     resume = resume_point(ckpt_dir, t.resume, t.max_steps, identity)
     if resume is None:
         shutil.rmtree(report_dir / "log", ignore_errors=True)  # a fresh run's curve starts clean
@@ -131,7 +133,7 @@ def run(cfg: DictConfig, root: Path) -> float:
                                                      module.body, cfg.data.shape_noise, module.cfg.vel_scale,
                                                      seed=cfg.seed))
         data = WindowDataModule(str(store_dir), module.loaded_states, t.batch_size, t.max_steps, cfg.seed,
-                                t.num_workers, t.start_windows)
+                                t.num_workers, t.start_windows, t.slow_walk_windows)
         fit(trainer, module, data, resume)
         if trainer.global_rank != 0:
             return 0.0

@@ -4,27 +4,29 @@ from __future__ import annotations
 import lightning as L
 from torch.utils.data import DataLoader
 
-from primal.data.dataset import WindowDataset, start_window_weights
+from primal.data.dataset import WindowDataset, window_weights
 from primal.data.store import MotionStore
 from primal.train.sampling import StepBatchSampler
 
 
 class WindowDataModule(L.LightningDataModule):
-    """Random windows served step by step (resumable), sharded over ranks; ``start_windows``: how many
-    times as often the windows that start moving are drawn (:func:`start_window_weights`; 1: uniform)."""
+    """Random windows served step by step (resumable), sharded over ranks; ``start_windows`` and
+    ``slow_walk_windows``: how many times as often the windows that start moving and those of a steady
+    slow walk are drawn (:func:`window_weights`; 1 and 1: uniform)."""
 
     def __init__(self, store_dir: str, horizon: int, batch_size: int, max_steps: int,
-                 seed: int = 0, num_workers: int = 0, start_windows: float = 1.0) -> None:
+                 seed: int = 0, num_workers: int = 0, start_windows: float = 1.0,
+                 slow_walk_windows: float = 1.0) -> None:
         super().__init__()
         self.store_dir, self.horizon, self.batch_size = store_dir, horizon, batch_size
         self.max_steps, self.seed, self.num_workers = max_steps, seed, num_workers
-        self.start_windows = float(start_windows)
+        self.start_windows, self.slow_walk_windows = float(start_windows), float(slow_walk_windows)
 
     def train_dataloader(self) -> DataLoader:
         trainer = self.trainer
         store = MotionStore(f"{self.store_dir}/train")
-        weights = None if self.start_windows == 1.0 else start_window_weights(store, self.horizon + 1,
-                                                                               self.start_windows)
+        uniform = self.start_windows == 1.0 and self.slow_walk_windows == 1.0
+        weights = None if uniform else window_weights(store, self.horizon + 1, self.start_windows, self.slow_walk_windows)
         ds = WindowDataset(store, self.horizon, self.seed, weights=weights)
         sampler = StepBatchSampler(self.batch_size, self.max_steps, lambda: trainer.global_step,
                                    trainer.global_rank, trainer.world_size)
