@@ -107,6 +107,28 @@ def test_runs_of_separate_repros_are_said_to_be():
     assert "more than one `dvc repro` (up to 86400.0 s (1440.0 min)" in stage_times.markdown(rep)
 
 
+def test_a_resumed_training_is_timed_by_its_last_run_from_scratch(store, tmp_path, monkeypatch):
+    """``dvc repro`` after a change that leaves a training's identity as it was continues it from its
+    checkpoints (a second, or the steps after its last one): the stage's time is its last run from scratch,
+    and the report says so."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=store)
+    exp = client.create_experiment("resumed")
+    add_run(client, exp, "pretrain/dip", 30, 90, resumed_from="")                               # from scratch
+    add_run(client, exp, "pretrain/dip", 200, 201, resumed_from="checkpoints/dip/last.ckpt")    # the later repro
+    add_run(client, exp, "prepare", 199, 200)
+    add_run(client, exp, "evaluate/dip", 300, 310, resumed_from="checkpoints/x/last.ckpt")      # all there is of it
+    monkeypatch.setattr(stage_times, "dvc_stages", lambda root: (DAG, FROZEN))
+
+    rep = stage_times.run(cfg_for(store, "resumed"), tmp_path)
+
+    rows = {r["stage"]: (r["wall_s"], r["resumed_later"]) for r in rep["stages"]}
+    assert rows == {"pretrain@dip": (60.0, True), "prepare": (1.0, False), "evaluate@dip": (10.0, False)}
+    md = (tmp_path / "reports/stage_times.md").read_text()
+    assert "Resumed by a later `dvc repro`" in md and "timed by their last run from scratch: `pretrain@dip`." in md
+
+
 def test_a_gamma_sweep_without_its_parent_run_starts_at_its_first_job():
     jobs = [stage_times.Run("a", "gamma_sweep/gamma_0", 5, 9, "FINISHED", parent="p0"),   # an older sweep
             stage_times.Run("b", "gamma_sweep/gamma_0", 20, 30, "FINISHED", parent="p1"),

@@ -64,6 +64,7 @@ train:
     contact_speed: 0.005
   normalize: true
   start_windows: 1.0
+  slow_walk_windows: 1.0
   self_seed:
     prob: 0.0
     start_frac: 0.2
@@ -327,6 +328,7 @@ diagnostics:
     - bvh/xia_sexy_01_000.bvh
     seed_frame: 10
     seed_sweep: 8
+    seed_draws: 4
     num_frames: 240
     num_betas: 16
     out_dir: reports/diagnostics/real_seeds

@@ -47,6 +47,7 @@ class Run:
     profile: str | None = None
     parent: str | None = None
     params: dict = field(default_factory=dict)
+    resumed: bool = False  # a training continued from its saved checkpoint (tag ``resumed_from``), not from scratch
 
 
 SESSION_GAP_S = 600  # an idle stretch this long between stages: they ran in separate `dvc repro` invocations
@@ -96,7 +97,8 @@ def read_runs(uri: str, experiment: str) -> list[Run] | None:
                 continue
             runs.append(Run(r.info.run_id, t.get("primal.stage", ""), int(r.info.start_time),
                             None if r.info.end_time is None else int(r.info.end_time), r.info.status,
-                            t.get("primal.profile"), t.get("mlflow.parentRunId"), dict(r.data.params)))
+                            t.get("primal.profile"), t.get("mlflow.parentRunId"), dict(r.data.params),
+                            resumed=bool(t.get("resumed_from"))))
         token = page.token
         if not token:
             return runs
@@ -131,8 +133,12 @@ def gamma_sweep_span(report: Run, runs: Iterable[Run]) -> int:
 
 def stage_rows(runs: Sequence[Run], profile: str, stages: Sequence[str] | None) -> tuple[list[dict], list[str]]:
     """(one row per DVC stage: its most recent FINISHED run, sorted by start; the tracked stage
-    names outside the DAG). Runs of another profile are left out (untagged ones, ``generate``, kept)."""
+    names outside the DAG). Runs of another profile are left out (untagged ones, ``generate``, kept).
+    A resumed training (:attr:`Run.resumed`: ``dvc repro`` re-ran it after a change that left its run's identity
+    as it was, and it continued from its checkpoints, often with no step left) does not time what a fresh
+    repro spends on it: the row is its last run from scratch, marked ``resumed_later``."""
     latest: dict[str, Run] = {}
+    resumed: dict[str, Run] = {}
     outside: set[str] = set()
     for r in runs:
         if not r.stage or r.status != "FINISHED" or r.end is None or r.profile not in (None, profile):
@@ -140,15 +146,17 @@ def stage_rows(runs: Sequence[Run], profile: str, stages: Sequence[str] | None) 
         if r.stage.startswith(f"{SWEEP}/") and r.stage != f"{SWEEP}/report":
             continue  # a job of the sweep: counted in gamma_sweep's span
         name = dvc_stage(r, stages)
+        book = resumed if r.resumed else latest
         if name is None:
             outside.add(r.stage)
-        elif name not in latest or r.start > latest[name].start:
-            latest[name] = r
+        elif name not in book or r.start > book[name].start:
+            book[name] = r
     rows = []
-    for name, r in latest.items():
+    for name, r in {**resumed, **latest}.items():  # a resumed run only where none started from scratch
         start = gamma_sweep_span(r, runs) if name == SWEEP else r.start
         rows.append({"stage": name, "mlflow_stage": r.stage, "run_id": r.run_id, "start_utc": utc(start),
                      "end_utc": utc(r.end), "wall_s": round((r.end - start) / 1000, 1), "status": r.status,
+                     "resumed_later": not r.resumed and name in resumed and resumed[name].start > r.start,
                      "_start": start, "_end": r.end})
     rows.sort(key=lambda row: row["_start"])
     return rows, sorted(outside)
@@ -252,6 +260,11 @@ def markdown(rep: dict) -> str:
         lines.append("")
         lines.append("Not tracked (no FINISHED MLflow run of this profile, not timed): "
                      + ", ".join(f"`{s}`" for s in rep["not_tracked"]) + ".")
+    resumed = [r["stage"] for r in rep["stages"] if r.get("resumed_later")]
+    if resumed:
+        lines.append("")
+        lines.append("Resumed by a later `dvc repro` (it continued their saved training, with little or nothing left "
+                     "to train), so timed by their last run from scratch: " + ", ".join(f"`{s}`" for s in resumed) + ".")
     if rep.get("frozen"):
         lines.append("")
         lines.append("Frozen (outputs in git, restored by `dvc repro`, never run by it, not timed): "
