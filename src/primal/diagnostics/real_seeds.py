@@ -8,8 +8,8 @@ may lack them, so no DVC stage reads them) seed the fidelity rows that seed from
 temperature row; those the committed study measured, its ``fidelity.json``, else those of
 ``diagnostics.fidelity``) at ``seed_frame``, with the clip's own betas; each
 continuation's speed is compared with the clip's own, and ``seed_sweep`` seed frames spread over
-the clip (``seed_draws`` noise draws from each) say how often continuations stop, keep the clip's pace or run away; pooled over the walking
-clips, ``real_seed_targets`` judges each setting against the targets (``MOVING_TARGET``,
+the clip (``seed_draws`` noise draws from each) say how often continuations stop, keep the clip's
+pace or run away; pooled over the walking clips, ``real_seed_targets`` judges each setting against the targets (``MOVING_TARGET``,
 ``RUNAWAY_TARGET``, ``JITTER_TARGET``). Writes ``reports/diagnostics/real_seeds/real_seeds.{md,csv,tex,json}``,
 ``real_seed_targets.{md,csv,tex}`` and ``manifest.json`` (the sha256 of every clip read and every
 checkpoint used) at once. Without ``clips_dir`` it says so in one line
