@@ -105,7 +105,7 @@ stages:
     cmd: >-
       python pipelines/pretrain.py profile=${profile} device=${device} model=incontext data.horizon=15
       train.variant=incontext_15f_long train.resume=true train.max_steps=9000 train.ckpt_every=1500
-      train.validation.every=500 train.start_windows=6 train.slow_walk_windows=4 train.loss.foot_contact=1
+      train.validation.every=500 train.start_windows=6 train.slow_walk_windows=4 train.loss.foot_contact=2
     params: [profile, device]
     deps:
       - data/prepared

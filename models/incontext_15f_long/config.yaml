@@ -60,7 +60,7 @@ train:
     fk: 1.0
     fkv: 1.0
     standardised_fk_scale: 30.0
-    foot_contact: 1
+    foot_contact: 2
     contact_speed: 0.005
   normalize: true
   start_windows: 6
