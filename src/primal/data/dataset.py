@@ -14,7 +14,7 @@ from primal.motion.states import make_windows
 
 class WindowDataset(Dataset):
     """Random windows of ``horizon + 1`` consecutive frames (world params + betas): uniformly, or in
-    proportion to ``weights`` (one per window, in store order: :func:`start_window_weights`).
+    proportion to ``weights`` (one per window, in store order: :func:`window_weights`).
 
     Item ``i`` depends only on (seed, i), so the data are deterministic under a seed whatever
     the number of loader workers. ``length`` sets the epoch size (default: the number of windows).
