@@ -271,6 +271,9 @@ stages:
       - reports/diagnostics/fidelity/transitions.md: {cache: false}
       - reports/diagnostics/fidelity/transitions.csv: {cache: false}
       - reports/diagnostics/fidelity/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity/seed_paces.md: {cache: false}
+      - reports/diagnostics/fidelity/seed_paces.csv: {cache: false}
+      - reports/diagnostics/fidelity/seed_paces.tex: {cache: false}
       - reports/diagnostics/fidelity/paces.md: {cache: false}
       - reports/diagnostics/fidelity/paces.csv: {cache: false}
       - reports/diagnostics/fidelity/paces.tex: {cache: false}

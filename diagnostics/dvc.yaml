@@ -108,6 +108,9 @@ stages:
       - reports/diagnostics/fidelity_recipes/transitions.md: {cache: false}
       - reports/diagnostics/fidelity_recipes/transitions.csv: {cache: false}
       - reports/diagnostics/fidelity_recipes/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity_recipes/seed_paces.md: {cache: false}
+      - reports/diagnostics/fidelity_recipes/seed_paces.csv: {cache: false}
+      - reports/diagnostics/fidelity_recipes/seed_paces.tex: {cache: false}
       - reports/diagnostics/fidelity_recipes/paces.md: {cache: false}
       - reports/diagnostics/fidelity_recipes/paces.csv: {cache: false}
       - reports/diagnostics/fidelity_recipes/paces.tex: {cache: false}
@@ -166,6 +169,9 @@ stages:
       - reports/diagnostics/fidelity_causes/transitions.md: {cache: false}
       - reports/diagnostics/fidelity_causes/transitions.csv: {cache: false}
       - reports/diagnostics/fidelity_causes/transitions.tex: {cache: false}
+      - reports/diagnostics/fidelity_causes/seed_paces.md: {cache: false}
+      - reports/diagnostics/fidelity_causes/seed_paces.csv: {cache: false}
+      - reports/diagnostics/fidelity_causes/seed_paces.tex: {cache: false}
       - reports/diagnostics/fidelity_causes/paces.md: {cache: false}
       - reports/diagnostics/fidelity_causes/paces.csv: {cache: false}
       - reports/diagnostics/fidelity_causes/paces.tex: {cache: false}

@@ -150,7 +150,7 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
                         lambda spec, device, runtime: used.append((spec["setting"], device, runtime)) or FakeRollout(0.8))
     fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40", "eval.runtime=onnx", RECIPES), ws)
     out = ws / "reports" / "diagnostics" / "fidelity"
-    assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions", "paces")
+    assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions", "seed_paces", "paces")
                                               for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png"}
     report = json.loads((out / "fidelity.json").read_text())
     assert "real_seeds" not in report and report["profile"] == "smoke" and report["states"] == 2
@@ -160,6 +160,8 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     assert {r for _, _, r in used} == {"onnx"} and report["runtime"] == "onnx"  # eval.runtime, recorded
     assert "Profile: smoke; runtime: onnx;" in (out / "fidelity.md").read_text()
     assert "restarts" in report["rows"][0] and "paces" in report["rows"][0] and "steady_walks" in report
+    assert all(r["seed_paces"]["all"]["seeds"] == 2 for r in report["rows"] if "missing" not in r)
+    assert "| pipeline | incontext_15f as evaluated (K=5) | all | 2 |" in (out / "seed_paces.md").read_text()
     assert report["rows"][0]["checkpoint"] == "models/incontext_15f/model.ckpt"
     text = (out / "fidelity.md").read_text()
     assert "NOT a reproduction" in text and "| pipeline | incontext_15f as evaluated (K=5) |" in text

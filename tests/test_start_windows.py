@@ -78,3 +78,20 @@ def test_slow_walk_windows_are_those_of_a_steady_slow_pace_not_of_a_change_of_pa
     assert np.flatnonzero(w[:105] == 3.0).tolist() == list(range(14, 105))
     assert not (w[105:] == 3.0).any() and (w[105:] == 5.0).any()   # the ramp starts moving, it is no slow walk
     assert np.array_equal(window_weights(MotionStore(tmp_path / "train"), 16, start=5.0), np.where(w == 3.0, 1.0, w))
+
+
+def test_speed_up_windows_are_those_that_speed_up_from_a_slow_walk(tmp_path):
+    frames = np.arange(120)
+    steady = stand_then_walk(120, 0.6)
+    steady.transl[:, 0] = frames * 0.6 / 30.0                   # 0.6 m/s throughout: never speeds up
+    ramp = stand_then_walk(120, sequence=1)
+    ramp.transl[:, 0] = 1.8 / 120 * frames ** 2 / 2 / 30.0       # from 0 to 1.8 m/s, the speed at frame f: 1.8 f / 120
+    write_split(tmp_path / "train", [steady, ramp])
+    w = window_weights(MotionStore(tmp_path / "train"), 16, start=5.0, slow_walk=3.0, speed_up=2.0)
+    marked = np.flatnonzero(w[105:] == 2.0)
+    # the 14 steps before average 1.8 (f - 7) / 120 m/s and the window's own 1.8 (f + 7) / 120: at least 0.2 m/s
+    # (f >= 21), below 0.9 m/s (f < 67) and 30 % faster ((f + 7) > 1.3 (f - 7): f < 53.7)
+    assert marked.tolist() == list(range(21, 54))
+    assert not (w[:105] == 2.0).any() and (w[105:] == 5.0).any() and (w[:105] == 3.0).any()
+    with pytest.raises(ValueError, match="speed_up_windows must be positive"):
+        window_weights(MotionStore(tmp_path / "train"), 16, speed_up=0.0)

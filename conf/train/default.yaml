@@ -16,6 +16,8 @@ start_windows: 1.0           # windows that start moving from standing drawn thi
                              # the paper; primal.data.dataset.window_weights, docs/diffusion.md)
 slow_walk_windows: 1.0       # windows of a steady slow walk (0.3-0.9 m/s) drawn this many times as often (1: uniform,
                              # the paper; docs/diffusion.md#slow-walks)
+speed_up_windows: 1.0        # windows that speed up by 30 % from a walk below 0.9 m/s drawn this many times as
+                             # often (1: uniform, the paper; docs/diffusion.md#starts-that-never-get-going)
 self_seed:                   # exposure training (primal.train.module.SelfSeedConfig); PRIMAL's models only
   prob: 0.0                  # share of each batch seeded by the model's own rollout (0: teacher forcing, the paper)
   start_frac: 0.2            # from this fraction of max_steps on

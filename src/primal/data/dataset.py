@@ -50,19 +50,23 @@ class WindowDataset(Dataset):
 
 
 SLOW_WALK = (0.3, 0.9)  # m/s: the paces of the slow walks that ``slow_walk`` draws more often
+SPEED_UP = 0.3          # a window speeds up when its first frames are this much faster than the steps before it
 
 
-def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_walk: float = 1.0, speed: float = 0.2,
-                   frames: int = 14, steady: float = 0.15) -> np.ndarray:
+def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_walk: float = 1.0,
+                   speed_up: float = 1.0, speed: float = 0.2, frames: int = 14, steady: float = 0.15) -> np.ndarray:
     """Per window of ``window`` frames (:class:`WindowDataset`'s order): ``start`` for the windows that start
-    moving, ``slow_walk`` for those of a steady slow walk, 1 for the others. Over the ``frames`` frame steps
-    before a window's first frame and its own first ``frames`` (their mean horizontal root speeds, m/s): a window
-    starts moving when the first is below ``speed`` and the second at least that, the rare branch of a standing
-    seed that a converged denoiser loses (docs/diffusion.md#on-the-33-h-corpus-skating-or-starting); it walks
-    slowly and steadily when the first lies in ``SLOW_WALK`` and the second within ``steady`` of it. Most slow
-    frames of the synthetic corpus speed up or slow down (its starts and stops pass through them), so one
-    frame reads as "about to change pace" (docs/diffusion.md#slow-walks)."""
-    for name, factor in (("start_windows", start), ("slow_walk_windows", slow_walk)):
+    moving, ``slow_walk`` for those of a steady slow walk, ``speed_up`` for those that speed up from a slow
+    walk, 1 for the others. Over the ``frames`` frame steps before a window's first frame and its own first
+    ``frames`` (their mean horizontal root speeds, m/s): a window starts moving when the first is below
+    ``speed`` and the second at least that, the rare branch of a standing seed that a converged denoiser loses
+    (docs/diffusion.md#on-the-33-h-corpus-skating-or-starting); it walks slowly and steadily when the first
+    lies in ``SLOW_WALK`` and the second within ``steady`` of it; it speeds up when the first lies in
+    [``speed``, ``SLOW_WALK[1]``) and the second is ``SPEED_UP`` faster, the rest of a start
+    (docs/diffusion.md#starts-that-never-get-going). Most slow frames of the synthetic corpus speed up or slow
+    down (its starts and stops pass through them), so one frame reads as "about to change pace"
+    (docs/diffusion.md#slow-walks)."""
+    for name, factor in (("start_windows", start), ("slow_walk_windows", slow_walk), ("speed_up_windows", speed_up)):
         if not factor > 0:
             raise ValueError(f"train.{name} must be positive, got {factor}")
     out = []
@@ -78,6 +82,8 @@ def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_wal
         w[f[(before < speed) & (after >= speed)]] = start
         slow = (before >= SLOW_WALK[0]) & (before < SLOW_WALK[1])
         w[f[slow & (np.abs(after - before) <= steady * before)]] = slow_walk
+        rising = (before >= speed) & (before < SLOW_WALK[1]) & (after > (1 + SPEED_UP) * before)
+        w[f[rising]] = speed_up
         out.append(w)
     return np.concatenate(out)
 

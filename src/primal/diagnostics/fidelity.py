@@ -18,11 +18,12 @@ change per row, grouped by cause (:func:`primal.diagnostics.rows.settings`):
 
 Each row gives the pelvis speed over seconds 0-2 and 6-8 against the test chunks', the jitter of
 pelvis and feet against the data's, ASR, ANCR and whether the targets hold
-(:func:`primal.diagnostics.measures.meets_targets`); the pipeline, recipe and temperature rows also
+(:func:`primal.diagnostics.measures.meets_targets`) and that pace by where the rollouts start
+(:func:`~primal.diagnostics.measures.pace_by_seed`); the pipeline, recipe and temperature rows also
 restart from still moments of the data (:mod:`primal.diagnostics.restarts`) and continue its steady walks
 (:mod:`primal.diagnostics.paces`). Continuations of real
 clips are a separate diagnostic (:mod:`primal.diagnostics.real_seeds`). Writes
-``reports/diagnostics/fidelity/{fidelity,skating,transitions,paces}.{md,csv,tex}``, ``fidelity.json`` and
+``reports/diagnostics/fidelity/{fidelity,skating,transitions,seed_paces,paces}.{md,csv,tex}``, ``fidelity.json`` and
 ``speed.png`` at once; logs to MLflow. Rollouts run on ``eval.device``.
 """
 from __future__ import annotations
@@ -30,12 +31,14 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
 from primal.diagnostics.context import make_context
-from primal.diagnostics.fidelity_tables import fidelity_table, pace_table, skating_table, transitions_table
-from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, segment_transitions,
+from primal.diagnostics.fidelity_tables import (fidelity_table, pace_table, seed_pace_table, skating_table,
+                                                transitions_table)
+from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, pace_by_seed, segment_transitions,
                                          skating_breakdown, summarize_fidelity, window_key)
 from primal.diagnostics.outputs import write_outputs
 from primal.diagnostics.paces import keeps_pace, steady_moments
@@ -58,6 +61,7 @@ def run(cfg: DictConfig, root: Path) -> None:
     betas = ctx.betas.to(ctx.device)
     ref = summarize_fidelity(fidelity_stats(states.joints[:, :frames], metric_cfg))
     data_joints = torch.from_numpy(states.joints[:, :frames]).double()
+    openings = np.asarray(states.starts) == 0   # the chunks that start at a sequence's first frame
     rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
     skating = {"data": skating_breakdown(data_joints, metric_cfg)}
     test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
@@ -75,7 +79,8 @@ def run(cfg: DictConfig, root: Path) -> None:
             s = {**summarize_fidelity(fidelity_stats(joints, metric_cfg, breaks=breaks), ref), "spread_m": spread}
             ok = meets_targets(s, ref)
             rows.append({**public(spec, ctx.root), **s, "targets": ok,
-                         "transitions": segment_transitions(joints, metric_cfg, per)})
+                         "transitions": segment_transitions(joints, metric_cfg, per),
+                         "seed_paces": pace_by_seed(joints, data_joints, openings, metric_cfg)})
             if seeds_real(spec):  # + restarts from the data's still moments, continuations of its steady walks
                 rows[-1]["restarts"] = restarts(gen, test, still, int(f.num_betas), metric_cfg, seed, ctx.device)
                 rows[-1]["paces"] = keeps_pace(gen, test, steady, int(f.num_betas), metric_cfg, seed, frames, ctx.device)
@@ -92,6 +97,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                                  "seed": seed})
         tables = [fidelity_table(rows, ref, ctx.setting, data, len(states), frames, seed),
                   transitions_table(rows, data_transitions, still["summary"], ctx.setting, data),
+                  seed_pace_table(rows, ctx.setting, data, len(states)),
                   pace_table(rows, steady["summary"], ctx.setting, data, frames)]
         if "model" in skating:
             tables.append(skating_table(skating, f.model, ctx.setting, data, len(states)))
@@ -100,7 +106,7 @@ def run(cfg: DictConfig, root: Path) -> None:
                       extra=lambda tmp: plot_traces(curves, "speed", tmp / "speed.png",
                                                     f"rollout fidelity ({ctx.profile} profile, {data})",
                                                     metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)"),
-                      log=["fidelity.md", "fidelity.json", "transitions.md", "paces.md", "speed.png"])
+                      log=["fidelity.md", "fidelity.json", "transitions.md", "seed_paces.md", "paces.md", "speed.png"])
         for r in rows:
             if r.get("speed_ratio") is not None:
                 name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset

@@ -1,6 +1,6 @@
 """The fidelity diagnostic's tables: ``fidelity`` (one row per cause), ``skating`` (where the
-pipeline's model skates), ``transitions`` (how often rollouts start and stop) and ``paces`` (whether
-they keep the pace of the data's steady walks). Every threshold a
+pipeline's model skates), ``transitions`` (how often rollouts start and stop), ``seed_paces`` (the pace
+by where the rollouts start) and ``paces`` (whether they keep the pace of the data's steady walks). Every threshold a
 caption states is formatted from the constant that defines it (:mod:`primal.diagnostics.measures`).
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 
 from primal.data.pace_changes import band_label
 from primal.diagnostics.context import not_paper
-from primal.diagnostics.measures import (ASR_FACTOR, ASR_FLOOR, JITTER_FACTOR, KEEPS_MOVING, MOVING_SPEED, RUNAWAY,
+from primal.diagnostics.measures import (ASR_FACTOR, ASR_FLOOR, BRISK_SPEED, JITTER_FACTOR, KEEPS_MOVING, MOVING_SPEED, RUNAWAY,
                                          SEGMENT_FRAMES, SPEED_TOLERANCE, STEADY_S, STEADY_TOLERANCE, STILL_SPEED,
                                          STOPPED_SPEED, WALKING_SPEED, WINDOWS_S, window_key)
 from primal.diagnostics.paces import PACE_BINS
@@ -104,6 +104,31 @@ def transitions_table(rows: list[dict], data_rates: dict, data_still: dict, prof
                f"mean of 'stay' and 'start' instead of choosing one (it ignores its noise there).")
     return Table("transitions", "Standing and moving: how often rollouts start and stop, against the data", cols,
                  body, fm, caption, not_paper(data))
+
+
+SEED_PARTS = {"all": "all", "opening": "standing, a sequence's opening", "standing": "standing, elsewhere",
+              "moving": "moving"}   # pace_by_seed's parts, as the table names them
+
+
+def seed_pace_table(rows: list[dict], profile: str, data: str, n: int) -> Table:
+    """The last window's pace of every row by where its rollouts start
+    (:func:`primal.diagnostics.measures.pace_by_seed`), model vs data."""
+    last = span(WINDOWS_S[-1])
+    cols = ["Cause", "Setting", "Initial states", "Seeds", f"{last} s (model, m/s)", f"{last} s (data, m/s)",
+            f"{last} s / data", f">= {BRISK_SPEED:g} m/s (model)", f">= {BRISK_SPEED:g} m/s (data)"]
+    fm = ["", "", "", "", ".2f", ".2f", ".2f", ".0%", ".0%"]
+    body = [[r["group"], r["setting"], label] + [p[part][k] for k in ("seeds", "model", "data", "ratio", "model_brisk",
+                                                                        "data_brisk")]
+            for r in rows for p in [r.get("seed_paces")] if p for part, label in SEED_PARTS.items()]
+    caption = (f"Profile: {profile}; data: {data}. The study's {n} initial states by what the data does first: "
+               f"standing where its first {SEGMENT_FRAMES} frames average below {MOVING_SPEED} m/s, at a sequence's "
+               f"first frame (its opening) or elsewhere, and moving. Per part, the mean pelvis speed over {last} s of "
+               f"each row's rollouts and of the data from the same states, and the shares at least {BRISK_SPEED:g} m/s "
+               f"fast. The pooled '{last} s / data' of fidelity.md is the first line of each row. A sequence of the "
+               "embedded corpus opens with a short stand before its first action, so the data sets off from its "
+               "openings within seconds; a one-frame model sees a standing frame like any other.")
+    return Table("seed_paces", f"Where the {last} s pace goes: rollouts by where they start", cols, body, fm,
+                 caption, not_paper(data))
 
 
 def pace_table(rows: list[dict], data_paces: dict, profile: str, data: str, frames: int) -> Table:

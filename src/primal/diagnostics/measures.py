@@ -19,7 +19,9 @@ reference (the data's own rows), the ratios the fidelity diagnostic's targets ar
 (:func:`meets_targets`; the thresholds are the constants below, which the captions quote).
 
 :func:`segment_transitions` says how often a motion starts moving again from standing and stops
-from moving, window by window (a rollout that never restarts ends standing, however well it walks).
+from moving, window by window (a rollout that never restarts ends standing, however well it walks);
+:func:`pace_by_seed` splits the last window's pace by where the rollouts start: a sequence's standing opening,
+other standing, moving.
 :func:`steady_walks` finds the moments where a motion has walked steadily for a while, and what it
 did next: where a continuation shows whether a model keeps a walker's pace.
 """
@@ -175,6 +177,36 @@ def segment_transitions(joints, cfg: MetricConfig | None = None, frames_per_segm
     stop = stops / moving if moving else None
     share = start / (start + stop) if start is not None and stop is not None and start + stop > 0 else None
     return {"start": start, "stop": stop, "standing": still, "moving": moving, "moving_share": share}
+
+
+BRISK_SPEED = 1.0    # m/s: a rollout from standing "gets going" when its last window is at least this fast
+
+
+def pace_by_seed(joints, reference, openings=None, cfg: MetricConfig | None = None, frames: int = SEGMENT_FRAMES,
+                 window: tuple[float, float] = WINDOWS_S[-1]) -> dict[str, dict]:
+    """The last window's mean pelvis speed of rollouts ``joints`` and of the data ``reference`` (both (B, T, J, 3),
+    the same initial states), over all of them and split by what the data does first: ``opening`` where it
+    stands (its first ``frames`` frames slower than ``MOVING_SPEED``) at a sequence's first frame (``openings``,
+    (B,) bool; none when not given), ``standing`` where it stands elsewhere, ``moving`` the rest. Per part: the
+    seeds, both speeds, their ratio and the shares at least ``BRISK_SPEED`` fast. A one-frame model cannot tell a
+    sequence's opening from any other standing frame (docs/diffusion.md#starts-that-never-get-going)."""
+    cfg = cfg or MetricConfig()
+    v, d = (pelvis_speed(torch.as_tensor(np.asarray(j, np.float64)), cfg).numpy() for j in (joints, reference))
+    a, b = (int(round(t * cfg.fps)) for t in window)
+    b = min(b, v.shape[1], d.shape[1])   # as fidelity_stats: the window's frame steps that the motions have
+    standing = d[:, :frames].mean(1) < MOVING_SPEED
+    opening = standing & (np.zeros(len(d), bool) if openings is None else np.asarray(openings, bool))
+    out = {}
+    for name, m in (("all", np.ones(len(d), bool)), ("opening", opening), ("standing", standing & ~opening),
+                    ("moving", ~standing)):
+        out[name] = {"seeds": int(m.sum()), "model": None, "data": None, "ratio": None, "model_brisk": None,
+                     "data_brisk": None}
+        if m.any() and a < b:  # rollouts that end before the window have no pace there
+            mv, dv = v[m, a:b].mean(1), d[m, a:b].mean(1)
+            out[name].update(model=float(mv.mean()), data=float(dv.mean()),
+                             ratio=float(mv.mean() / dv.mean()) if dv.mean() > 0 else None,
+                             model_brisk=float((mv >= BRISK_SPEED).mean()), data_brisk=float((dv >= BRISK_SPEED).mean()))
+    return out
 
 
 def still_seed_frames(speeds: Sequence[np.ndarray], frames: int = SEGMENT_FRAMES, threshold: float = MOVING_SPEED,

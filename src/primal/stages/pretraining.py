@@ -43,6 +43,7 @@ class TrainSettings:
     normalize: bool
     start_windows: float        # windows that start moving drawn this many times as often (1: uniform)
     slow_walk_windows: float    # windows of a steady slow walk drawn this many times as often (1: uniform)
+    speed_up_windows: float     # windows that speed up from a slow walk drawn this many times as often (1: uniform)
     self_seed: dict             # primal.train.module.SelfSeedConfig
     gradient_clip_val: float | None
     num_workers: int
@@ -74,6 +75,10 @@ class TrainSettings:
                 "shape_noise": shape_noise, "loss": dict(self.loss), "self_seed": dict(self.self_seed),
                 "normalize": bool(self.normalize), "seed": seed, "vel_scale": vel_scale,
                 "num_timesteps": num_timesteps}
+
+    def window_factors(self) -> dict[str, float]:
+        """:func:`~primal.data.dataset.window_weights`'s factors, by its argument names."""
+        return {"start": self.start_windows, "slow_walk": self.slow_walk_windows, "speed_up": self.speed_up_windows}
 
     def hardware(self, device: str) -> dict:
         """The Trainer's hardware arguments."""
@@ -116,9 +121,9 @@ def run(cfg: DictConfig, root: Path) -> float:
     store_dir = root / cfg.data.store_dir
     kwargs = module_kwargs(cfg, t)
     identity = {"module": without_max_steps(kwargs), "data": folder_sha256(store_dir / "train")}
-    for key in ("start_windows", "slow_walk_windows"):  # how the windows are drawn is part of a run (uniform: as
-        if getattr(t, key) != 1:                          # before the keys)
-            identity[key] = getattr(t, key)
+    for key, factor in t.window_factors().items():  # how the windows are drawn is part of a run (uniform: as
+        if factor != 1:                               # before the keys)
+            identity[f"{key}_windows"] = factor
     resume = resume_point(ckpt_dir, t.resume, t.max_steps, identity)
     if resume is None:
         shutil.rmtree(report_dir / "log", ignore_errors=True)  # a fresh run's curve starts clean
@@ -133,7 +138,7 @@ def run(cfg: DictConfig, root: Path) -> float:
                                                      module.body, cfg.data.shape_noise, module.cfg.vel_scale,
                                                      seed=cfg.seed))
         data = WindowDataModule(str(store_dir), module.loaded_states, t.batch_size, t.max_steps, cfg.seed,
-                                t.num_workers, t.start_windows, t.slow_walk_windows)
+                                t.num_workers, t.window_factors())
         fit(trainer, module, data, resume)
         if trainer.global_rank != 0:
             return 0.0

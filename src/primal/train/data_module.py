@@ -10,23 +10,22 @@ from primal.train.sampling import StepBatchSampler
 
 
 class WindowDataModule(L.LightningDataModule):
-    """Random windows served step by step (resumable), sharded over ranks; ``start_windows`` and
-    ``slow_walk_windows``: how many times as often the windows that start moving and those of a steady
-    slow walk are drawn (:func:`window_weights`; 1 and 1: uniform)."""
+    """Random windows served step by step (resumable), sharded over ranks; ``window_factors``: how many
+    times as often the windows that start moving, walk slowly and steadily, or speed up are drawn
+    (:func:`window_weights`'s ``start``, ``slow_walk`` and ``speed_up``; none or all 1: uniform)."""
 
     def __init__(self, store_dir: str, horizon: int, batch_size: int, max_steps: int,
-                 seed: int = 0, num_workers: int = 0, start_windows: float = 1.0,
-                 slow_walk_windows: float = 1.0) -> None:
+                 seed: int = 0, num_workers: int = 0, window_factors: dict[str, float] | None = None) -> None:
         super().__init__()
         self.store_dir, self.horizon, self.batch_size = store_dir, horizon, batch_size
         self.max_steps, self.seed, self.num_workers = max_steps, seed, num_workers
-        self.start_windows, self.slow_walk_windows = float(start_windows), float(slow_walk_windows)
+        self.window_factors = {k: float(v) for k, v in (window_factors or {}).items()}
 
     def train_dataloader(self) -> DataLoader:
         trainer = self.trainer
         store = MotionStore(f"{self.store_dir}/train")
-        uniform = self.start_windows == 1.0 and self.slow_walk_windows == 1.0
-        weights = None if uniform else window_weights(store, self.horizon + 1, self.start_windows, self.slow_walk_windows)
+        uniform = all(v == 1.0 for v in self.window_factors.values())
+        weights = None if uniform else window_weights(store, self.horizon + 1, **self.window_factors)
         ds = WindowDataset(store, self.horizon, self.seed, weights=weights)
         sampler = StepBatchSampler(self.batch_size, self.max_steps, lambda: trainer.global_step,
                                    trainer.global_rank, trainer.world_size)
