@@ -65,6 +65,7 @@ train:
   normalize: true
   start_windows: 1.0
   slow_walk_windows: 1.0
+  speed_up_windows: 1.0
   self_seed:
     prob: 0.0
     start_frac: 0.2
