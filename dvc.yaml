@@ -278,6 +278,7 @@ stages:
       - reports/diagnostics/fidelity/paces.csv: {cache: false}
       - reports/diagnostics/fidelity/paces.tex: {cache: false}
       - reports/diagnostics/fidelity/speed.png: {cache: false}
+      - reports/diagnostics/fidelity/seed_paces.png: {cache: false}
     metrics:
       - reports/diagnostics/fidelity/fidelity.json: {cache: false}
 

@@ -115,6 +115,7 @@ stages:
       - reports/diagnostics/fidelity_recipes/paces.csv: {cache: false}
       - reports/diagnostics/fidelity_recipes/paces.tex: {cache: false}
       - reports/diagnostics/fidelity_recipes/speed.png: {cache: false}
+      - reports/diagnostics/fidelity_recipes/seed_paces.png: {cache: false}
     metrics:
       - reports/diagnostics/fidelity_recipes/fidelity.json: {cache: false}
 
@@ -176,6 +177,7 @@ stages:
       - reports/diagnostics/fidelity_causes/paces.csv: {cache: false}
       - reports/diagnostics/fidelity_causes/paces.tex: {cache: false}
       - reports/diagnostics/fidelity_causes/speed.png: {cache: false}
+      - reports/diagnostics/fidelity_causes/seed_paces.png: {cache: false}
     metrics:
       - reports/diagnostics/fidelity_causes/fidelity.json: {cache: false}
 

@@ -151,7 +151,7 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     fidelity.run(diagnostics_config("diagnostics.fidelity.num_frames=40", "eval.runtime=onnx", RECIPES), ws)
     out = ws / "reports" / "diagnostics" / "fidelity"
     assert {p.name for p in out.iterdir()} == {f"{t}.{e}" for t in ("fidelity", "skating", "transitions", "seed_paces", "paces")
-                                              for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png"}
+                                              for e in ("md", "csv", "tex")} | {"fidelity.json", "speed.png", "seed_paces.png"}
     report = json.loads((out / "fidelity.json").read_text())
     assert "real_seeds" not in report and report["profile"] == "smoke" and report["states"] == 2
     missing = {r["setting"]: r["missing"] for r in report["rows"] if "missing" in r}

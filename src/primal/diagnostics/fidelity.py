@@ -23,8 +23,8 @@ pelvis and feet against the data's, ASR, ANCR and whether the targets hold
 restart from still moments of the data (:mod:`primal.diagnostics.restarts`) and continue its steady walks
 (:mod:`primal.diagnostics.paces`). Continuations of real
 clips are a separate diagnostic (:mod:`primal.diagnostics.real_seeds`). Writes
-``reports/diagnostics/fidelity/{fidelity,skating,transitions,seed_paces,paces}.{md,csv,tex}``, ``fidelity.json`` and
-``speed.png`` at once; logs to MLflow. Rollouts run on ``eval.device``.
+``reports/diagnostics/fidelity/{fidelity,skating,transitions,seed_paces,paces}.{md,csv,tex}``, ``fidelity.json``,
+``speed.png`` and ``seed_paces.png`` at once; logs to MLflow. Rollouts run on ``eval.device``.
 """
 from __future__ import annotations
 
@@ -36,10 +36,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from primal.diagnostics.context import make_context
-from primal.diagnostics.fidelity_tables import (fidelity_table, pace_table, seed_pace_table, skating_table,
-                                                transitions_table)
-from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, pace_by_seed, segment_transitions,
-                                         skating_breakdown, summarize_fidelity, window_key)
+from primal.diagnostics.fidelity_tables import (SEED_PARTS, fidelity_table, pace_table, seed_pace_table,
+                                                skating_table, transitions_table)
+from primal.diagnostics.measures import (WINDOWS_S, fidelity_stats, meets_targets, pace_by_seed, seed_parts,
+                                         segment_transitions, skating_breakdown, summarize_fidelity, window_key)
 from primal.diagnostics.outputs import write_outputs
 from primal.diagnostics.paces import keeps_pace, steady_moments
 from primal.diagnostics.restarts import restarts, still_seeds
@@ -49,6 +49,18 @@ from primal.eval.protocols import finite_or_none, traces
 from primal.report.figures import plot_traces
 from primal.report.tables import fmt
 from primal.stages.common import tracked
+
+
+SEED_PARTS_SHOWN = {k: f"from {v}" for k, v in SEED_PARTS.items() if k != "all"}   # seed_paces.png's panels
+
+
+def plot_figures(out: Path, curves: dict, title: str, fps: float) -> None:
+    """``speed.png`` (every row's mean pelvis speed over time) and ``seed_paces.png`` (the same per part of
+    :func:`~primal.diagnostics.measures.seed_parts`)."""
+    ylabel = "pelvis horizontal speed (m/s)"
+    plot_traces(curves, "speed", out / "speed.png", title, fps, ylabel=ylabel)
+    plot_traces(curves, "speed", out / "seed_paces.png", title, fps, ylabel=ylabel, panels=SEED_PARTS_SHOWN)
+
 
 
 def run(cfg: DictConfig, root: Path) -> None:
@@ -62,7 +74,12 @@ def run(cfg: DictConfig, root: Path) -> None:
     ref = summarize_fidelity(fidelity_stats(states.joints[:, :frames], metric_cfg))
     data_joints = torch.from_numpy(states.joints[:, :frames]).double()
     openings = np.asarray(states.starts) == 0   # the chunks that start at a sequence's first frame
-    rows, curves = [], {"ground_truth": {"speed": traces(data_joints, metric_cfg)["speed"]}}
+    parts = {k: m for k, m in seed_parts(data_joints, openings, metric_cfg).items() if k != "all"}
+
+    def speed_traces(joints: torch.Tensor) -> dict:  # mean speed over time, of all and of each part with seeds
+        return {"speed": traces(joints, metric_cfg)["speed"],
+                **{f"speed@{k}": traces(joints[m], metric_cfg)["speed"] for k, m in parts.items() if m.any()}}
+    rows, curves = [], {"ground_truth": speed_traces(data_joints)}
     skating = {"data": skating_breakdown(data_joints, metric_cfg)}
     test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
     data_transitions = segment_transitions(test_joints, metric_cfg)
@@ -84,7 +101,7 @@ def run(cfg: DictConfig, root: Path) -> None:
             if seeds_real(spec):  # + restarts from the data's still moments, continuations of its steady walks
                 rows[-1]["restarts"] = restarts(gen, test, still, int(f.num_betas), metric_cfg, seed, ctx.device)
                 rows[-1]["paces"] = keeps_pace(gen, test, steady, int(f.num_betas), metric_cfg, seed, frames, ctx.device)
-                curves[spec["setting"]] = {"speed": traces(joints, metric_cfg)["speed"]}
+                curves[spec["setting"]] = speed_traces(joints)
             if spec["group"] == "pipeline":
                 skating["model"] = skating_breakdown(joints, metric_cfg, per)
             print(f"{spec['group']:22s} {spec['setting']:48s} speed 6-8 s {fmt(s[window_key(WINDOWS_S[-1])], '.2f')} "
@@ -103,10 +120,10 @@ def run(cfg: DictConfig, root: Path) -> None:
             tables.append(skating_table(skating, f.model, ctx.setting, data, len(states)))
         out_dir = ctx.root / f.out_dir
         write_outputs(out_dir, run_, "diagnostics/fidelity", tables=tables, documents={"fidelity.json": report},
-                      extra=lambda tmp: plot_traces(curves, "speed", tmp / "speed.png",
-                                                    f"rollout fidelity ({ctx.profile} profile, {data})",
-                                                    metric_cfg.fps, ylabel="pelvis horizontal speed (m/s)"),
-                      log=["fidelity.md", "fidelity.json", "transitions.md", "seed_paces.md", "paces.md", "speed.png"])
+                      extra=lambda tmp: plot_figures(tmp, curves, f"rollout fidelity ({ctx.profile} profile, {data})",
+                                                     metric_cfg.fps),
+                      log=["fidelity.md", "fidelity.json", "transitions.md", "seed_paces.md", "paces.md", "speed.png",
+                           "seed_paces.png"])
         for r in rows:
             if r.get("speed_ratio") is not None:
                 name = re.sub(r"[^0-9A-Za-z_.:/ -]", "_", f"{r['group']}.{r['setting']}.speed_ratio")  # MLflow's charset

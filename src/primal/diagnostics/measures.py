@@ -182,23 +182,30 @@ def segment_transitions(joints, cfg: MetricConfig | None = None, frames_per_segm
 BRISK_SPEED = 1.0    # m/s: a rollout from standing "gets going" when its last window is at least this fast
 
 
+def seed_parts(reference, openings=None, cfg: MetricConfig | None = None,
+               frames: int = SEGMENT_FRAMES) -> dict[str, np.ndarray]:
+    """Initial states by what the data ``reference`` ((B, T, J, 3)) does first, as (B,) masks: ``all``, then
+    ``opening`` where it stands (its first ``frames`` frames slower than ``MOVING_SPEED``) at a sequence's
+    first frame (``openings``, (B,) bool; none when not given), ``standing`` where it stands elsewhere and
+    ``moving`` the rest."""
+    d = pelvis_speed(torch.as_tensor(np.asarray(reference, np.float64)), cfg or MetricConfig()).numpy()
+    standing = d[:, :frames].mean(1) < MOVING_SPEED
+    opening = standing & (np.zeros(len(d), bool) if openings is None else np.asarray(openings, bool))
+    return {"all": np.ones(len(d), bool), "opening": opening, "standing": standing & ~opening, "moving": ~standing}
+
+
 def pace_by_seed(joints, reference, openings=None, cfg: MetricConfig | None = None, frames: int = SEGMENT_FRAMES,
                  window: tuple[float, float] = WINDOWS_S[-1]) -> dict[str, dict]:
     """The last window's mean pelvis speed of rollouts ``joints`` and of the data ``reference`` (both (B, T, J, 3),
-    the same initial states), over all of them and split by what the data does first: ``opening`` where it
-    stands (its first ``frames`` frames slower than ``MOVING_SPEED``) at a sequence's first frame (``openings``,
-    (B,) bool; none when not given), ``standing`` where it stands elsewhere, ``moving`` the rest. Per part: the
-    seeds, both speeds, their ratio and the shares at least ``BRISK_SPEED`` fast. A one-frame model cannot tell a
-    sequence's opening from any other standing frame (docs/diffusion.md#starts-that-never-get-going)."""
+    the same initial states) per part of :func:`seed_parts`: the seeds, both speeds, their ratio and the shares
+    at least ``BRISK_SPEED`` fast. A one-frame model cannot tell a sequence's opening from any other standing
+    frame (docs/diffusion.md#starts-that-never-get-going)."""
     cfg = cfg or MetricConfig()
     v, d = (pelvis_speed(torch.as_tensor(np.asarray(j, np.float64)), cfg).numpy() for j in (joints, reference))
     a, b = (int(round(t * cfg.fps)) for t in window)
     b = min(b, v.shape[1], d.shape[1])   # as fidelity_stats: the window's frame steps that the motions have
-    standing = d[:, :frames].mean(1) < MOVING_SPEED
-    opening = standing & (np.zeros(len(d), bool) if openings is None else np.asarray(openings, bool))
     out = {}
-    for name, m in (("all", np.ones(len(d), bool)), ("opening", opening), ("standing", standing & ~opening),
-                    ("moving", ~standing)):
+    for name, m in seed_parts(reference, openings, cfg, frames).items():
         out[name] = {"seeds": int(m.sum()), "model": None, "data": None, "ratio": None, "model_brisk": None,
                      "data_brisk": None}
         if m.any() and a < b:  # rollouts that end before the window have no pace there

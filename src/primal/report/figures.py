@@ -33,16 +33,19 @@ def _save(fig, path: str | Path) -> None:
 
 def plot_traces(curves: Mapping[str, Mapping[str, np.ndarray]], key: str, path: str | Path, title: str = "",
                 fps: float = FPS, ylabel: str = "", reference: float | None = None,
-                goals: Sequence[float] | None = None) -> None:
+                goals: Sequence[float] | None = None, panels: Mapping[str, str] | None = None) -> None:
     """Per-frame curves ``curves[row][key]`` over time, one line per row (ground truth dashed black).
-    With ``goals`` (CBG), one panel per goal speed (``speed@<s>`` curves) with the goal as a line."""
+    With ``panels`` ({part: title}), one panel per part of ``<key>@<part>`` curves; with ``goals`` (CBG),
+    one panel per goal speed (``speed@<s>`` curves) with the goal as a line."""
     plt = _plt()
-    panels = [None] if not goals else list(goals)
+    goal_of = {f"{g:g}": g for g in goals or ()}
+    panels = {f"{g:g}": f"goal speed {g:g} m/s" for g in goals} if goals else dict(panels or {None: ""})
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 3.4), squeeze=False)
-    for ax, goal in zip(axes[0], panels):
-        k = key if goal is None else f"{key}@{goal:g}"
+    for ax, (part, panel_title) in zip(axes[0], panels.items()):
+        k = key if part is None else f"{key}@{part}"
+        goal = goal_of.get(part)
         for row, cs in curves.items():
-            v = cs.get(k, cs.get(key) if row == "ground_truth" else None)
+            v = cs.get(k, cs.get(key) if row == "ground_truth" and goals else None)  # CBG: one unguided truth
             if v is None:
                 continue
             t = np.arange(len(v)) / fps
@@ -52,7 +55,8 @@ def plot_traces(curves: Mapping[str, Mapping[str, np.ndarray]], key: str, path: 
             ax.axhline(reference, color="grey", lw=0.8, ls=":", label=f"{reference:g} m")
         if goal is not None:
             ax.axhline(goal, color="red", lw=0.8, ls=":", label=f"goal {goal:g} m/s")
-            ax.set_title(f"goal speed {goal:g} m/s", fontsize=9)
+        if panel_title:
+            ax.set_title(panel_title, fontsize=9)
         ax.set_xlabel("time (s)")
         ax.set_ylabel(ylabel)
         ax.legend(fontsize=7)
