@@ -126,7 +126,8 @@ def seed_pace_table(rows: list[dict], profile: str, data: str, n: int) -> Table:
                f"each row's rollouts and of the data from the same states, and the shares at least {BRISK_SPEED:g} m/s "
                f"fast. The pooled '{last} s / data' of fidelity.md is the first line of each row. A sequence of the "
                "embedded corpus opens with a short stand before its first action, so the data sets off from its "
-               "openings within seconds; a one-frame model sees a standing frame like any other.")
+               "openings within seconds and speeds up to that action's pace; a model that sets off there but "
+               "stays slow loses its pooled pace in that part (seed_paces.png: the mean speeds over time).")
     return Table("seed_paces", f"Where the {last} s pace goes: rollouts by where they start", cols, body, fm,
                  caption, not_paper(data))
 

@@ -198,8 +198,8 @@ def pace_by_seed(joints, reference, openings=None, cfg: MetricConfig | None = No
                  window: tuple[float, float] = WINDOWS_S[-1]) -> dict[str, dict]:
     """The last window's mean pelvis speed of rollouts ``joints`` and of the data ``reference`` (both (B, T, J, 3),
     the same initial states) per part of :func:`seed_parts`: the seeds, both speeds, their ratio and the shares
-    at least ``BRISK_SPEED`` fast. A one-frame model cannot tell a sequence's opening from any other standing
-    frame (docs/diffusion.md#starts-that-never-get-going)."""
+    at least ``BRISK_SPEED`` fast: a model whose starts never get going loses its pace from the openings, where
+    the data sets off to its first action (docs/diffusion.md#starts-that-never-get-going)."""
     cfg = cfg or MetricConfig()
     v, d = (pelvis_speed(torch.as_tensor(np.asarray(j, np.float64)), cfg).numpy() for j in (joints, reference))
     a, b = (int(round(t * cfg.fps)) for t in window)
