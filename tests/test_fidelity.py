@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from primal.diagnostics.measures import (fidelity_stats, joint_angles_deg, meets_targets, pace_by_seed, pace_outcomes,
-                                         segment_transitions, skating_breakdown, still_seed_frames, summarize_fidelity,
-                                         unseen_joints, window_key)
+                                         seed_parts, segment_transitions, skating_breakdown, still_seed_frames,
+                                         summarize_fidelity, unseen_joints, window_key)
 from primal.rollout.postprocess import inertialize
 
 
@@ -143,13 +143,13 @@ def test_pace_by_seed_splits_the_last_window_by_where_the_rollouts_start():
     data = np.concatenate([stand_then_walk([False] + [True] * 17, 1.5)[:, :241], walk(241, 0.0), walk(241, 0.8)])
     # the model: from the opening it only shuffles at 0.3 m/s, it stands too, the walk speeds up to 1.2 m/s
     model = np.concatenate([stand_then_walk([False] + [True] * 17, 0.3)[:, :241], walk(241, 0.0), walk(241, 1.2)])
-    out = pace_by_seed(model, data, openings=[True, False, True])
+    out = pace_by_seed(model, data, seed_parts(data, openings=[True, False, True]))
     assert [out[k]["seeds"] for k in ("all", "opening", "standing", "moving")] == [3, 1, 1, 1]
     assert out["opening"]["data"] == pytest.approx(1.5) and out["opening"]["model"] == pytest.approx(0.3)
     assert (out["opening"]["data_brisk"], out["opening"]["model_brisk"]) == (1.0, 0.0)   # never gets going
     assert out["standing"]["model"] == 0.0 and out["standing"]["ratio"] is None            # the data stands too
     assert out["moving"]["ratio"] == pytest.approx(1.5) and out["moving"]["data_brisk"] == 0.0
     assert out["all"]["ratio"] == pytest.approx((0.3 + 1.2) / (1.5 + 0.8))                 # the pooled pace
-    assert pace_by_seed(model, data)["opening"]["seeds"] == 0                              # no openings given
-    short = pace_by_seed(walk(100, 1.0), walk(100, 1.0))["all"]                            # ends before 6 s
+    assert seed_parts(data)["opening"].sum() == 0                                          # no openings given
+    short = pace_by_seed(walk(100, 1.0), walk(100, 1.0), seed_parts(walk(100, 1.0)))["all"]  # ends before 6 s
     assert short["seeds"] == 1 and short["model"] is None

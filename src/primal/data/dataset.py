@@ -7,6 +7,7 @@ from torch.utils.data import Dataset
 
 from primal.body.models import BodyModel
 from primal.body.rotations import aa_to_mat
+from primal.data.pace_changes import horizontal_speeds
 from primal.data.store import MotionStore
 from primal.motion.layout import FPS, LAYOUT, StateLayout
 from primal.motion.states import make_windows
@@ -73,8 +74,7 @@ def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_wal
     for o, n in zip(store.offsets, store.lengths):
         count = max(int(n) - window + 1, 0)
         w = np.ones(count)
-        tr = np.asarray(store.transl[o:o + n], np.float64)
-        v = np.linalg.norm(np.diff(tr[:, [0, 2]], axis=0), axis=1) * FPS  # step t -> t + 1, Y up
+        v = horizontal_speeds(store.transl[o:o + n], FPS)
         c = np.concatenate([[0.0], np.cumsum(v)])
         f = np.arange(frames, count)
         f = f[f + frames <= len(v)]

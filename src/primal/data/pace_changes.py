@@ -11,13 +11,18 @@ STEADY = 0.15   # a frame keeps its pace when the mean speed of the next half se
 HALF_S = 15     # frames: the half second of the mean speeds at 30 fps
 
 
+def horizontal_speeds(transl: np.ndarray, fps: float) -> np.ndarray:
+    """Root translations (T, 3), Y up -> (T - 1,) horizontal speeds (m/s), step t -> t + 1."""
+    return np.linalg.norm(np.diff(np.asarray(transl, np.float64)[:, [0, 2]], axis=0), axis=1) * fps
+
+
 def pace_changes(transl: list[np.ndarray], fps: float) -> list[dict]:
     """Root translations (each (T, 3), Y up) -> per ``PACE_BANDS`` band: its frames (the mean horizontal speed of
     the half second around each), and the shares of them that keep their pace, speed up or slow down."""
     n = max(int(round(fps / 2)), 1)
     now, later = [], []
     for tr in transl:
-        v = np.linalg.norm(np.diff(np.asarray(tr, np.float64)[:, [0, 2]], axis=0), axis=1) * fps
+        v = horizontal_speeds(tr, fps)
         if len(v) < 2 * n:
             continue
         mean = np.convolve(v, np.ones(n) / n, mode="valid")       # mean[i]: steps i .. i + n - 1

@@ -74,11 +74,11 @@ def run(cfg: DictConfig, root: Path) -> None:
     ref = summarize_fidelity(fidelity_stats(states.joints[:, :frames], metric_cfg))
     data_joints = torch.from_numpy(states.joints[:, :frames]).double()
     openings = np.asarray(states.starts) == 0   # the chunks that start at a sequence's first frame
-    parts = {k: m for k, m in seed_parts(data_joints, openings, metric_cfg).items() if k != "all"}
+    parts = seed_parts(data_joints, openings, metric_cfg)
 
     def speed_traces(joints: torch.Tensor) -> dict:  # mean speed over time, of all and of each part with seeds
         return {"speed": traces(joints, metric_cfg)["speed"],
-                **{f"speed@{k}": traces(joints[m], metric_cfg)["speed"] for k, m in parts.items() if m.any()}}
+                **{f"speed@{k}": traces(joints[m], metric_cfg)["speed"] for k, m in parts.items() if k != "all" and m.any()}}
     rows, curves = [], {"ground_truth": speed_traces(data_joints)}
     skating = {"data": skating_breakdown(data_joints, metric_cfg)}
     test_joints = [test.joints[o:o + n] for o, n in zip(test.offsets, test.lengths)]
@@ -97,7 +97,7 @@ def run(cfg: DictConfig, root: Path) -> None:
             ok = meets_targets(s, ref)
             rows.append({**public(spec, ctx.root), **s, "targets": ok,
                          "transitions": segment_transitions(joints, metric_cfg, per),
-                         "seed_paces": pace_by_seed(joints, data_joints, openings, metric_cfg)})
+                         "seed_paces": pace_by_seed(joints, data_joints, parts, metric_cfg)})
             if seeds_real(spec):  # + restarts from the data's still moments, continuations of its steady walks
                 rows[-1]["restarts"] = restarts(gen, test, still, int(f.num_betas), metric_cfg, seed, ctx.device)
                 rows[-1]["paces"] = keeps_pace(gen, test, steady, int(f.num_betas), metric_cfg, seed, frames, ctx.device)

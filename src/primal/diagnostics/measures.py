@@ -194,10 +194,10 @@ def seed_parts(reference, openings=None, cfg: MetricConfig | None = None,
     return {"all": np.ones(len(d), bool), "opening": opening, "standing": standing & ~opening, "moving": ~standing}
 
 
-def pace_by_seed(joints, reference, openings=None, cfg: MetricConfig | None = None, frames: int = SEGMENT_FRAMES,
+def pace_by_seed(joints, reference, parts: dict[str, np.ndarray], cfg: MetricConfig | None = None,
                  window: tuple[float, float] = WINDOWS_S[-1]) -> dict[str, dict]:
     """The last window's mean pelvis speed of rollouts ``joints`` and of the data ``reference`` (both (B, T, J, 3),
-    the same initial states) per part of :func:`seed_parts`: the seeds, both speeds, their ratio and the shares
+    the same initial states) per part of ``parts`` (:func:`seed_parts`): the seeds, both speeds, their ratio and the shares
     at least ``BRISK_SPEED`` fast: a model whose starts never get going loses its pace from the openings, where
     the data sets off to its first action (docs/diffusion.md#starts-that-never-get-going)."""
     cfg = cfg or MetricConfig()
@@ -205,7 +205,7 @@ def pace_by_seed(joints, reference, openings=None, cfg: MetricConfig | None = No
     a, b = (int(round(t * cfg.fps)) for t in window)
     b = min(b, v.shape[1], d.shape[1])   # as fidelity_stats: the window's frame steps that the motions have
     out = {}
-    for name, m in seed_parts(reference, openings, cfg, frames).items():
+    for name, m in parts.items():
         out[name] = {"seeds": int(m.sum()), "model": None, "data": None, "ratio": None, "model_brisk": None,
                      "data_brisk": None}
         if m.any() and a < b:  # rollouts that end before the window have no pace there
