@@ -69,6 +69,19 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
     assert "kept the clip's pace (0.5x-1.5x its speed) or ran away (above 2x)" in caption
 
 
+def test_a_clip_shorter_than_the_models_history_is_an_error_row_naming_it(tmp_path):
+    fake_clip(tmp_path / "short.npz", frames=30)
+    fake_clip(tmp_path / "walk.npz")
+    gen = FakeRollout(1.0)
+    gen.required_frames = 32  # a model of history 31
+    r = diagnostics_config("diagnostics.real_seeds.num_frames=60").diagnostics.real_seeds
+    r.clips = ["short.npz", "walk.npz"]
+    rows = real_seeds.real_seed_rows(r, tmp_path, MannequinBody(), gen, "history", MetricConfig(), 0,
+                                     np.full(21, 180.0))
+    assert "short.npz" in rows[0]["error"] and "needs frames" in rows[0]["error"]
+    assert "error" not in rows[1] and len(rows[1]["sweep_speeds"]) == 32
+
+
 def test_sweep_targets_pool_walking_clips_and_judge_each_target():
     def row(clip, speed, sweep, ratios, setting="m"):
         return {"clip": clip, "setting": setting, "clip_speed": speed, "sweep_speeds": sweep, "sweep_jitter_ratios": ratios}

@@ -60,6 +60,18 @@ def test_fp32_graph_equals_the_module(kind, tmp_path):
     assert run.horizon == net.horizon and run.num_timesteps == net.num_timesteps  # the module's attributes
 
 
+def test_fp32_graph_of_an_incontext_with_a_history_equals_the_module(tmp_path):
+    torch.manual_seed(0)
+    net = build_network({"kind": "incontext", **SMALL, **KINDS["incontext"], "history": 15, "history_stride": 7}).eval()
+    run = on_runtime(net, "onnx", tmp_path)
+    g = torch.Generator().manual_seed(1)
+    for b in (1, 64):
+        x, tt, c = inputs(net, b, 5, g)
+        assert c.shape == (b, 15, D)
+        with torch.no_grad():
+            assert max_relative_error(run(x, tt, c), net(x, tt, c)) < 1e-4, b
+
+
 def test_int8_graph_stays_close(tmp_path):
     net = network("incontext")
     run = on_runtime(net, "onnx-int8", tmp_path)

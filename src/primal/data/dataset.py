@@ -55,11 +55,13 @@ SPEED_UP = 0.3          # a window speeds up when its first frames are this much
 
 
 def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_walk: float = 1.0,
-                   speed_up: float = 1.0, speed: float = 0.2, frames: int = 14, steady: float = 0.15) -> np.ndarray:
+                   speed_up: float = 1.0, speed: float = 0.2, frames: int = 14, steady: float = 0.15,
+                   seed_index: int = 0) -> np.ndarray:
     """Per window of ``window`` frames (:class:`WindowDataset`'s order): ``start`` for the windows that start
     moving, ``slow_walk`` for those of a steady slow walk, ``speed_up`` for those that speed up from a slow
-    walk, 1 for the others. Over the ``frames`` frame steps before a window's first frame and its own first
-    ``frames`` (their mean horizontal root speeds, m/s): a window starts moving when the first is below
+    walk, 1 for the others. Over the ``frames`` frame steps before a window's seed (its frame ``seed_index``:
+    the first, unless the model has a history) and the ``frames`` after it (their mean horizontal root
+    speeds, m/s): a window starts moving when the first is below
     ``speed`` and the second at least that, the rare branch of a standing seed that a converged denoiser loses
     (docs/diffusion.md#on-the-33-h-corpus-skating-or-starting); it walks slowly and steadily when the first
     lies in ``SLOW_WALK`` and the second within ``steady`` of it; it speeds up when the first lies in
@@ -76,14 +78,15 @@ def window_weights(store: MotionStore, window: int, start: float = 1.0, slow_wal
         w = np.ones(count)
         v = horizontal_speeds(store.transl[o:o + n], FPS)
         c = np.concatenate([[0.0], np.cumsum(v)])
-        f = np.arange(frames, count)
+        f = np.arange(max(frames, seed_index), count + seed_index)  # the windows' seed frames
         f = f[f + frames <= len(v)]
         before, after = (c[f] - c[f - frames]) / frames, (c[f + frames] - c[f]) / frames
-        w[f[(before < speed) & (after >= speed)]] = start
+        k = f - seed_index  # their windows
+        w[k[(before < speed) & (after >= speed)]] = start
         slow = (before >= SLOW_WALK[0]) & (before < SLOW_WALK[1])
-        w[f[slow & (np.abs(after - before) <= steady * before)]] = slow_walk
+        w[k[slow & (np.abs(after - before) <= steady * before)]] = slow_walk
         rising = (before >= speed) & (before < SLOW_WALK[1]) & (after > (1 + SPEED_UP) * before)
-        w[f[rising]] = speed_up
+        w[k[rising]] = speed_up
         out.append(w)
     return np.concatenate(out)
 

@@ -25,7 +25,7 @@ from omegaconf import DictConfig
 
 from primal.body.skeleton import JOINT_NAMES
 from primal.data.errors import MotionFileError
-from primal.data.initial_states import initial_state_from_motion
+from primal.data.initial_states import InitialStateError, initial_state_from_motion
 from primal.data.loading import load_motion
 from primal.diagnostics.context import Context, make_context
 from primal.diagnostics.fidelity_tables import span
@@ -74,11 +74,15 @@ def real_seed_rows(r: DictConfig, clips: Path, body, gen, setting: str, cfg: Met
             clip_j = body.joints(betas[:, : body.num_betas], t(m.transl), t(m.root_orient), t(m.body_pose))
         clip_speed = float(traces(clip_j[None].double(), cfg)["speed"][1:].mean())
         clip_jitter = float(fidelity_stats(clip_j[None], cfg)["jitter_pelvis"][0])
-        tr, rot = initial_state_from_motion(m, body, int(r.seed_frame), gen.required_frames).init_frames(
-            gen.required_frames, device)
-        joints = gen.generate(tr, rot, betas.to(device), int(r.num_frames), torch.Generator().manual_seed(seed)).joints.cpu()
+        try:  # a clip too short for the model's history frames is an error row, as an unreadable one
+            tr, rot = initial_state_from_motion(m, body, int(r.seed_frame), gen.required_frames).init_frames(
+                gen.required_frames, device)
+            joints = gen.generate(tr, rot, betas.to(device), int(r.num_frames), torch.Generator().manual_seed(seed)).joints.cpu()
+            sweep = seed_frame_sweep(gen, m, body, betas, r, cfg, seed, device)
+        except InitialStateError as err:
+            rows.append({"clip": name, "setting": setting, "error": str(err)})
+            continue
         st = summarize_fidelity(fidelity_stats(joints, cfg))
-        sweep = seed_frame_sweep(gen, m, body, betas, r, cfg, seed, device)
         pose = np.concatenate([np.asarray(m.root_orient)[:, None], np.asarray(m.body_pose)], axis=1)
         v, jit = np.asarray(sweep["speeds"], np.float64), np.asarray(sweep.pop("jitter"), np.float64)
         rows.append({"clip": name, "setting": setting, "clip_frames": int(m.num_frames), "clip_speed": clip_speed,

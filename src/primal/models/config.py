@@ -17,3 +17,11 @@ class DenoiserConfig:
     dropout: float = 0.1
     horizon: int = 15  # N states per segment
     num_timesteps: int = 50  # T
+
+
+@dataclass
+class InContextConfig(DenoiserConfig):
+    """InContext's settings: the paper's, plus the clean states it conditions on (docs/models.md#history)."""
+
+    history: int = 1          # H clean states, the seed last (the paper: 1, the seed alone)
+    history_stride: int = 1   # one token per state this many steps back from the seed (H-1-s, H-1-2s, ... >= 0)

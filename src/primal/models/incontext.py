@@ -14,6 +14,14 @@ Design choices, pinned by the paper's 13.49 M parameters (d = 256, 10 layers, 8 
   - the timestep and positional tables are fixed sinusoids (buffers), no final LayerNorm.
   Total: 68,608 (in) + 131,584 (time) + 68,608 (seed) + 10 x 1,315,072 + 68,619 (out) = 13,488,139.
 
+History (``history`` H > 1, an option beyond the paper; docs/models.md#history): the condition is
+the last H clean states (B, H, D), all in the seed's canonical frame, the seed last. The seed still
+makes the condition token; the earlier states at ``history_stride`` steps back from it (H-1-s,
+H-1-2s, ... >= 0) each make one more token, Linear(267 -> d)(state), placed between the condition
+token and the noisy states, so the model sees whether the pace is changing:
+  h   = PE([c ; past ; h])                                      (B, 1+P+N, d)
+  out = Linear(d -> 267)(h[:, 1+P:])                            (B, N, D)
+
 Block-by-block use (adaptors, docs/adaptation.md): ``embed`` -> ``run_blocks`` -> ``head`` equals
 ``forward``; ``forward_features`` returns the token features before ``head``; ``run_blocks`` takes
 an optional per-block hook that adaptors use to add their branch on either path.
@@ -35,14 +43,21 @@ from primal.models.fast_encoder import FastEncoder
 class InContextDenoiser(nn.Module):
     def __init__(self, dim_state: int = 267, d_model: int = 256, depth: int = 10, heads: int = 8,
                  ff: int = 2048, dropout: float = 0.1, horizon: int = 15, num_timesteps: int = 50,
-                 max_len: int = 256):
+                 max_len: int = 256, history: int = 1, history_stride: int = 1):
         super().__init__()
+        if history < 1 or history_stride < 1:
+            raise ValueError(f"history and history_stride must be >= 1, got {history} and {history_stride}")
         self.dim_state, self.d_model, self.depth = dim_state, d_model, depth
         self.horizon, self.num_timesteps = horizon, num_timesteps
         self.in_proj = nn.Linear(dim_state, d_model)
         self.time_emb = TimestepEmbedding(num_timesteps, d_model)
         self.seed_emb = SeedEmbedding(dim_state, d_model)
-        self.pos_enc = SinusoidalPositionalEncoding(d_model, max_len=max(max_len, horizon + 1))
+        self.history, self.history_stride = history, history_stride
+        self.past = list(range(history - 1 - history_stride, -1, -history_stride))[::-1]  # oldest first
+        self.cond_tokens = 1 + len(self.past)
+        if self.past:
+            self.past_emb = SeedEmbedding(dim_state, d_model)
+        self.pos_enc = SinusoidalPositionalEncoding(d_model, max_len=max(max_len, horizon + self.cond_tokens))
         self.blocks = nn.ModuleList([
             nn.TransformerEncoderLayer(d_model, heads, dim_feedforward=ff, dropout=dropout,
                                        activation=F.silu, batch_first=True, norm_first=True)
@@ -60,18 +75,25 @@ class InContextDenoiser(nn.Module):
 
     def embed(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor,
               cond_offset: torch.Tensor | None = None) -> torch.Tensor:
-        """x_t (B, N, D), t (B,), seed (B, D) -> tokens (B, N+1, d), condition token first.
-        ``cond_offset`` (B, d), optional: added to the condition token (the finetuning adaptor)."""
-        h = self.in_proj(x_t)  # (B, N, d)
-        c = self.condition(t, seed)  # (B, d)
+        """x_t (B, N, D), t (B,), seed (B, D) (the history (B, H, D) when H > 1) -> tokens
+        (B, 1+P+N, d), condition token first. ``cond_offset`` (B, d), optional: added to the condition
+        token (the finetuning adaptor)."""
+        if (seed.dim() == 3) != (self.history > 1) or (seed.dim() == 3 and seed.shape[1] != self.history):
+            raise ValueError(f"a model of history {self.history} takes a condition of shape "
+                             f"{'(B, D)' if self.history == 1 else f'(B, {self.history}, D)'}, got {tuple(seed.shape)}")
+        last = seed if seed.dim() == 2 else seed[:, -1]
+        c = self.condition(t, last)  # (B, d)
         if cond_offset is not None:
             c = c + cond_offset
-        h = torch.cat([c[:, None], h], dim=1)  # (B, N+1, d)
+        tokens = [c[:, None]]
+        if self.past:
+            tokens.append(self.past_emb(seed[:, self.past]))  # (B, P, d)
+        h = torch.cat([*tokens, self.in_proj(x_t)], dim=1)  # (B, 1+P+N, d)
         return self.pos_enc(h)
 
     def head(self, h: torch.Tensor) -> torch.Tensor:
-        """tokens (B, N+1, d) -> x0_hat (B, N, D)."""
-        return self.out_proj(h[:, 1:])
+        """tokens (B, 1+P+N, d) -> x0_hat (B, N, D)."""
+        return self.out_proj(h[:, self.cond_tokens:])
 
     def forward_features(self, x_t: torch.Tensor, t: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
         return self.run_blocks(self.embed(x_t, t, seed))

@@ -42,7 +42,7 @@ KEY_PROP = "primal.key"
 GRAPH_FORMAT = 2  # how graphs are exported and quantized: part of the cache key (2: traced fast path, body int8)
 # modules whose layers onnx-int8 keeps float32 (node names carry them as path segments): the state's
 # projections in and out, the condition's embeddings and AdaLN modulation (module docstring)
-FLOAT32_MODULES = frozenset({"in_proj", "out_proj", "time_emb", "seed_emb", "hist_proj", "z_proj", "dec_z",
+FLOAT32_MODULES = frozenset({"in_proj", "out_proj", "time_emb", "seed_emb", "past_emb", "hist_proj", "z_proj", "dec_z",
                              "dec_hist", "dec_out", "out", "final", "modulation"})
 
 

@@ -109,11 +109,11 @@ def _register_builtin() -> None:
     _BUILTIN = True
     from primal.models.adaln import AdaLNDenoiser
     from primal.models.baselines import DARTConfig, DARTModel, DiPConfig, DiPDenoiser
-    from primal.models.config import DenoiserConfig
+    from primal.models.config import DenoiserConfig, InContextConfig
     from primal.models.incontext import InContextDenoiser
 
     for kind in (
-        ModelKind("incontext", DenoiserConfig, InContextDenoiser, "primal.train.module:MotorModule"),
+        ModelKind("incontext", InContextConfig, InContextDenoiser, "primal.train.module:MotorModule"),
         ModelKind("adaln", DenoiserConfig, AdaLNDenoiser, "primal.train.module:MotorModule"),
         ModelKind("dip", DiPConfig, DiPDenoiser, "primal.train.baseline_modules:DiPModule", baseline=True),
         ModelKind("dart", DARTConfig, DARTModel, "primal.train.baseline_modules:DARTModule", sampler="dart",

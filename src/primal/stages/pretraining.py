@@ -95,6 +95,9 @@ def module_kwargs(cfg: DictConfig, settings: TrainSettings | None = None) -> dic
     model = OmegaConf.to_container(cfg.model, resolve=True)
     if not model_kind(model["kind"]).baseline:  # PRIMAL's horizon; a baseline's windows are history + future
         model["horizon"] = cfg.data.horizon
+        for key in ("history", "history_stride"):  # the seed alone (the paper) leaves a run as before the keys
+            if model.get(key) == 1:
+                del model[key]
     # a baseline declares its own (short) diffusion chain; PRIMAL's models use the diffusion group
     model["num_timesteps"] = model.get("num_timesteps", cfg.diffusion.num_timesteps)
     train = t.module_train(shape_noise=cfg.data.shape_noise, seed=cfg.seed,
@@ -138,7 +141,7 @@ def run(cfg: DictConfig, root: Path) -> float:
                                                      module.body, cfg.data.shape_noise, module.cfg.vel_scale,
                                                      seed=cfg.seed))
         data = WindowDataModule(str(store_dir), module.loaded_states, t.batch_size, t.max_steps, cfg.seed,
-                                t.num_workers, t.window_factors())
+                                t.num_workers, t.window_factors(), module.seed_index)
         fit(trainer, module, data, resume)
         if trainer.global_rank != 0:
             return 0.0

@@ -23,7 +23,7 @@ from primal.models.checkpoint import read_checkpoint
 from primal.models.registry import build_network, make_sampler, training_module
 from primal.motion.layout import LAYOUT
 from primal.motion.normalization import normalizer_of, std_floor
-from primal.motion.states import make_windows
+from primal.motion.states import make_windows, reframe_states
 from primal.rollout.generator import Rollout, RolloutConfig
 from primal.train.ema import EMA
 from primal.train.losses import LossWeights, diffusion_losses
@@ -86,6 +86,9 @@ class MotorModule(L.LightningModule):
         if self.cfg.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"unknown train.lr_schedule {self.cfg.lr_schedule!r}; expected one of {LR_SCHEDULES}")
         self.model = self.build_model(dict(model))
+        if self.self_seeding and self.history > 1:
+            raise ValueError("train.self_seed needs a model conditioned on the seed alone (model.history 1), "
+                             f"got history {self.history}")
         self.ema = EMA(self.model, self.cfg.ema_decay, int(self.cfg.ema_start_frac * self.cfg.max_steps))
         self.body = make_body(**body)
         self.schedule = NoiseSchedule(self.cfg.num_timesteps)
@@ -103,9 +106,20 @@ class MotorModule(L.LightningModule):
             net.normalizer.fit(mean, std, floor)
 
     @property
+    def history(self) -> int:
+        """Clean states the model is conditioned on, the seed last (PRIMAL: 1, the seed alone)."""
+        return int(getattr(self.model, "history", 1))
+
+    @property
+    def seed_index(self) -> int:
+        """Where the seed lies in a training window: the states before it are its history."""
+        return self.history - 1
+
+    @property
     def window_states(self) -> int:
-        """Canonical states per training window (the data module loads one frame more)."""
-        return self.model.horizon
+        """Canonical states per training window (the data module loads one frame more): the
+        history before the seed, then the N states from the seed on."""
+        return self.seed_index + self.model.horizon
 
     @property
     def self_seeding(self) -> bool:
@@ -124,7 +138,12 @@ class MotorModule(L.LightningModule):
                seed: torch.Tensor | None = None, t: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Loss terms (``loss`` = their weighted sum) of canonical windows x0 (B, N, D), RNG ``g``;
         the condition is ``seed`` (B, D), by default the window's own first state; the noise
-        levels ``t`` (B,), by default drawn uniformly from ``g``."""
+        levels ``t`` (B,), by default drawn uniformly from ``g``. A model with a history takes
+        windows of H - 1 + N states: they are moved into the seed's frame (state H - 1), the first H
+        are the condition and the N from the seed on the target."""
+        if self.history > 1:
+            x = reframe_states(x0, betas, self.body, self.seed_index)
+            x0, seed = x[:, self.seed_index:], x[:, :self.history]
         b = x0.shape[0]
         t = torch.randint(0, self.cfg.num_timesteps, (b,), generator=g).to(self.device) if t is None else t
         noise = torch.randn(x0.shape, generator=g).to(x0)

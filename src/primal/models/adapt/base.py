@@ -33,6 +33,9 @@ class Adaptor(nn.Module):
 
     def __init__(self, base: nn.Module, control: nn.Module):
         super().__init__()
+        if getattr(base, "history", 1) != 1:
+            raise ValueError(f"adaptors control a base conditioned on the seed alone (history 1), "
+                             f"got a base of history {base.history}")
         self.base_kind = base_kind(base)
         self.base = base
         self.control = control
