@@ -79,3 +79,13 @@ def test_a_finished_run_with_other_settings_or_data_trains_afresh(tmp_path):
     for k, v in weights(tmp_path / "fresh/out/model.ckpt").items():
         assert torch.equal(v, weights(tmp_path / "run/out/model.ckpt")[k]), k
     assert "not resumed" not in run_pipeline("pretrain.py", *pretrain_args(tmp_path, "run", 6, "train.loss.fk=3.0"))
+
+
+def test_a_run_resumed_from_its_last_step_past_the_periodic_checkpoints_trains_as_one_run(tmp_path):
+    """7 steps (checkpoints at 5 and, at the end, 7), then resumed to 10: the weights of one 10-step run."""
+    fake_workspace(tmp_path)
+    run_pipeline("pretrain.py", *pretrain_args(tmp_path, "split", 7, "train.ckpt_every=5"))
+    run_pipeline("pretrain.py", *pretrain_args(tmp_path, "split", 10, "train.ckpt_every=5"))
+    run_pipeline("pretrain.py", *pretrain_args(tmp_path, "whole", 10, "train.ckpt_every=5"))
+    split, whole = weights(tmp_path / "split/out/model.ckpt"), weights(tmp_path / "whole/out/model.ckpt")
+    assert split.keys() == whole.keys() and all(torch.equal(split[k], whole[k]) for k in whole)

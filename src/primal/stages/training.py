@@ -79,8 +79,8 @@ def without_max_steps(kwargs: dict) -> dict:
 
 def make_trainer(cfg: DictConfig, run, ckpt_dir: Path, report_dir: Path, identity: dict, *, max_steps: int,
                  ckpt_every: int, log_every_n_steps: int, callbacks: list | None = None, **hardware):
-    """The Lightning trainer of a training stage: a checkpoint every ``ckpt_every`` steps (each an
-    exact resume point) and ``last.ckpt`` in ``ckpt_dir``, with the run's ``identity`` next to
+    """The Lightning trainer of a training stage: a checkpoint every ``ckpt_every`` steps and at the last
+    (each an exact resume point) and ``last.ckpt`` in ``ckpt_dir``, with the run's ``identity`` next to
     them; the loss curve's CSV log under ``<report_dir>/log`` (one version per (resumed) run) and
     the stage's MLflow run when tracking is on; ``callbacks``: the stage's own. ``hardware``: more of the Trainer's arguments
     (accelerator, devices, strategy, precision, ...), as the stage's settings give them."""
@@ -88,7 +88,7 @@ def make_trainer(cfg: DictConfig, run, ckpt_dir: Path, report_dir: Path, identit
     from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.loggers import CSVLogger, MLFlowLogger
 
-    from primal.train.callbacks import AtFitStart
+    from primal.train.callbacks import AtFitStart, FinalCheckpoint
     from primal.train.quiet import quiet_lightning
 
     quiet_lightning()
@@ -101,7 +101,8 @@ def make_trainer(cfg: DictConfig, run, ckpt_dir: Path, report_dir: Path, identit
     return L.Trainer(max_steps=max_steps, **hardware, log_every_n_steps=log_every_n_steps, logger=loggers,
                      use_distributed_sampler=False, deterministic=True, enable_model_summary=False,
                      default_root_dir=str(ckpt_dir), max_epochs=-1,
-                     callbacks=[checkpoints, AtFitStart(lambda: write_identity(ckpt_dir, identity)), *(callbacks or [])])
+                     callbacks=[checkpoints, FinalCheckpoint(ckpt_dir), AtFitStart(lambda: write_identity(ckpt_dir, identity)),
+                                *(callbacks or [])])
 
 
 def fit(trainer, module, data, resume: str | None, frozen_modules: bool = False) -> None:
