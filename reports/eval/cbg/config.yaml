@@ -40,6 +40,8 @@ model:
   heads: 4
   ff: 512
   dropout: 0.1
+  history: 1
+  history_stride: 1
 diffusion:
   num_timesteps: 50
   beta_schedule: squaredcos_cap_v2
