@@ -62,7 +62,6 @@ def plot_figures(out: Path, curves: dict, title: str, fps: float) -> None:
     plot_traces(curves, "speed", out / "seed_paces.png", title, fps, ylabel=ylabel, panels=SEED_PARTS_SHOWN)
 
 
-
 def run(cfg: DictConfig, root: Path) -> None:
     """Stage ``fidelity``: every row of :func:`settings` -> ``diagnostics.fidelity.out_dir``."""
     e, f = cfg.eval, cfg.diagnostics.fidelity

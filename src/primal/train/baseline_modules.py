@@ -47,7 +47,7 @@ class BaselineModule(MotorModule):
         if x0.shape[1] != self.window_states:
             raise ValueError(f"{self.model_cfg.kind}: expected windows of {self.window_states} states "
                              f"(history {self.history} + future {self.model_cfg.future}), got {x0.shape[1]}")
-        x = reframe_states(x0, betas, self.body, self.history - 1)
+        x = reframe_states(x0, betas, self.body, self.seed_index)
         return x[:, :self.history], x[:, self.history:]
 
 
