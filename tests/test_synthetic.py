@@ -320,3 +320,38 @@ def test_plans_keep_their_pace_over_the_range():
     assert np.median(np.abs(np.log(ratios))) < 0.15                                  # drift of ~10 %
     assert min(firsts) < WALK[0] + 0.1 and max(firsts) > WALK[1] - 0.1
     assert min(brisk) >= BRISK[0] and max(brisk) <= BRISK[1]
+
+
+def test_walking_scripts_also_set_off_forward_mid_way():
+    """Starts from standing happen inside a sequence too, not only at its opening: a mid-script standstill is
+    followed by a forward walk in most walking scripts, at the sequence's pace."""
+    mid_starts, scripts = [], 0
+    for i in range(200):
+        kind = ("walk", "turn", "run", "mixed")[i % 4]
+        segs = _plan(kind, 30.0, np.random.default_rng(i))
+        scripts += 1
+        for prev, s in zip(segs[1:-1], segs[2:]):
+            if prev.type == "idle" and s.type == "walk" and not s.backward:
+                mid_starts.append(s.speed)
+    assert len(mid_starts) > 0.5 * scripts
+    assert np.median(mid_starts) > 1.0          # brisk starts, not the idle kind's shuffles
+
+
+def test_the_trunk_leans_ahead_to_speed_up_and_back_to_slow_down():
+    """At the same slow pace, a walk that is speeding up leans its trunk further forward than one slowing down,
+    so that one pose tells the two apart."""
+    from scipy.ndimage import gaussian_filter1d
+
+    up, down = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        seq = generate_sequence("walk", 30.0, 30.0, sample_betas(rng), rng)
+        v = gaussian_filter1d(np.r_[0.0, np.linalg.norm(np.diff(seq.transl[:, :2], axis=0), axis=1) * 30.0], 5)
+        a = np.gradient(v) * 30.0
+        flexion = np.degrees(seq.body_pose[:, [2, 5, 8], 0].sum(1))     # spine1-3 about x, forward positive
+        slow = (v > 0.3) & (v < 0.9)
+        up.append(flexion[slow & (a > 0.3)])
+        down.append(flexion[slow & (a < -0.3)])
+    up, down = np.concatenate(up), np.concatenate(down)
+    assert len(up) > 100 and len(down) > 100
+    assert up.mean() - down.mean() > 3.0

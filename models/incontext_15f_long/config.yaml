@@ -40,6 +40,8 @@ model:
   heads: 4
   ff: 512
   dropout: 0.1
+  history: 1
+  history_stride: 1
 diffusion:
   num_timesteps: 50
   beta_schedule: squaredcos_cap_v2
@@ -65,6 +67,7 @@ train:
   normalize: true
   start_windows: 6
   slow_walk_windows: 4
+  speed_up_windows: 1.0
   self_seed:
     prob: 0.0
     start_frac: 0.2

@@ -115,14 +115,19 @@ def _controls(segs: list[Segment], fps: float, n: int, rng: np.random.Generator,
     omega = gaussian_filter1d(w_t, sig(0.4), mode="nearest") * np.clip(v / 0.6, 0.0, 1.0)
     heading = rng.uniform(0.0, 2 * np.pi) + np.cumsum(omega) / fps
     lean = -np.arctan(v * omega / GRAVITY)
+    # to speed up, the body leans ahead of the feet (to slow down, behind them) by the pendulum's angle
+    # atan(a / g); the trunk, about half the mass, takes it over legs that stay upright, so it leans about
+    # twice that. A walk's pose then says whether it is speeding up or slowing down
+    # (docs/data.md#activity-scripts)
+    direction = np.where(gaussian_filter1d(b_t, sig(0.35), mode="nearest") > 0.5, -1.0, 1.0)
+    pitch = 2.0 * np.arctan(np.gradient(direction * v) * fps / GRAVITY)
 
     # leaning into a turn puts the feet outside the pelvis' circle; rotating about the pelvis then
     # costs omega * lateral offset of ground speed, which the legs make up by striding longer
     pelvis_h = float(rest[0, 1] - rest[(10, 11), 1].mean())
     amp, freq = _amplitude(v * (1.0 + pelvis_h * omega ** 2 / GRAVITY), g, table, style)
-    # backwards the phase runs down; it turns round where the (smoothed) plan is half backwards, which
-    # plans put inside a standstill (the legs are still there)
-    direction = np.where(gaussian_filter1d(b_t, sig(0.35), mode="nearest") > 0.5, -1.0, 1.0)
+    # backwards the phase runs down (``direction``); it turns round where the (smoothed) plan is half
+    # backwards, which plans put inside a standstill (the legs are still there)
     phase = rng.uniform(0.0, 1.0) + np.cumsum(direction * freq) / fps
 
     # weight shifts: random targets every 2-5 s, smoothed
@@ -154,7 +159,7 @@ def _controls(segs: list[Segment], fps: float, n: int, rng: np.random.Generator,
     shift = shift * (1.0 - quiet)
 
     return _Controls(p_left=phase % 1.0, p_right=(phase + 0.5) % 1.0, amp=amp, run=g, idle=u, heading=heading,
-                     speed=direction * v, lean_roll=lean, shift=shift, noise=_noise(rng, t, 10), jump=jump,
+                     speed=direction * v, lean_roll=lean, lean_pitch=pitch, shift=shift, noise=_noise(rng, t, 10), jump=jump,
                      airborne=airborne, v_air=v_air,
                      turn_lead=omega * 0.5 * (S_WALK * (1.0 - g) + S_RUN * g) / np.maximum(freq, 1e-3),
                      direction=direction,

@@ -41,6 +41,8 @@ def _jump_length(flight: float) -> float:
 WALK = (0.5, 2.0)    # m/s: the walking paces
 BRISK = (1.2, 2.0)   # the walks of sequences that also run (people break into a run from a brisk walk)
 RUN = (2.2, 4.5)
+STOP_AND_GO = 0.7    # the share of walking scripts that stop mid-way and set off forward again,
+STOP_AND_GO_SECONDS = 15.0  # among those this long (a shorter one has no room for two walks and a stop)
 
 
 class _Pace:
@@ -83,19 +85,27 @@ def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
         return [idle(0.8, 1.4), ("walk", None, 0.4, {"speed": float(rng.uniform(0.4, 1.0)), "backward": True}, True),
                 idle(0.8, 1.4)]
 
+    def stop_and_go() -> list[tuple]:
+        """A standstill mid-script and a forward walk at the sequence's pace (people stop and set off again at
+        any moment, not only at a sequence's opening), or nothing."""
+        if seconds < STOP_AND_GO_SECONDS or rng.uniform() > STOP_AND_GO:
+            return []
+        return [idle(0.8, 2.5), ("walk", None, 1.0, {"speed": walk_v()}, True)]
+
     if kind == "walk":
-        items = [idle(0.5, 2.5), ("walk", None, 1.0, {"speed": walk_v()}, False),
+        items = [idle(0.5, 2.5), ("walk", None, 1.0, {"speed": walk_v()}, False), *stop_and_go(),
                  ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(10, 60)}, True), *backwards(),
                  ("walk", None, 1.0, {"speed": walk_v()}, True), idle(0.8, 2.0)]
     elif kind == "run":
         items = [idle(0.6, 1.5), ("walk", None, 0.5, {"speed": walk_v()}, True),
                  ("run", None, 1.0, {"speed": run_v()}, False),
                  ("run", None, 1.0, {"speed": run_v(), "yaw_rate": turn(5, 40)}, True),
-                 ("walk", None, 0.5, {"speed": walk_v()}, True), idle(0.8, 2.0)]
+                 ("walk", None, 0.5, {"speed": walk_v()}, True), *stop_and_go(), idle(0.8, 2.0)]
     elif kind == "turn":
         v = walk_v()
         sign = float(rng.choice([-1, 1]))
         items = [idle(0.6, 1.5), ("walk", None, 1.0, {"speed": v, "yaw_rate": sign * rng.uniform(20, 90)}, False),
+                 *stop_and_go(),
                  ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": -sign * rng.uniform(20, 90)}, True),
                  *backwards(), ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(0, 30)}, True),
                  idle(0.8, 2.0)]
@@ -114,7 +124,7 @@ def _plan(kind: str, seconds: float, rng: np.random.Generator) -> list[Segment]:
             total += gap[1] + nxt[1]
         items.append(("idle", None, 1.0, {}, False))
     elif kind == "mixed":
-        items = [idle(0.5, 1.5), ("walk", None, 1.0, {"speed": walk_v()}, False),
+        items = [idle(0.5, 1.5), ("walk", None, 1.0, {"speed": walk_v()}, False), *stop_and_go(),
                  ("walk", None, 1.0, {"speed": walk_v(), "yaw_rate": turn(10, 70)}, True),
                  ("run", None, 1.0, {"speed": run_v()}, True),
                  ("walk", None, 0.6, {"speed": walk_v()}, True), idle(1.0, 1.8), jump(optional=True),

@@ -28,6 +28,7 @@ class _Controls:
     heading: np.ndarray         # rad, yaw of the path
     speed: np.ndarray           # m/s requested (negative walking backwards)
     lean_roll: np.ndarray       # rad, lean into turns
+    lean_pitch: np.ndarray      # rad, forward lean to speed up (backward to slow down) along the path
     shift: np.ndarray           # weight shift, -1 (on left foot) .. 1 (on right foot)
     noise: np.ndarray           # (T, 10) slow idle noise in [-1, 1]
     jump: dict[str, np.ndarray]  # overlay channels (deg): root_pitch hip knee foot shoulder elbow spine
@@ -43,7 +44,7 @@ _JUMP_CHANNELS = ("root_pitch", "hip", "knee", "foot", "shoulder", "elbow", "spi
 
 def _zero_controls(n: int) -> _Controls:
     z = np.zeros(n)
-    return _Controls(z, (z + 0.5) % 1.0, z, z, z, z, z, z, z, np.zeros((n, 10)),
+    return _Controls(z, (z + 0.5) % 1.0, z, z, z, z, z, z, z, z, np.zeros((n, 10)),
                      {k: z for k in _JUMP_CHANNELS}, np.zeros(n, bool), np.zeros((n, 2)), z, z + 1.0,
                      Posture.none(n))
 
@@ -188,7 +189,8 @@ def _pose(c: _Controls, style: _Style, rest: np.ndarray) -> _Posed:
     _set(ang, 2, z=sway - pel_roll)
 
     # --- spine, neck, head
-    lean = (1.0 - g) * (2.0 + 2.5 * c.speed) + g * (6.0 + 1.5 * c.speed) + style.lean + jp["spine"]
+    lean = ((1.0 - g) * (2.0 + 2.5 * c.speed) + g * (6.0 + 1.5 * c.speed) + style.lean + jp["spine"]
+            + c.lean_pitch / _DEG)
     twist = -0.3 * pel_yaw + 4.0 * nz[:, 2]
     bend = 2.0 * nz[:, 3]
     for j, share in ((3, 0.35), (6, 0.35), (9, 0.3)):
