@@ -100,12 +100,14 @@ stages:
             cache: false
 
   pretrain_long:  # the cpu profile's motor model, trained once, long, and committed (README, "The frozen motor model"):
-    frozen: true    # `dvc repro` restores it from git and never retrains it; to retrain: `dvc unfreeze pretrain_long`,
-                    # `dvc repro pretrain_long`, `dvc freeze pretrain_long`, commit models/incontext_15f_long
+    frozen: true    # `dvc repro` restores it from git and never retrains it; to retrain: set `frozen: false` here
+                    # (`dvc unfreeze` cannot write a parametrised stage), `dvc repro pretrain_long`, set it back,
+                    # commit models/incontext_15f_long and reports/pretrain/incontext_15f_long
     cmd: >-
       python pipelines/pretrain.py profile=${profile} device=${device} model=incontext data.horizon=15
       train.variant=incontext_15f_long train.resume=true train.max_steps=9000 train.ckpt_every=1500
       train.validation.every=500 train.start_windows=6 train.slow_walk_windows=4 train.loss.foot_contact=2
+      train.seed_noise=0.1
     params: [profile, device]
     deps:
       - data/prepared
@@ -226,7 +228,7 @@ stages:
     cmd: >-
       python pipelines/fidelity.py profile=${profile} device=${device} diagnostics.fidelity.model=${motor_model}
       'diagnostics.fidelity.rows=[training_budget,temperature]'
-      'diagnostics.fidelity.temperatures=[{temperature:1.25,temperature_from_t:40},{temperature:1.5,temperature_from_t:40}]'
+      'diagnostics.fidelity.temperatures=[{temperature:1.0,temperature_from_t:0},{temperature:1.5,temperature_from_t:40}]'
     params: [profile, device, motor_model]
     deps:
       - data/prepared

@@ -7,6 +7,7 @@
 defaults:
   - control: impulses        # conf/control/impulses.yaml: one button per impulse
   - bvh: default             # conf/bvh/default.yaml: bvh.joint_map for a BVH init.file of another skeleton
+  - sampler/free_motion@_here_   # conf/sampler/free_motion.yaml: temperature, temperature_from_t (the motor model's)
   - _self_
 
 checkpoint: models/incontext_15f_long/model.ckpt   # the motor model, in git (dvc.yaml stage pretrain_long)

@@ -12,6 +12,7 @@
 defaults:
   - control: impulses        # conf/control/impulses.yaml -> control.impulses.<name>
   - bvh: default             # conf/bvh/default.yaml: bvh.joint_map for a BVH init.file of another skeleton
+  - sampler/free_motion@_here_   # conf/sampler/free_motion.yaml: temperature, temperature_from_t (the motor model's)
   - _self_
 
 checkpoint: models/incontext_15f_long/model.ckpt   # the motor model, in git (dvc.yaml stage pretrain_long)
@@ -25,8 +26,8 @@ num_frames: 240              # frames to generate at 30 fps (8 s); each segment 
 num_samples: 1               # sequences generated in one batch from the same initial state (out_000.npz, ...)
 num_steps: 50                # denoising steps K per segment (paper: 50; 10 is ~5x faster)
 spacing: trailing            # timestep spacing of a K-step chain: trailing | linspace | leading (release bug)
-temperature: 1.0             # x the sampler's noise on steps t >= temperature_from_t (1: plain DDPM; other values
-temperature_from_t: 0        # are a diagnostic of the start / stay branch, docs/diffusion.md#temperature)
+# temperature, temperature_from_t: x the sampler's noise on the steps t >= temperature_from_t (1: plain DDPM);
+# the motor model's (x1.25 on t >= 40) from conf/sampler/free_motion.yaml
 
 init:
   file: null                 # a motion file (AMASS SMPL-X N / SMPL-H npz, .smpl); null: the prepared test split

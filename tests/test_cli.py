@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from bvh_files import rest_skeleton, walk_cycle, write_bvh, write_custom_map
 from fakes import fake_workspace, run_pipeline
@@ -169,7 +170,8 @@ def test_temperature_changes_the_motion_is_recorded_and_a_bad_one_is_one_line(tr
     hot, _ = run_generate(tmp, ckpt, "hot", "temperature=2.0", "temperature_from_t=0")
     settings = read_meta(hot.paths[0])["settings"]
     assert settings["temperature"] == 2.0 and settings["temperature_from_t"] == 0
-    assert read_meta(plain.paths[0])["settings"]["temperature"] == 1.0
+    free = OmegaConf.load(Path(__file__).parents[1] / "conf" / "sampler" / "free_motion.yaml")  # the default
+    assert {k: read_meta(plain.paths[0])["settings"][k] for k in free} == dict(free)
     assert not torch.allclose(plain.joints[0, 2:], hot.joints[0, 2:], atol=1e-3)
     assert cli.main(["generate", f"checkpoint={ckpt}", f"init.split={tmp}/store/test", "temperature=0",
                      "progress=false"]) == 2

@@ -1,9 +1,12 @@
 """The demo's adaptor controls: an action selector with the CFG scale, a target clicked on the floor."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from adapt_fakes import write_base_checkpoint
 from primal.demo.adaptor_controls import ActionControls, TargetControls, floor_point
@@ -116,6 +119,8 @@ def test_primal_demo_builds_with_an_adaptor_file(setup, tmp_path):
         (controls,) = session.extensions
         assert isinstance(controls, ActionControls) and controls.labels[controls.label] == "kick"
         assert session.meta["init_source"] == f"{clip} frames 0-{rollout.required_frames - 1}"
+        free = OmegaConf.load(Path(__file__).parents[1] / "conf" / "sampler" / "free_motion.yaml")  # the motor model's
+        assert {k: session.meta[k] for k in free} == dict(free) == {k: getattr(session.producer.rollout.sampler, k) for k in free}
     finally:
         session.stop()
 

@@ -37,16 +37,19 @@ def test_rows_one_cause_each_in_table_order(tmp_path):
         touch(tmp_path / "models" / "incontext_15f" / "steps" / f"step={step}.ckpt")
     rows = settings(f, tmp_path / "models")
     assert [r["group"] for r in rows][:4] == ["pipeline", "training recipe", "training recipe", "training recipe"]
-    assert rows[0]["setting"] == "incontext_15f as evaluated (K=5)"
+    assert rows[0]["setting"] == "incontext_15f (K=5, noise x1.25 on steps t >= 40)"   # conf/sampler/free_motion.yaml
+    hot = [r for r in rows if r["group"] == "temperature"]
+    assert [r["setting"] for r in hot] == ["noise x2 on steps t >= 25"]   # the smoke profile's temperature row
+    assert all(r["sampler"] == rows[0]["sampler"] == {"temperature": 1.25, "temperature_from_t": 40}
+               for r in rows if r not in hot)   # one change against the pipeline's row: it samples as that one
     budget = [r["setting"] for r in rows if r["group"] == "training budget"]
     assert budget == ["incontext_15f after 2 steps", "incontext_15f after 4 steps", "raw weights (no EMA)"]
-    assert [r["setting"] for r in rows if r["group"] == "sampler"] == [
-        "K=2", "K=2, linspace spacing", "noise x2 on steps t >= 25 (temperature)"]
+    assert [r["setting"] for r in rows if r["group"] == "sampler"] == ["K=2", "K=2, linspace spacing"]
     assert [r["overrides"] for r in rows if r["group"] == "post-processing"] == [
         {"reproject": False}, {"snap": False}, {"inertialize": False}, {"inertial_velocity": True}]
     assert rows[-1]["teacher"] and rows[-2]["overrides"] == {"seed_velocity": "fk"}
     seeded = [r["setting"] for r in rows if seeds_real(r)]
-    assert seeded == [rows[0]["setting"], *f.compare_models, "noise x2 on steps t >= 25 (temperature)"]
+    assert seeded == [rows[0]["setting"], *f.compare_models, "noise x2 on steps t >= 25"]
     assert public(rows[1], tmp_path)["checkpoint"] == "models/incontext_15f_release/model.ckpt"
 
 
@@ -56,14 +59,15 @@ def test_rows_chooses_the_causes_after_the_pipeline_row(tmp_path):
     dag = settings(diagnostics_config("diagnostics.fidelity.rows=[training_budget,temperature]").diagnostics.fidelity,
                    tmp_path / "models")   # the default DAG's stage fidelity
     assert [(r["group"], r["setting"]) for r in dag] == [
-        ("pipeline", "incontext_15f as evaluated (K=5)"), ("training budget", "incontext_15f after 2 steps"),
-        ("training budget", "raw weights (no EMA)"), ("sampler", "noise x2 on steps t >= 25 (temperature)")]
+        ("pipeline", "incontext_15f (K=5, noise x1.25 on steps t >= 40)"), ("training budget", "incontext_15f after 2 steps"),
+        ("training budget", "raw weights (no EMA)"), ("temperature", "noise x2 on steps t >= 25")]
     causes = settings(diagnostics_config("diagnostics.fidelity.rows=[sampler_steps,spacing,post_processing,"
                                          "seed_velocity,exposure]").diagnostics.fidelity, tmp_path / "models")
     every = settings(diagnostics_config().diagnostics.fidelity, tmp_path / "models")
     assert [r["setting"] for r in dag] + [r["setting"] for r in causes[1:]] == [
-        r["setting"] for r in sorted(every, key=lambda r: r["group"] not in ("pipeline", "training budget")
-                                     and not r["sampler"])]    # the two stages split the rows, none twice
+        r["setting"] for r in sorted(every, key=lambda r: r["group"] not in ("pipeline", "training budget",
+                                                                              "temperature"))]
+    # the two stages split the rows, none twice
     with pytest.raises(ValueError, match=r"unknown \['post-processing'\]"):
         settings(diagnostics_config("diagnostics.fidelity.rows=[post-processing]").diagnostics.fidelity, tmp_path)
 
@@ -161,10 +165,10 @@ def test_fidelity_writes_every_row_and_no_real_seeds(tmp_path, monkeypatch):
     assert "Profile: smoke; runtime: onnx;" in (out / "fidelity.md").read_text()
     assert "restarts" in report["rows"][0] and "paces" in report["rows"][0] and "steady_walks" in report
     assert all(r["seed_paces"]["all"]["seeds"] == 2 for r in report["rows"] if "missing" not in r)
-    assert "| pipeline | incontext_15f as evaluated (K=5) | all | 2 |" in (out / "seed_paces.md").read_text()
+    assert "| pipeline | incontext_15f (K=5, noise x1.25 on steps t >= 40) | all | 2 |" in (out / "seed_paces.md").read_text()
     assert report["rows"][0]["checkpoint"] == "models/incontext_15f/model.ckpt"
     text = (out / "fidelity.md").read_text()
-    assert "NOT a reproduction" in text and "| pipeline | incontext_15f as evaluated (K=5) |" in text
+    assert "NOT a reproduction" in text and "| pipeline | incontext_15f (K=5, noise x1.25 on steps t >= 40) |" in text
 
 
 def test_steady_walks_are_picked_in_turn_from_each_pace(tmp_path):

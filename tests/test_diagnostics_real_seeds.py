@@ -44,7 +44,7 @@ def test_real_seed_rows_table_and_manifest(tmp_path, monkeypatch):
                                               "real_seed_targets.md", "real_seed_targets.csv", "real_seed_targets.tex",
                                               "manifest.json"}
     report = json.loads((out / "real_seeds.json").read_text())
-    settings = ["incontext_15f as evaluated (K=5)", "noise x2 on steps t >= 25 (temperature)"]  # the recipes: missing
+    settings = ["incontext_15f (K=5, noise x1.25 on steps t >= 40)", "noise x2 on steps t >= 25"]  # the recipes: missing
     assert [(r["clip"], r["setting"]) for r in report["rows"]] == [(c, s) for s in settings for c in ("walk.npz", "missing.bvh")]
     walk = report["rows"][0]
     assert walk["clip_frames"] == 120 and walk["clip_speed"] == pytest.approx(0.73 ** 0.5, rel=0.05)  # its own
@@ -127,7 +127,7 @@ def test_it_follows_the_rows_the_committed_fidelity_study_measured(tmp_path, mon
     study.parent.mkdir(parents=True)
     row = {"group": "pipeline", "setting": "long as evaluated (K=5)", "checkpoint": "models/long/model.ckpt",
            "num_steps": 5, "spacing": "trailing", "ema": True, "teacher_forcing": False, "overrides": {}}
-    hot = {**row, "group": "sampler", "setting": "noise x1.5", "sampler": {"temperature": 1.5, "temperature_from_t": 3}}
+    hot = {**row, "group": "temperature", "setting": "noise x1.5", "sampler": {"temperature": 1.5, "temperature_from_t": 3}}
     budget = {**row, "group": "training budget", "setting": "after 1 step"}  # does not seed from real clips
     study.write_text(json.dumps({"rows": [{**row, "sampler": {}}, hot, {**budget, "sampler": {}}]}))
     specs = []

@@ -142,6 +142,23 @@ def test_self_seeded_windows_follow_the_models_own_seed():
     assert torch.isfinite(loss)
 
 
+def test_seed_noise_blurs_the_training_condition_only():
+    """``seed_noise`` draws after the step's other draws: off, a step's loss is the paper's to the bit;
+    on, the training loss moves while the eval-mode loss (validation's) stays the plain one."""
+    batch, step = fake_batch(frames=9), lambda m: m.training_step(batch, 0)
+    plain = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10, "normalize": True}, BODY)
+    noisy = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10, "normalize": True, "seed_noise": 0.5}, BODY)
+    noisy.load_state_dict(plain.state_dict())
+    off = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10, "normalize": True, "seed_noise": 0.0}, BODY)
+    off.load_state_dict(plain.state_dict())
+    with torch.no_grad():
+        assert torch.equal(step(off), step(plain))
+        assert not torch.allclose(step(noisy), step(plain))
+        x0, betas = torch.randn(3, 8, 267), torch.zeros(3, 16)
+        losses = [m.eval().losses(x0, betas, torch.Generator().manual_seed(3))["loss"] for m in (plain, noisy)]
+    assert torch.equal(*losses)
+
+
 def test_self_seeding_off_loads_one_window():
     module = MotorModule({**TINY, "horizon": 8}, {"max_steps": 10}, BODY)
     assert not module.self_seeding and module.loaded_states == 8
@@ -190,7 +207,7 @@ def test_the_module_kwargs_of_the_smoke_profile_keep_their_content_and_order():
                   "num_timesteps": 50},
         "train": {"lr": 0.0001, "lr_schedule": "constant", "lr_min_ratio": 0.0, "adam_betas": [0.9, 0.999],
                   "weight_decay": 0.01, "max_steps": 6, "ema_decay": 0.999, "ema_start_frac": 0.05, "shape_noise": 1.0,
-                  "loss": {"fk": 1.0, "fkv": 1.0, "standardised_fk_scale": 1.0, "foot_contact": 0.0,
+                  "seed_noise": 0.0, "loss": {"fk": 1.0, "fkv": 1.0, "standardised_fk_scale": 1.0, "foot_contact": 0.0,
                            "contact_speed": 0.005},
                   "self_seed": {"prob": 0.0, "start_frac": 0.2, "num_steps": 5}, "normalize": True, "seed": 0,
                   "vel_scale": 1.0, "num_timesteps": 50},

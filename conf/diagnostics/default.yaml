@@ -1,6 +1,8 @@
 # The diagnostics (primal.diagnostics; not the perceptual study of conf/study): measured answers to why the
 # models do what they do. Each writes reports/diagnostics/<name>/; the protocol settings they share (seed, store,
 # models, metrics, the CBG goals) come from conf/eval. conf/profile/{smoke,cpu}.yaml shrink them under `diagnostics:`.
+defaults:
+  - /sampler/free_motion@fidelity.sampler   # the pipeline row's temperature: the motor model's (conf/sampler/free_motion.yaml)
 
 cbg_weights:                 # stage cbg_weights: CBG control errors vs weight and K (same goals as eval.cbg)
   models: [incontext_15f, adaln_15f]
@@ -32,9 +34,10 @@ fidelity:                    # stage fidelity: why rollouts lose speed or jitter
   num_steps: ${sampler.num_steps}
   sweep_steps: [5, 10, 20, 50]
   spacing_steps: 10          # the spacing row: trailing vs linspace differ only for K < T
-  temperatures:              # sampler rows with x the noise of the early steps (primal.diffusion.sampler): does the
-    - {temperature: 2.0, temperature_from_t: 25}   # start mode come back, and at what cost? (also seeds real clips)
-    - {temperature: 2.0, temperature_from_t: 40}
+  temperatures:              # sampler rows with x the noise of the early steps (primal.diffusion.sampler), against the
+    - {temperature: 1.0, temperature_from_t: 0}    # pipeline's: plain DDPM (the paper's sampler), and more noise:
+    - {temperature: 2.0, temperature_from_t: 25}   # does the start mode come back, and at what cost? (also seeds
+                                                   # real clips)
   num_betas: ${body.num_betas}
   still_seeds: 192           # restarts: one segment from this many still moments of the test data (pipeline and recipe rows)
   steady_walks: 48           # paces: this many moments after a steady walk of the test data (in turn from each pace of

@@ -18,6 +18,8 @@ slow_walk_windows: 1.0       # windows of a steady slow walk (0.3-0.9 m/s) drawn
                              # the paper; docs/diffusion.md#slow-walks)
 speed_up_windows: 1.0        # windows that speed up by 30 % from a walk below 0.9 m/s drawn this many times as
                              # often (1: uniform, the paper; docs/diffusion.md#starts-that-never-get-going)
+seed_noise: 0.0              # std of N(0, s²) added to the seed condition while training, in the normaliser's z
+                             # (0: the paper; docs/diffusion.md#noisy-seeds): a seed read loosely, as a real one must be
 self_seed:                   # exposure training (primal.train.module.SelfSeedConfig); PRIMAL's models only
   prob: 0.0                  # share of each batch seeded by the model's own rollout (0: teacher forcing, the paper)
   start_frac: 0.2            # from this fraction of max_steps on

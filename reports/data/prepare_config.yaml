@@ -68,6 +68,7 @@ train:
   start_windows: 1.0
   slow_walk_windows: 1.0
   speed_up_windows: 1.0
+  seed_noise: 0.0
   self_seed:
     prob: 0.0
     start_frac: 0.2
@@ -249,6 +250,39 @@ eval:
     - action
     - target
 diagnostics:
+  fidelity:
+    sampler:
+      temperature: 1.25
+      temperature_from_t: 40
+    model: incontext_15f
+    compare_models: []
+    rows:
+    - training_budget
+    - sampler_steps
+    - spacing
+    - temperature
+    - post_processing
+    - seed_velocity
+    - exposure
+    steps_model: incontext_15f
+    subsets: null
+    num_frames: 240
+    num_steps: 50
+    sweep_steps:
+    - 5
+    - 10
+    - 20
+    - 50
+    spacing_steps: 10
+    temperatures:
+    - temperature: 1.0
+      temperature_from_t: 0
+    - temperature: 2.0
+      temperature_from_t: 25
+    num_betas: 16
+    still_seeds: 192
+    steady_walks: 48
+    out_dir: reports/diagnostics/fidelity
   cbg_weights:
     models:
     - incontext_15f
@@ -276,36 +310,6 @@ diagnostics:
     - gradient
     - projection
     out_dir: reports/diagnostics/cbg_long
-  fidelity:
-    model: incontext_15f
-    compare_models: []
-    rows:
-    - training_budget
-    - sampler_steps
-    - spacing
-    - temperature
-    - post_processing
-    - seed_velocity
-    - exposure
-    steps_model: incontext_15f
-    subsets: null
-    num_frames: 240
-    num_steps: 50
-    sweep_steps:
-    - 5
-    - 10
-    - 20
-    - 50
-    spacing_steps: 10
-    temperatures:
-    - temperature: 2.0
-      temperature_from_t: 25
-    - temperature: 2.0
-      temperature_from_t: 40
-    num_betas: 16
-    still_seeds: 192
-    steady_walks: 48
-    out_dir: reports/diagnostics/fidelity
   runtimes:
     models:
     - incontext_15f

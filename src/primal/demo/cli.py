@@ -141,7 +141,8 @@ def build(cfg: Mapping):
     if ahead != "auto" and (isinstance(ahead, bool) or not isinstance(ahead, int) or ahead < 0):
         raise CLIError(f"ahead must be 'auto' or a non-negative integer, got {ahead!r}")
     record = cfg.get("record")
-    meta = {"checkpoint": str(ckpt), "runtime": rollout.runtime, "seed": seed, "init_source": first.describe(0)}
+    meta = {"checkpoint": str(ckpt), "runtime": rollout.runtime, "seed": seed, "init_source": first.describe(0),
+            "temperature": rollout.sampler.temperature, "temperature_from_t": rollout.sampler.temperature_from_t}
     return DemoSession(rollout, init_fn, impulses, settings, weights, host=host, port=int(cfg.get("port", 8080)),
                        ahead=ahead, auto_k=bool(cfg.get("auto_k", False)), min_k=int(cfg.get("min_k", 2)),
                        seed=seed, follow=bool(cfg.get("follow", True)), record_path=record, record=bool(record),

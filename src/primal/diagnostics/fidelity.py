@@ -10,8 +10,9 @@ change per row, grouped by cause (:func:`primal.diagnostics.rows.settings`):
   the profile's recipe (``train.normalize``: standardised states; docs/state.md);
 - training budget: the checkpoints saved during the model's own pretraining (``steps/``, from
   ``train.keep_steps``), EMA vs raw weights;
-- sampler: K, the timestep spacing and the temperature (``temperatures``: x the noise of the early
-  steps, where a segment's branch is chosen; does the start mode come back?);
+- sampler: K and the timestep spacing;
+- temperature (``temperatures``: x the noise of the early steps, where a segment's branch is chosen,
+  against the pipeline row's, ``sampler``: the motor model's, conf/sampler/free_motion.yaml);
 - post-processing: reprojection, snapping, inertialization (and its velocity term) switched off;
 - seed velocity: the next seed's velocity from the predicted channel vs from FK differences;
 - exposure: every segment seeded from the real data (teacher forcing) instead of from the model.

@@ -66,7 +66,7 @@ def skating_table(skating: dict, model: str, profile: str, data: str, n: int) ->
             for r, d in zip(skating["model"]["speed"], ref)]
     body += [[f"segment frame {r['position']}" + (" (the next seed)" if r["position"] == 0 else ""),
               r["frames"], r["rate"], r["share"], None, None] for r in skating["model"]["position"]]
-    caption = (f"Profile: {profile}; data: {data}; {model} as evaluated, the study's {n} initial states. A frame "
+    caption = (f"Profile: {profile}; data: {data}; {model} as in the pipeline row, the study's {n} initial states. A frame "
                f"skates when both feet are below the contact height and both move faster than the skating speed "
                f"(ASR's definition). Segment frame k: the k-th frame of each segment, the step into it included "
                f"(frame 0 is the seed, the previous segment's last predicted state). The speed bands say in which "

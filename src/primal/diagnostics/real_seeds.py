@@ -182,7 +182,7 @@ def seeds_table(rows: list[dict], profile: str, f: DictConfig, r: DictConfig, tr
     caption = (f"Profile: {profile}; K={f.num_steps}; real clips from {r.clips_dir} (never trained on), "
                f"seeded at their frame {r.seed_frame} ({FPS:g} fps), the clip's own betas, {r.num_frames} frames. "
                "Settings: the rows of the fidelity study (fidelity.md) that seed from real data: the pipeline's model "
-               "as evaluated, each training recipe (its own model) and each temperature row. "
+               "with its sampler, each training recipe (its own model) and each temperature row. "
                f"Sweep: the same from {r.seed_sweep} seed frames spread over each clip ({r.seed_draws} noise draws from "
                "each), the shares of continuations "
                f"that stopped ({last} s below {STOPPED_SPEED:g} m/s), kept the clip's pace ({PACE[0]:g}x-{PACE[1]:g}x its speed) or ran away "

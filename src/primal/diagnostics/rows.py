@@ -40,10 +40,12 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     if unknown:
         raise ValueError(f"diagnostics.fidelity.rows: unknown {unknown}; known: {list(ROW_KINDS)}")
 
-    def of(group: str, name: str, **kw) -> dict:
-        return row(group, name, kw.pop("checkpoint", main), kw.pop("num_steps", k), **kw)
+    free = temperature_keys(f.sampler)  # the motor model moving on its own (conf/sampler/free_motion.yaml)
 
-    rows = [of("pipeline", f"{f.model} as evaluated (K={k})")]
+    def of(group: str, name: str, **kw) -> dict:  # every row samples as the pipeline's unless it changes that
+        return row(group, name, kw.pop("checkpoint", main), kw.pop("num_steps", k), **{"sampler": free, **kw})
+
+    rows = [of("pipeline", f"{f.model} (K={k}, {temperature_label(free)})")]
     for name in f.compare_models:
         rows.append(of("training recipe", f"{name}", checkpoint=model_dir / name / "model.ckpt"))
     if "training_budget" in kinds:
@@ -57,10 +59,8 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     if "spacing" in kinds:
         rows.append(of("sampler", f"K={f.spacing_steps}, linspace spacing", num_steps=int(f.spacing_steps),
                        spacing="linspace"))
-    for hot in f.temperatures if "temperature" in kinds else ():
-        hot = {key: hot[key] for key in ("temperature", "temperature_from_t")}
-        rows.append(of("sampler", f"noise x{hot['temperature']:g} on steps t >= {hot['temperature_from_t']} (temperature)",
-                       sampler=hot))
+    for hot in map(temperature_keys, f.temperatures if "temperature" in kinds else ()):  # vs the pipeline's
+        rows.append(of("temperature", temperature_label(hot), sampler=hot))
     if "post_processing" in kinds:
         rows += [of("post-processing", f"{name} off", **{name: False}) for name in ("reproject", "snap", "inertialize")]
         rows.append(of("post-processing", "inertialization with its velocity term", inertial_velocity=True))
@@ -69,6 +69,18 @@ def settings(f: DictConfig, model_dir: Path) -> list[dict]:
     if "exposure" in kinds:
         rows.append(of("exposure", "teacher forcing: every segment seeded from the data", teacher=True))
     return rows
+
+
+def temperature_keys(sampler) -> dict:
+    """The temperature keys of a sampler mapping (:class:`~primal.diffusion.settings.SamplerSettings`'s)."""
+    return {key: sampler[key] for key in ("temperature", "temperature_from_t")}
+
+
+def temperature_label(sampler: dict) -> str:
+    """How a row's temperature reads in its setting."""
+    if sampler["temperature"] == 1:
+        return "plain DDPM (temperature 1)"
+    return f"noise x{sampler['temperature']:g} on steps t >= {sampler['temperature_from_t']}"
 
 
 def measured(report: Path, root: Path) -> list[dict]:
@@ -85,7 +97,7 @@ def measured(report: Path, root: Path) -> list[dict]:
 def seeds_real(spec: dict) -> bool:
     """Whether a row also seeds from the data's still moments and from real clips: the pipeline's
     model, each training recipe and the temperature rows."""
-    return spec["group"] in ("pipeline", "training recipe") or bool(spec["sampler"])
+    return spec["group"] in ("pipeline", "training recipe", "temperature")
 
 
 def generator(spec: dict, device: str, runtime: str = "torch"):

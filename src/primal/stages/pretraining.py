@@ -44,6 +44,7 @@ class TrainSettings:
     start_windows: float        # windows that start moving drawn this many times as often (1: uniform)
     slow_walk_windows: float    # windows of a steady slow walk drawn this many times as often (1: uniform)
     speed_up_windows: float     # windows that speed up from a slow walk drawn this many times as often (1: uniform)
+    seed_noise: float           # std of the noise on the seed condition while training (0: the paper)
     self_seed: dict             # primal.train.module.SelfSeedConfig
     gradient_clip_val: float | None
     num_workers: int
@@ -72,7 +73,7 @@ class TrainSettings:
         return {"lr": self.lr, "lr_schedule": self.lr_schedule, "lr_min_ratio": self.lr_min_ratio,
                 "adam_betas": list(self.adam_betas), "weight_decay": self.weight_decay,
                 "max_steps": self.max_steps, "ema_decay": self.ema_decay, "ema_start_frac": self.ema_start_frac,
-                "shape_noise": shape_noise, "loss": dict(self.loss), "self_seed": dict(self.self_seed),
+                "shape_noise": shape_noise, "seed_noise": self.seed_noise, "loss": dict(self.loss), "self_seed": dict(self.self_seed),
                 "normalize": bool(self.normalize), "seed": seed, "vel_scale": vel_scale,
                 "num_timesteps": num_timesteps}
 

@@ -58,6 +58,7 @@ class TrainConfig:
     ema_decay: float = 0.999
     ema_start_frac: float = 0.05
     shape_noise: float = 1.0
+    seed_noise: float = 0.0  # std of N(0, s²) added to the seed condition while training (in z when normalising; 0: the paper)
     loss: LossWeights = field(default_factory=LossWeights)
     self_seed: SelfSeedConfig = field(default_factory=SelfSeedConfig)
     normalize: bool = False  # diffuse standardised states (primal.motion.normalization); the paper: raw
@@ -150,6 +151,8 @@ class MotorModule(L.LightningModule):
         seed = x0[:, 0] if seed is None else seed
         norm = normalizer_of(self.model)  # with one, the chain runs on z: L_simple in z, the FK terms raw
         z0, condition = (x0, seed) if norm is None else (norm(x0), norm(seed))
+        if self.training and self.cfg.seed_noise > 0:  # a seed read loosely (docs/diffusion.md#noisy-seeds)
+            condition = condition + self.cfg.seed_noise * torch.randn(condition.shape, generator=g).to(condition)
         out = self.denoise(self.schedule.add_noise(z0, noise, t), t, condition)
         x0_hat = out if norm is None else norm.inverse(out)
         return diffusion_losses(x0_hat, x0, betas, self.body, self.cfg.loss, vel_scale=self.cfg.vel_scale,
