@@ -74,8 +74,9 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert "primal/pretrain/incontext_15f_long" not in runs  # stage pretrain_long is frozen: restored, never run
     fid = json.loads((repo / "reports/diagnostics/fidelity/fidelity.json").read_text())
     # the pipeline's model, its training budget and the temperatures; the other causes and the recipes: diagnostics/
-    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "sampler"}
-    assert all(r["sampler"] for r in fid["rows"] if r["group"] == "sampler")  # the temperature rows only
+    assert {r["group"] for r in fid["rows"]} == {"pipeline", "training budget", "temperature"}
+    free = {"temperature": 1.25, "temperature_from_t": 40}  # conf/sampler/free_motion.yaml: the motor model's
+    assert [r["sampler"] != free for r in fid["rows"]] == [r["group"] == "temperature" for r in fid["rows"]]
     pipeline = [r for r in fid["rows"] if r["group"] == "pipeline"]  # params.yaml's motor_model: frozen, in git
     assert [r["checkpoint"] for r in pipeline] == ["models/incontext_15f_long/model.ckpt"]
     budget = [r["setting"] for r in fid["rows"] if r["group"] == "training budget"]
@@ -85,9 +86,9 @@ def test_dvc_repro_smoke_then_noop(repo):
     assert all(r["num_sequences"] > 0 for r in fid["rows"])
     assert "real_seeds" not in fid  # the real clips lie outside the repository: pipelines/real_seeds.py, no stage
     assert all(set(r["transitions"]) >= {"start", "stop", "moving_share"} for r in fid["rows"])
-    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "sampler"}
-    hot = [r["sampler"] for r in fid["rows"] if r["sampler"]]  # the temperature rows
-    assert hot and all(h["temperature"] > 1 for h in hot)
+    assert {r["group"] for r in fid["rows"] if "restarts" in r} == {"pipeline", "temperature"}
+    hot = [r["sampler"] for r in fid["rows"] if r["group"] == "temperature"]  # dvc.yaml's: plain DDPM, x1.5 on t >= 40
+    assert hot == [{"temperature": 1.0, "temperature_from_t": 0}, {"temperature": 1.5, "temperature_from_t": 40}]
     assert fid["transitions_data"]["standing"] + fid["transitions_data"]["moving"] > 0
     assert (repo / "reports/diagnostics/fidelity/transitions.md").is_file()
     for demo in ("impulse", "goal"):  # the README's `primal generate` demos: 8 s, read back by our reader
@@ -133,7 +134,8 @@ def check_recipes(repo: Path) -> None:
     assert {r["group"] for r in fid["rows"]} == {"pipeline", "training recipe"}
     causes = json.loads((repo / "reports/diagnostics/fidelity_causes/fidelity.json").read_text())["rows"]
     assert {r["group"] for r in causes} == {"pipeline", "sampler", "post-processing", "seed velocity", "exposure"}
-    assert not any(r["sampler"] for r in causes) and all(r["num_sequences"] > 0 for r in causes)  # no temperature
+    assert all(r["sampler"] == causes[0]["sampler"] and r["num_sequences"] > 0 for r in causes)  # no temperature
+    # row: every cause samples at the pipeline row's temperature
     rt = json.loads((repo / "reports/diagnostics/runtimes/runtimes.json").read_text())
     assert {(r["model"], r["protocol"], r["runtime"]) for r in rt["rows"]} == {
         (m, p, r) for m in ("incontext_15f", "adaln_15f") for p in ("realism", "impulses")
